@@ -1,0 +1,1 @@
+"""The STL grammar, installed as the data package ``stlgan.grammar`` (see pyproject.toml)."""

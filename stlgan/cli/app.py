@@ -1,0 +1,83 @@
+"""The Typer application and the CLI's one error boundary.
+
+Commands live in the sibling modules (``formula_cmds``, ``monitor_cmd``, ``nn_cmds``,
+``env_cmds``, ``train_cmds``) and register themselves on :data:`app`. They stay thin: parse
+options → one library call → render. Heavy imports (torch, tslearn, matplotlib) happen inside the
+command functions, so ``fmt``/``edit``/``monitor`` start without torch.
+
+Exit codes: 0 success, 1 a negative verdict (``monitor``, ``fmt --check``), 2 bad input or usage,
+130 interrupted. A traceback is shown only with ``--debug`` or ``STLGAN_DEBUG=1``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Annotated
+
+import typer
+
+from stlgan.errors import StlganError
+
+app = typer.Typer(
+    name="stlgan",
+    help="Interpretable imitation learning with Signal Temporal Logic.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+_state = {"debug": False}
+
+# Typer re-exports click's usage errors only through their subclasses; find the common base
+# (click.ClickException, vendored or not) so one handler covers every usage error.
+_CLICK_EXCEPTION: type[Exception] = next(
+    cls for cls in typer.BadParameter.__mro__ if cls.__name__ == "ClickException"
+)
+
+
+def debug_enabled() -> bool:
+    return _state["debug"] or os.environ.get("STLGAN_DEBUG", "") not in ("", "0")
+
+
+@app.callback()
+def _root(
+    debug: Annotated[
+        bool, typer.Option("--debug", help="Show full tracebacks for errors.")
+    ] = False,
+) -> None:
+    """Interpretable imitation learning with Signal Temporal Logic."""
+    _state["debug"] = debug
+
+
+def fail(message: str, code: int = 2) -> typer.Exit:
+    """Print ``error: message`` on stderr and return the Exit to raise."""
+    print(f"error: {message}", file=sys.stderr)
+    return typer.Exit(code)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point: run the app and map errors to one line and an exit code."""
+    try:
+        result = app(args=argv, prog_name="stlgan", standalone_mode=False)
+    except typer.Abort:
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+    except _CLICK_EXCEPTION as exc:  # usage errors: unknown option, missing argument ...
+        exc.show()
+        sys.exit(exc.exit_code)
+    except StlganError as exc:
+        if debug_enabled():
+            raise
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        if debug_enabled():
+            raise
+        print("interrupted", file=sys.stderr)
+        sys.exit(130)
+    except BrokenPipeError:  # `stlgan fmt ... | head`
+        sys.stderr.close()
+        sys.exit(0)
+    sys.exit(result if isinstance(result, int) else 0)

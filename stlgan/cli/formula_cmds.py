@@ -1,0 +1,5 @@
+"""Commands: fmt and edit."""
+
+from __future__ import annotations
+
+from stlgan.cli.app import app  # noqa: F401

@@ -1,0 +1,5 @@
+"""Commands: monitor."""
+
+from __future__ import annotations
+
+from stlgan.cli.app import app  # noqa: F401

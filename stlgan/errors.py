@@ -1,0 +1,57 @@
+"""The error hierarchy. The library raises these; only the CLI turns them into exit codes.
+
+Every error's message is written for the person at the terminal: where the problem is, what was
+found and what was expected. The CLI prints ``str(error)`` on stderr and exits with
+:attr:`StlganError.exit_code` (2: bad input or usage).
+"""
+
+from __future__ import annotations
+
+
+class StlganError(Exception):
+    """Base of every error stlgan raises on purpose (bad input, bad files, bad configs)."""
+
+    exit_code = 2
+
+
+class StlSyntaxError(StlganError):
+    """Text that is not a formula of the language.
+
+    Attributes:
+        line: 1-based line of the offending character.
+        column: 1-based column of the offending character.
+        excerpt: the source line with a caret under the column.
+        expected: a human description of what would have been valid there.
+    """
+
+    def __init__(self, message: str, *, line: int, column: int, excerpt: str, expected: str = ""):
+        self.message = message
+        self.line = line
+        self.column = column
+        self.excerpt = excerpt
+        self.expected = expected
+        super().__init__(f"line {line}, column {column}: {message}\n{excerpt}")
+
+
+class SchemaError(StlganError):
+    """A demonstrations file (or array) that does not follow the documented schema."""
+
+
+class SignalError(StlganError):
+    """A formula names a signal that the data (or system) does not have."""
+
+
+class EvaluationError(StlganError):
+    """A formula cannot be evaluated on a signal (for example a window that starts past its end)."""
+
+
+class EditError(StlganError):
+    """An edit that cannot be applied (the subformula to replace or remove is not there)."""
+
+
+class ConfigError(StlganError):
+    """A configuration file or option with unknown keys or invalid values."""
+
+
+class ArtifactError(StlganError):
+    """A model, policy or run folder that is missing, corrupt, of another format or unsafe."""

@@ -1,0 +1,45 @@
+"""Shared fixtures: a seeded random generator, and a CLI runner that goes through the real entry point."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A seeded numpy generator: every test that draws random data is deterministic."""
+    return np.random.default_rng(20261213)
+
+
+@dataclass
+class CliResult:
+    exit_code: int
+    stdout: str
+    stderr: str
+
+
+def run_cli(*args: str, stdin: str | None = None, cwd: str | None = None) -> CliResult:
+    """Run ``python -m stlgan ARGS`` in a subprocess, as a shell pipeline would."""
+    env = {**os.environ, "STLGAN_DEBUG": "0", "COLUMNS": "200"}
+    completed = subprocess.run(
+        [sys.executable, "-m", "stlgan", *args],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=600,
+    )
+    return CliResult(completed.returncode, completed.stdout, completed.stderr)
+
+
+@pytest.fixture
+def cli():
+    """The :func:`run_cli` helper as a fixture."""
+    return run_cli

@@ -31,9 +31,7 @@ COMPARISON_OPS = ("<", "<=", ">", ">=")
 
 # Round numbers print and parse back exactly; the printer's float format is exercised elsewhere.
 coefficients = st.sampled_from([1.0, -1.0, 2.0, -0.5, 0.25, 3.0, 1e-3])
-bounds = st.one_of(
-    st.integers(-5, 5).map(float), st.sampled_from([0.5, -0.25, 1.5, 2.35, 1e-4, 1e3])
-)
+bounds = st.one_of(st.integers(-5, 5).map(float), st.sampled_from([0.5, -0.25, 1.5, 2.35, 1e-4, 1e3]))
 
 
 @st.composite
@@ -68,8 +66,7 @@ def formulas(
         else:
             kind = draw(
                 st.sampled_from(
-                    leaf_choices
-                    + ["not", "and", "or", "implies", "always", "eventually", "until"] * 2
+                    leaf_choices + ["not", "and", "or", "implies", "always", "eventually", "until"] * 2
                 )
             )
         if kind == "pred":

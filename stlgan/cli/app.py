@@ -43,9 +43,7 @@ def debug_enabled() -> bool:
 
 @app.callback()
 def _root(
-    debug: Annotated[
-        bool, typer.Option("--debug", help="Show full tracebacks for errors.")
-    ] = False,
+    debug: Annotated[bool, typer.Option("--debug", help="Show full tracebacks for errors.")] = False,
 ) -> None:
     """Interpretable imitation learning with Signal Temporal Logic."""
     _state["debug"] = debug

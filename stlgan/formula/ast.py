@@ -60,9 +60,7 @@ class Formula:
 
     def signals(self) -> frozenset[str]:
         """The names of all signals the formula reads."""
-        return frozenset(
-            name for node in self.walk() if isinstance(node, Predicate) for name in node.names
-        )
+        return frozenset(name for node in self.walk() if isinstance(node, Predicate) for name in node.names)
 
     def __str__(self) -> str:
         from stlgan.formula.printer import to_string  # printer imports this module

@@ -21,8 +21,9 @@ def _readme_commands() -> list[str]:
 def test_readme_opens_with_two_setup_commands_from_a_fresh_venv():
     commands = _readme_commands()
     assert len(commands) == 2
+    fresh_venv = "python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0"
     for command in commands:
-        assert command.startswith("python3 -m venv .venv && . .venv/bin/activate && pip install torch==2.13.0")
+        assert command.startswith(fresh_venv)
 
 
 def test_ci_runs_exactly_the_readme_test_command():

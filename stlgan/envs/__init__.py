@@ -1,0 +1,71 @@
+"""Case-study systems and the registry that names them.
+
+``get_system(name)`` builds a registered system; ``list_systems()`` gives the names. Registered:
+``navigation``, ``navigation-ood`` (random navigation with a unicycle, paper §5.1, and its
+out-of-distribution layout) and ``driving`` (the self-driving scenario, paper §5.3).
+A user's own system is a subclass of :class:`System`; :func:`register_system` adds it to the registry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from stlgan.envs.base import System, simulate
+from stlgan.errors import StlganError
+
+
+def _navigation() -> System:
+    from stlgan.envs.navigation import NavigationSystem
+
+    return NavigationSystem("navigation")
+
+
+def _navigation_ood() -> System:
+    from stlgan.envs.navigation import NavigationSystem
+
+    return NavigationSystem(
+        "navigation-ood",
+        goal_a_x=4.75,
+        obstacle_x=3.5,
+        goal_b_x=6.0,
+        description="navigation with the regions moved (obstacle x=3.5 first, goals x=4.75,6): the OOD study",
+    )
+
+
+def _driving() -> System:
+    from stlgan.envs.driving import DrivingSystem
+
+    return DrivingSystem()
+
+
+#: Registered systems: name → factory building a fresh instance.
+SYSTEMS: dict[str, Callable[[], System]] = {
+    "navigation": _navigation,
+    "navigation-ood": _navigation_ood,
+    "driving": _driving,
+}
+
+
+def list_systems() -> list[str]:
+    """The registered system names, in registration order."""
+    return list(SYSTEMS)
+
+
+def get_system(name: str) -> System:
+    """A fresh instance of the system registered as ``name``.
+
+    Raises:
+        StlganError: no system has that name (the message lists the known ones).
+    """
+    factory = SYSTEMS.get(name)
+    if factory is None:
+        raise StlganError(f"unknown system {name!r}; known systems: {', '.join(SYSTEMS)}")
+    return factory()
+
+
+def register_system(name: str, factory: Callable[[], System]) -> None:
+    """Register a user-defined system under ``name`` (replacing any system of that name)."""
+    SYSTEMS[name] = factory
+
+
+__all__ = ["SYSTEMS", "System", "get_system", "list_systems", "register_system", "simulate"]

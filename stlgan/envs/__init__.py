@@ -2,7 +2,9 @@
 
 ``get_system(name)`` builds a registered system; ``list_systems()`` gives the names. Registered:
 ``navigation``, ``navigation-ood`` (random navigation with a unicycle, paper §5.1, and its
-out-of-distribution layout) and ``driving`` (the self-driving scenario, paper §5.3).
+out-of-distribution layout), ``driving`` (the self-driving scenario, paper §5.3), and
+``mujoco-pendulum``, ``mujoco-reacher`` (MuJoCo tasks with learned dynamics, paper §5.2;
+simulating them needs the extra ``stlgan[mujoco]``).
 A user's own system is a subclass of :class:`System`; :func:`register_system` adds it to the registry.
 """
 
@@ -38,11 +40,26 @@ def _driving() -> System:
     return DrivingSystem()
 
 
+def _mujoco_pendulum() -> System:
+    # stlgan.envs.mujoco imports gymnasium only when simulating, so listing systems stays light.
+    from stlgan.envs.mujoco import PendulumSystem
+
+    return PendulumSystem()
+
+
+def _mujoco_reacher() -> System:
+    from stlgan.envs.mujoco import ReacherSystem
+
+    return ReacherSystem()
+
+
 #: Registered systems: name → factory building a fresh instance.
 SYSTEMS: dict[str, Callable[[], System]] = {
     "navigation": _navigation,
     "navigation-ood": _navigation_ood,
     "driving": _driving,
+    "mujoco-pendulum": _mujoco_pendulum,
+    "mujoco-reacher": _mujoco_reacher,
 }
 
 

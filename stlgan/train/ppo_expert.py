@@ -1,0 +1,447 @@
+"""PPO experts for the MuJoCo systems and a verified cache for them (paper §5.2).
+
+The paper first trains PPO on each task and records 1000 expert trajectories, truncated or padded
+to 50 steps. This module trains that expert with stable-baselines3, keeps it in a cache folder so
+``stlgan generate`` does not retrain it every time, and records episodes with it.
+
+Safety of the cache: stable-baselines3's own ``.zip`` files contain pickles, which would run code
+on load. stlgan never writes or reads them. An expert is stored as an stlgan bundle
+(:func:`stlgan.artifacts.save_bundle`: plain tensors read back with ``weights_only=True``, JSON
+metadata) holding the policy network's weights and the observation-normalisation statistics,
+next to a JSON manifest recording the bundle's SHA-256. On load the checksum is verified first;
+a missing manifest, a checksum mismatch or a damaged bundle is refused with an
+:class:`~stlgan.errors.ArtifactError` that says to retrain (``stlgan generate ... --retrain``).
+
+Cache layout (default ``$STLGAN_CACHE/experts`` or ``~/.cache/stlgan/experts``)::
+
+    <cache>/<system>.pt     the expert bundle (kind "stlgan.ppo-expert")
+    <cache>/<system>.json   manifest: sha256, gym id, training steps, seed, evaluation return
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stlgan.envs.mujoco import GYM_IDS, require_extra
+from stlgan.errors import ArtifactError, StlganError
+
+EXPERT_KIND = "stlgan.ppo-expert"
+
+#: ``progress(done, total)`` callback for long work.
+Progress = Callable[[int, int], None]
+
+#: SB3's VecNormalize defaults, reproduced when the expert acts outside SB3.
+_OBS_CLIP = 10.0
+_OBS_EPS = 1e-8
+
+
+@dataclass(frozen=True)
+class ExpertSettings:
+    """How the PPO expert of one system is trained.
+
+    Attributes:
+        timesteps: environment steps of PPO training.
+        ppo: keyword arguments of ``stable_baselines3.PPO`` (hyperparameters).
+        net_arch: hidden layer sizes of the policy and value networks.
+    """
+
+    timesteps: int
+    ppo: dict[str, Any] = field(default_factory=dict)
+    net_arch: tuple[int, ...] = (64, 64)
+
+
+#: Per-system PPO settings. Reacher uses the tuned hyperparameters of the RL Baselines3 Zoo
+#: (small batches, short discount horizon gamma = 0.9, which suits its 50-step episodes).
+EXPERT_SETTINGS: dict[str, ExpertSettings] = {
+    "mujoco-pendulum": ExpertSettings(
+        timesteps=60_000,
+        ppo={"n_steps": 1024, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4, "gamma": 0.99},
+    ),
+    "mujoco-reacher": ExpertSettings(
+        timesteps=500_000,
+        ppo={
+            "n_steps": 512,
+            "batch_size": 32,
+            "n_epochs": 5,
+            "learning_rate": 1.04e-4,
+            "gamma": 0.9,
+            "gae_lambda": 1.0,
+            "clip_range": 0.3,
+            "ent_coef": 7.5e-8,
+            "vf_coef": 0.95,
+            "max_grad_norm": 0.9,
+        },
+    ),
+}
+
+
+def default_cache_dir() -> Path:
+    """``$STLGAN_CACHE/experts`` if set, else ``~/.cache/stlgan/experts``."""
+    root = os.environ.get("STLGAN_CACHE")
+    base = Path(root) if root else Path.home() / ".cache" / "stlgan"
+    return base / "experts"
+
+
+def _gym_id(system_name: str) -> str:
+    if system_name not in GYM_IDS:
+        raise StlganError(f"no PPO expert for system {system_name!r}; MuJoCo systems: {sorted(GYM_IDS)}")
+    return GYM_IDS[system_name]
+
+
+def make_env(system_name: str):
+    """A fresh gymnasium environment of ``system_name`` (passive checker off: gymnasium 0.29's
+    checker uses ``np.bool8``, which numpy 2 removed)."""
+    gym = require_extra("gymnasium")
+    require_extra("mujoco")
+    return gym.make(_gym_id(system_name), disable_env_checker=True)
+
+
+class PPOExpert:
+    """A trained PPO policy that acts deterministically on raw observations.
+
+    Args:
+        system_name: ``mujoco-pendulum`` or ``mujoco-reacher``.
+        policy_state: the SB3 ``ActorCriticPolicy`` state dict (tensors).
+        obs_mean, obs_var: observation-normalisation statistics ``[obs_dim]``.
+        net_arch: hidden layer sizes the policy was built with.
+        info: JSON metadata (training steps, seed, evaluation return ...).
+    """
+
+    def __init__(
+        self,
+        system_name: str,
+        policy_state: dict[str, Any],
+        obs_mean: np.ndarray,
+        obs_var: np.ndarray,
+        net_arch: tuple[int, ...],
+        info: dict[str, Any] | None = None,
+    ) -> None:
+        import torch
+        from stable_baselines3.common.policies import ActorCriticPolicy
+
+        self.system_name = system_name
+        self.net_arch = tuple(int(n) for n in net_arch)
+        self.obs_mean = np.asarray(obs_mean, dtype=np.float64)
+        self.obs_var = np.asarray(obs_var, dtype=np.float64)
+        self.info = dict(info or {})
+        env = make_env(system_name)
+        self.observation_space = env.observation_space
+        self.action_space = env.action_space
+        env.close()
+        self.policy = ActorCriticPolicy(
+            self.observation_space,
+            self.action_space,
+            lambda _: 0.0,
+            net_arch=dict(pi=list(self.net_arch), vf=list(self.net_arch)),
+        )
+        try:
+            self.policy.load_state_dict({k: torch.as_tensor(v) for k, v in policy_state.items()})
+        except (RuntimeError, KeyError) as exc:
+            raise ArtifactError(
+                f"PPO expert weights do not fit its network ({str(exc).splitlines()[0]})"
+            ) from None
+        self.policy.set_training_mode(False)
+
+    def normalise(self, obs: np.ndarray) -> np.ndarray:
+        """Observations scaled as during training: ``clip((o − mean) / sqrt(var + 1e-8), ±10)``."""
+        return np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + _OBS_EPS), -_OBS_CLIP, _OBS_CLIP)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Deterministic actions ``[B, m]`` (inside the action box) for observations ``[B, obs_dim]``."""
+        actions, _ = self.policy.predict(
+            self.normalise(np.asarray(obs, dtype=np.float64)).astype(np.float32), deterministic=True
+        )
+        return np.clip(actions, self.action_space.low, self.action_space.high)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the expert as an stlgan bundle (tensors + JSON; no pickled objects)."""
+        import torch
+
+        from stlgan.artifacts import save_bundle
+
+        state = {f"policy.{k}": v for k, v in self.policy.state_dict().items()}
+        state["obs_mean"] = torch.as_tensor(self.obs_mean)
+        state["obs_var"] = torch.as_tensor(self.obs_var)
+        meta = {"system": self.system_name, "net_arch": list(self.net_arch), "info": self.info}
+        save_bundle(path, EXPERT_KIND, state, meta)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> PPOExpert:
+        """Read a bundle written by :meth:`save` (no checksum check: see :func:`load_cached_expert`)."""
+        from stlgan.artifacts import load_bundle
+
+        state, meta = load_bundle(path, EXPERT_KIND)
+        try:
+            policy_state = {k.removeprefix("policy."): v for k, v in state.items() if k.startswith("policy.")}
+            return cls(
+                str(meta["system"]),
+                policy_state,
+                state["obs_mean"].numpy(),
+                state["obs_var"].numpy(),
+                tuple(meta["net_arch"]),
+                meta.get("info", {}),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ArtifactError(f"{path}: damaged PPO expert ({exc!r})") from None
+
+
+# ---------------------------------------------------------------------- training
+def train_expert(
+    system_name: str,
+    *,
+    timesteps: int | None = None,
+    seed: int = 0,
+    progress: Progress | None = None,
+) -> PPOExpert:
+    """Train a PPO expert on the real MuJoCo environment of ``system_name``.
+
+    Observations are normalised with running statistics (SB3 ``VecNormalize``, rewards too
+    during training); the statistics are kept with the expert.
+
+    Args:
+        system_name: ``mujoco-pendulum`` or ``mujoco-reacher``.
+        timesteps: training steps (default: :data:`EXPERT_SETTINGS`).
+        seed: seeds PPO and the environment.
+        progress: called with ``(steps_done, timesteps)`` as training advances.
+    """
+    require_extra("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    _gym_id(system_name)  # an unknown system: the clear error
+    settings = EXPERT_SETTINGS[system_name]
+    total = int(timesteps if timesteps is not None else settings.timesteps)
+    if total < 1:
+        raise StlganError(f"PPO training steps must be positive, got {total}")
+
+    class _Report(BaseCallback):
+        def _on_step(self) -> bool:
+            if progress is not None and self.num_timesteps % 1000 == 0:
+                progress(self.num_timesteps, total)
+            return True
+
+    started = time.perf_counter()
+    venv = VecNormalize(
+        DummyVecEnv([lambda: make_env(system_name)]),
+        norm_obs=True,
+        norm_reward=True,
+        gamma=settings.ppo.get("gamma", 0.99),
+    )
+    venv.seed(seed)
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        seed=seed,
+        verbose=0,
+        device="cpu",
+        policy_kwargs={"net_arch": dict(pi=list(settings.net_arch), vf=list(settings.net_arch))},
+        **settings.ppo,
+    )
+    model.learn(total_timesteps=total, callback=_Report())
+    if progress is not None:
+        progress(total, total)
+    expert = PPOExpert(
+        system_name,
+        model.policy.state_dict(),
+        venv.obs_rms.mean,
+        venv.obs_rms.var,
+        settings.net_arch,
+        {"timesteps": total, "seed": seed, "train_seconds": round(time.perf_counter() - started, 1)},
+    )
+    venv.close()
+    return expert
+
+
+# ---------------------------------------------------------------------- recording episodes
+@dataclass(frozen=True)
+class Episodes:
+    """Episodes recorded in the real simulator, truncated or padded to ``horizon`` steps.
+
+    Attributes:
+        observations: ``[N, T+1, obs_dim]``; after an early termination the last observation is
+            repeated (padding).
+        actions: ``[N, T, m]``; zero after an early termination.
+        rewards: ``[N, T]``; zero after an early termination.
+        lengths: ``[N]`` steps actually simulated (``T`` unless the episode terminated).
+    """
+
+    observations: np.ndarray
+    actions: np.ndarray
+    rewards: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def returns(self) -> np.ndarray:
+        """The environment's return of each episode ``[N]`` (sum of rewards)."""
+        return self.rewards.sum(axis=1)
+
+
+def run_episodes(
+    system_name: str,
+    act: Callable[[np.ndarray, int], np.ndarray],
+    n: int,
+    horizon: int,
+    seed: int,
+    *,
+    reset: Callable[[], None] | None = None,
+    progress: Progress | None = None,
+) -> Episodes:
+    """Run ``n`` episodes of ``horizon`` steps in the real MuJoCo environment, batched.
+
+    Args:
+        system_name: the system whose gymnasium environment is simulated.
+        act: ``act(obs [B, obs_dim], t) -> actions [B, m]`` for the episodes still running
+            (a recurrent actor keeps its own state across calls; ``B`` is always ``n``).
+        n: number of episodes (environment ``i`` is reset with seed ``seed + i``).
+        horizon: steps per episode ``T``.
+        seed: base seed of the resets.
+        reset: called once before the first step (to reset a recurrent actor).
+        progress: called with ``(steps_done, horizon)``.
+    """
+    envs = [make_env(system_name) for _ in range(n)]
+    obs0 = np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(envs)])
+    obs_dim = obs0.shape[1]
+    m = envs[0].action_space.shape[0]
+    observations = np.zeros((n, horizon + 1, obs_dim))
+    actions = np.zeros((n, horizon, m))
+    rewards = np.zeros((n, horizon))
+    lengths = np.full(n, horizon, dtype=np.int64)
+    observations[:, 0] = obs0
+    alive = np.ones(n, dtype=bool)
+    if reset is not None:
+        reset()
+    for t in range(horizon):
+        u = np.asarray(act(observations[:, t], t), dtype=np.float64).reshape(n, m)
+        observations[:, t + 1] = observations[:, t]
+        for i in np.flatnonzero(alive):
+            obs, reward, terminated, _, _ = envs[i].step(u[i].astype(np.float32))
+            observations[i, t + 1] = obs
+            actions[i, t] = u[i]
+            rewards[i, t] = reward
+            if terminated:
+                alive[i] = False
+                lengths[i] = t + 1
+        if progress is not None:
+            progress(t + 1, horizon)
+    for env in envs:
+        env.close()
+    return Episodes(observations, actions, rewards, lengths)
+
+
+def expert_episodes(
+    expert: PPOExpert, n: int, horizon: int, seed: int, progress: Progress | None = None
+) -> Episodes:
+    """``n`` episodes of the expert, ``horizon`` steps each (paper: 1000 × 50)."""
+    return run_episodes(
+        expert.system_name, lambda obs, _t: expert.act(obs), n, horizon, seed, progress=progress
+    )
+
+
+# ---------------------------------------------------------------------- the verified cache
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def cache_paths(system_name: str, cache_dir: str | os.PathLike[str] | None = None) -> tuple[Path, Path]:
+    """``(bundle, manifest)`` paths of ``system_name``'s expert in ``cache_dir``."""
+    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    return folder / f"{system_name}.pt", folder / f"{system_name}.json"
+
+
+def store_expert(expert: PPOExpert, cache_dir: str | os.PathLike[str] | None = None) -> Path:
+    """Write ``expert`` into the cache with a manifest recording its SHA-256; returns the bundle path."""
+    from stlgan.artifacts import atomic_write_json
+
+    bundle, manifest = cache_paths(expert.system_name, cache_dir)
+    expert.save(bundle)
+    atomic_write_json(
+        manifest,
+        {
+            "format": EXPERT_KIND,
+            "system": expert.system_name,
+            "gym_id": _gym_id(expert.system_name),
+            "sha256": _sha256(bundle),
+            **expert.info,
+        },
+    )
+    return bundle
+
+
+def load_cached_expert(system_name: str, cache_dir: str | os.PathLike[str] | None = None) -> PPOExpert | None:
+    """The cached expert of ``system_name``, or None when the cache has none.
+
+    Raises:
+        ArtifactError: the cache holds an expert that is not verifiably one stlgan wrote (no
+            manifest, checksum mismatch, damaged bundle); the message says to retrain.
+    """
+    bundle, manifest = cache_paths(system_name, cache_dir)
+    if not bundle.exists() and not manifest.exists():
+        return None
+    retrain = f"rerun with --retrain to train a new expert (stlgan generate {system_name} --retrain)"
+    if not bundle.is_file() or not manifest.is_file():
+        raise ArtifactError(
+            f"{bundle.parent}: incomplete expert cache for {system_name} (bundle and manifest "
+            f"must both exist); {retrain}"
+        )
+    try:
+        recorded = json.loads(manifest.read_text(encoding="utf-8"))
+        expected = recorded["sha256"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ArtifactError(f"{manifest}: unreadable expert manifest ({exc}); {retrain}") from None
+    if _sha256(bundle) != expected:
+        raise ArtifactError(
+            f"{bundle}: corrupt expert (its SHA-256 does not match {manifest.name}); {retrain}"
+        )
+    try:
+        expert = PPOExpert.load(bundle)
+    except ArtifactError as exc:
+        raise ArtifactError(f"{exc}; {retrain}") from None
+    if expert.system_name != system_name:
+        raise ArtifactError(
+            f"{bundle}: holds an expert for {expert.system_name}, not {system_name}; {retrain}"
+        )
+    expert.info = {**expert.info, **{k: v for k, v in recorded.items() if k not in ("sha256", "format")}}
+    return expert
+
+
+def get_expert(
+    system_name: str,
+    *,
+    cache_dir: str | os.PathLike[str] | None = None,
+    retrain: bool = False,
+    timesteps: int | None = None,
+    seed: int = 0,
+    progress: Progress | None = None,
+) -> tuple[PPOExpert, bool]:
+    """Load the cached expert, or train (and cache) one when there is none or ``retrain`` is set.
+
+    Returns:
+        ``(expert, trained)``: ``trained`` tells whether PPO ran now.
+
+    Raises:
+        ArtifactError: the cached expert is corrupt and ``retrain`` is not set.
+    """
+    if not retrain:
+        cached = load_cached_expert(system_name, cache_dir)
+        if cached is not None:
+            return cached, False
+    expert = train_expert(system_name, timesteps=timesteps, seed=seed, progress=progress)
+    evaluation = expert_episodes(expert, 20, 50, seed=10_000 + seed)
+    expert.info["eval_return_mean"] = float(evaluation.returns.mean())
+    store_expert(expert, cache_dir)
+    return expert, True

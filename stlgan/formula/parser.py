@@ -1,0 +1,399 @@
+"""Text → formula: the LALR parser of ``grammar/stl.lark`` and the Transformer that builds the AST.
+
+The grammar ships inside the package (``stlgan.grammar``) and is loaded once, on first use.
+Every problem with the text — a stray character, a missing operand, an unclosed parenthesis, a bad
+time window — raises :class:`~stlgan.errors.StlSyntaxError` with a 1-based line and column, the
+source line with a caret under the column, and what would have been valid there, in words. No
+lark exception ever reaches the caller.
+
+Predicates are linear, ``Σ aᵢ·yᵢ ~ b``, and may be written with signals and constants on either
+side: the parser moves every signal term to the left and every constant to the right
+(``x - 2 > y`` becomes ``x - y > 2``); when the left side holds no signal at all, the two sides are
+swapped and the comparison mirrored (``1 < x`` becomes ``x > 1``). A signal written twice in one
+predicate has its coefficients added (``x + x > 1`` is ``2*x > 1``). A comparison without any
+signal (``0 < 1``) is decided at parse time and becomes ``true`` or ``false``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+from importlib import resources
+from pathlib import Path
+
+from lark import Lark, Token, Transformer, v_args
+from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken, VisitError
+
+from stlgan.errors import StlganError, StlSyntaxError
+from stlgan.formula.ast import (
+    FALSE,
+    TRUE,
+    Always,
+    And,
+    Eventually,
+    Formula,
+    Implies,
+    Interval,
+    Not,
+    Or,
+    Predicate,
+    Until,
+)
+
+__all__ = ["parse", "parse_file"]
+
+# Terminal names of the grammar, grouped by what they mean to a person reading an error.
+_PREFIX_OPERATORS = frozenset(
+    {
+        "_BANG",
+        "_NOT_UNICODE",
+        "_NOT_WORD",
+        "_ALWAYS_LETTER",
+        "_ALWAYS_UNICODE",
+        "_ALWAYS_WORD",
+        "_EVENTUALLY_LETTER",
+        "_EVENTUALLY_UNICODE",
+        "_EVENTUALLY_WORD",
+    }
+)
+_BINARY_OPERATORS = frozenset(
+    {
+        "_AMP",
+        "_AND_UNICODE",
+        "_AND_WORD",
+        "_BAR",
+        "_OR_UNICODE",
+        "_OR_WORD",
+        "_ARROW",
+        "_ARROW_UNICODE",
+        "_IMPLIES_WORD",
+        "_UNTIL_LETTER",
+        "_UNTIL_WORD",
+    }
+)
+_FORMULA_STARTS = _PREFIX_OPERATORS | {"TRUE", "FALSE", "_LPAR"}
+_EXPRESSION_STARTS = frozenset({"NAME", "NUMBER", "ADD_OP"})
+_COMPARISON_OPS = {"≤": "<=", "≥": ">=", "<=": "<=", ">=": ">=", "<": "<", ">": ">"}
+_MIRRORED = {"<": ">", "<=": ">=", ">": "<", ">=": "<="}
+
+
+@functools.cache
+def _lark() -> Lark:
+    """The LALR parser, built once from the grammar shipped as package data."""
+    grammar = (resources.files("stlgan.grammar") / "stl.lark").read_text(encoding="utf-8")
+    return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=True)
+
+
+def parse(text: str, *, source: str = "<formula>") -> Formula:
+    """Parse the text of one formula.
+
+    Args:
+        text: the formula; may span several lines and contain ``#`` comments.
+        source: where the text came from (a file name), used in error messages.
+
+    Returns:
+        The formula's frozen AST.
+
+    Raises:
+        StlSyntaxError: the text is not a formula; the error carries line, column, a caret
+            excerpt and what was expected.
+    """
+    try:
+        tree = _lark().parse(text)
+    except UnexpectedInput as exc:
+        raise _syntax_error(text, exc, source) from None
+    try:
+        return _ToAst(text, source).transform(tree)
+    except VisitError as exc:
+        if isinstance(exc.orig_exc, StlSyntaxError):
+            raise exc.orig_exc from None
+        raise
+    except RecursionError:
+        raise _error_at(text, source, 1, 1, "the formula is nested too deeply to parse") from None
+
+
+def parse_file(path: str | Path) -> Formula:
+    """Parse the formula in a ``.stl`` file; ``"-"`` reads standard input.
+
+    Raises:
+        StlSyntaxError: the file's text is not a formula.
+        StlganError: the file cannot be read (missing, a folder, not UTF-8 text).
+    """
+    if str(path) == "-":
+        return parse(sys.stdin.read(), source="<stdin>")
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise StlganError(f"formula file not found: {path}") from None
+    except IsADirectoryError:
+        raise StlganError(f"formula path is a folder, not a file: {path}") from None
+    except UnicodeDecodeError as exc:
+        raise StlganError(f"formula file {path} is not UTF-8 text (byte {exc.start})") from None
+    except OSError as exc:
+        raise StlganError(f"cannot read formula file {path}: {exc.strerror}") from None
+    return parse(text, source=str(path))
+
+
+# --------------------------------------------------------------------------------------------
+# Tree → AST
+
+
+@v_args(inline=True)
+class _ToAst(Transformer):
+    """Builds the AST bottom-up. Raises StlSyntaxError (wrapped by lark in VisitError)."""
+
+    def __init__(self, text: str, source: str):
+        super().__init__()
+        self._text = text
+        self._source = source
+
+    def start(self, formula: Formula) -> Formula:
+        return formula
+
+    def implies(self, left: Formula, right: Formula) -> Formula:
+        return Implies(left, right)
+
+    def disjunction(self, *operands: Formula) -> Formula:
+        return Or(operands)
+
+    def conjunction(self, *operands: Formula) -> Formula:
+        return And(operands)
+
+    def until(self, left: Formula, interval: Interval | None, right: Formula) -> Formula:
+        return Until(left, right, interval)
+
+    def negation(self, child: Formula) -> Formula:
+        return Not(child)
+
+    def always(self, interval: Interval | None, child: Formula) -> Formula:
+        return Always(child, interval)
+
+    def eventually(self, interval: Interval | None, child: Formula) -> Formula:
+        return Eventually(child, interval)
+
+    def true(self, _token: Token) -> Formula:
+        return TRUE
+
+    def false(self, _token: Token) -> Formula:
+        return FALSE
+
+    # -- predicates ------------------------------------------------------------------------
+
+    def term(self, *tokens: Token) -> tuple[float, str | None]:
+        """``[+|-] (NUMBER | NAME | NUMBER * NAME)`` → ``(coefficient, signal or None)``."""
+        sign = 1.0
+        if tokens[0].type == "ADD_OP":
+            sign = -1.0 if tokens[0] == "-" else 1.0
+            tokens = tokens[1:]
+        if tokens[0].type == "NAME":
+            return sign, str(tokens[0])
+        value = sign * self._number(tokens[0])
+        name = str(tokens[2]) if len(tokens) == 3 else None
+        return value, name
+
+    def sum(self, *items: tuple[float, str | None] | Token) -> list[tuple[float, str | None]]:
+        terms: list[tuple[float, str | None]] = []
+        sign = 1.0
+        for item in items:
+            if isinstance(item, Token):  # ADD_OP between terms
+                sign = -1.0 if item == "-" else 1.0
+            else:
+                coef, name = item
+                terms.append((-coef if sign < 0 else coef, name))
+        return terms
+
+    def comparison(
+        self, left: list[tuple[float, str | None]], op_token: Token, right: list[tuple[float, str | None]]
+    ) -> Formula:
+        op = _COMPARISON_OPS[str(op_token)]
+        if all(name is None for _, name in left) and any(name is not None for _, name in right):
+            left, right, op = right, left, _MIRRORED[op]  # `1 < x` reads as `x > 1`
+        coefficients: dict[str, float] = {}
+        left_constant = 0.0
+        right_constant = 0.0
+        for side, factor in ((left, 1.0), (right, -1.0)):
+            for coef, name in side:
+                if name is None:
+                    if factor > 0:
+                        left_constant += coef
+                    else:
+                        right_constant += coef
+                elif name in coefficients:
+                    coefficients[name] += factor * coef
+                else:
+                    coefficients[name] = coef if factor > 0 else -coef
+        bound = right_constant - left_constant if left_constant else right_constant
+        if not coefficients:
+            return TRUE if _compare(0.0, op, bound) else FALSE
+        return Predicate(tuple((coef, name) for name, coef in coefficients.items()), op, bound)  # type: ignore[arg-type]
+
+    def _number(self, token: Token) -> float:
+        value = float(token)
+        if not math.isfinite(value):
+            raise self._error(token, f"the number {token} is too large", "a finite number")
+        return value
+
+    # -- intervals -------------------------------------------------------------------------
+
+    def bound(self, *tokens: Token) -> tuple[Token, str, float | None]:
+        """A window bound → ``(first token, text as written, value)``; value None for a name."""
+        text = "".join(tokens)
+        if tokens[-1].type == "NAME":
+            return tokens[0], text, None
+        return tokens[0], text, float(text)
+
+    def interval(
+        self,
+        open_token: Token,
+        start: tuple[Token, str, float | None],
+        _sep: Token,
+        end: tuple[Token, str, float | None],
+        _close: Token,
+    ) -> Interval:
+        steps = []
+        for token, text, value in (start, end):
+            if value is None:
+                raise self._error(
+                    token,
+                    f"interval bound '{text}' is not a number of steps",
+                    "a whole number of steps as in [0,24] (leave the interval out to mean 'to the end')",
+                )
+            if not (math.isfinite(value) and value == int(value)):
+                raise self._error(
+                    token,
+                    f"interval bound {text} is not a whole number of steps",
+                    "whole numbers as in [0,24]",
+                )
+            if value < 0:
+                raise self._error(token, f"interval bound {text} is negative", "0 or more steps")
+            steps.append(int(value))
+        if steps[0] > steps[1]:
+            raise self._error(
+                open_token,
+                f"empty interval [{steps[0]},{steps[1]}]: the start is after the end",
+                "an interval [a,b] with a <= b",
+            )
+        return Interval(steps[0], steps[1])
+
+    def _error(self, token: Token, message: str, expected: str) -> StlSyntaxError:
+        return _error_at(self._text, self._source, token.line or 1, token.column or 1, message, expected)
+
+
+def _compare(left: float, op: str, right: float) -> bool:
+    return {"<": left < right, "<=": left <= right, ">": left > right, ">=": left >= right}[op]
+
+
+# --------------------------------------------------------------------------------------------
+# Errors: lark's exceptions → one message in words
+
+
+def _error_at(
+    text: str, source: str, line: int, column: int, message: str, expected: str = ""
+) -> StlSyntaxError:
+    lines = text.splitlines() or [""]
+    line = max(1, min(line, len(lines)))
+    source_line = lines[line - 1].expandtabs(1)  # keep the caret under the column
+    excerpt = f"  {source_line}\n  {' ' * (column - 1)}^"
+    if expected:
+        message = f"{message}; expected {expected}"
+    if source != "<formula>":
+        message = f"{source}: {message}"
+    return StlSyntaxError(message, line=line, column=column, excerpt=excerpt, expected=expected)
+
+
+def _describe(token: Token) -> str:
+    if token.type == "$END":
+        return "the end of the formula"
+    return f"'{token}'"
+
+
+def _tokens_before(text: str, position: int) -> list[Token]:
+    """The tokens that start before ``position`` (the lexer stops quietly at a bad character)."""
+    tokens: list[Token] = []
+    try:
+        for token in _lark().lex(text):
+            if token.start_pos is not None and token.start_pos >= position:
+                break
+            tokens.append(token)
+    except UnexpectedInput:
+        pass
+    return tokens
+
+
+def _unclosed_parenthesis(tokens: list[Token]) -> Token | None:
+    stack: list[Token] = []
+    for token in tokens:
+        if token.type == "_LPAR":
+            stack.append(token)
+        elif token.type == "_RPAR" and stack:
+            stack.pop()
+    return stack[-1] if stack else None
+
+
+def _syntax_error(text: str, exc: UnexpectedInput, source: str) -> StlSyntaxError:
+    """Translate a lark exception into one StlSyntaxError that says what was expected, in words."""
+    if isinstance(exc, UnexpectedCharacters):
+        char = text[exc.pos_in_stream]
+        if char == "=":
+            return _error_at(
+                text, source, exc.line, exc.column, "'=' is not a comparison", "one of <, <=, >, >="
+            )
+        return _error_at(text, source, exc.line, exc.column, f"unknown character {char!r}")
+    if not isinstance(exc, UnexpectedToken):  # the LALR parser reports the end as a $END token
+        return _error_at(text, source, exc.line or 1, exc.column or 1, "not a formula")
+
+    token: Token = exc.token
+    try:  # the exact set of tokens the parser state accepts (exc.expected is the lexer's wider set)
+        expected = set(exc.interactive_parser.accepts())
+    except Exception:  # pragma: no cover - older lark without an interactive parser
+        expected = set(exc.expected)
+    at_end = token.type == "$END"
+    before = _tokens_before(text, len(text) if at_end else (token.start_pos or 0))
+    previous = before[-1] if before else None
+    if at_end and previous is None:
+        return _error_at(text, source, 1, 1, "empty input", "a formula")
+    if at_end and previous is not None:
+        line, column = previous.end_line or 1, previous.end_column or 1
+    else:
+        line, column = token.line or 1, token.column or 1
+
+    found = "the end of the formula" if at_end else f"'{token}'"
+    after = f" after '{previous}'" if previous is not None else ""
+    operators = "an operator (&, |, ->, U)"
+
+    def error(message: str, what: str = "") -> StlSyntaxError:
+        return _error_at(text, source, line, column, message, what)
+
+    if token.type == "_RPAR" and "_RPAR" not in expected and _unclosed_parenthesis(before) is None:
+        return error("unbalanced ')': there is no '(' to close")
+    if previous is not None and previous.type in ("LSQB", "INTERVAL_SEP"):
+        return error(f"found {found} in the interval", "a whole number of steps")
+    if expected == {"RSQB"}:
+        return error(f"found {found} in the interval", "']' to close the interval")
+    if "INTERVAL_SEP" in expected:
+        return error(f"found {found} in the interval", "',' or ':' between the interval bounds")
+    if expected & _FORMULA_STARTS:
+        if previous is None:
+            return error(f"found {found} at the start", "a formula")
+        return error(f"found {found}{after}", "a formula")
+    if expected <= _EXPRESSION_STARTS:
+        return error(f"found {found}{after}", "a signal or a number")
+    if token.type == "NAME" and "STAR" in expected:
+        if "COMPARISON" in expected:
+            return error(f"found {found}{after}", "'*' between the coefficient and the signal, as in 2*x")
+        return error(f"found {found}{after}", f"'*' (as in 2*x) or {operators}")
+    if "COMPARISON" in expected:
+        hint = "; write the coefficient before the signal, as in 2*x" if token.type == "STAR" else ""
+        return error(f"found {found}{after}", f"a comparison (<, <=, >, >=) to make a predicate{hint}")
+    if at_end and "_RPAR" in expected:
+        opened = _unclosed_parenthesis(before)
+        where = f" opened at line {opened.line}, column {opened.column}" if opened is not None else ""
+        return error("the formula ends early", f"')' to close the '('{where}")
+    if token.type == "LSQB":
+        return error(f"found {found}{after}", "an interval only right after G, F or U, as in G[0,24] (x > 1)")
+    if token.type == "RSQB":
+        return error(f"found {found}{after}: there is no interval to close")
+    if "_RPAR" in expected:
+        return error(f"found {found} after a complete formula", f"{operators} or ')'")
+    return error(f"found {found} after a complete formula", f"{operators} or the end of the formula")

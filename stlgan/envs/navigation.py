@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from stlgan.envs.base import ProgressCallback, System, check_count
+from stlgan.envs.base import ProgressCallback, System, check_count, simulate
 from stlgan.errors import StlganError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Interval, Predicate
 
@@ -171,6 +171,12 @@ class NavigationSystem(System):
         return navigation_formula(self.horizon)
 
     # ---------------------------------------------------------------- demonstrations
+    def heuristic_controls(self, x_ag0: np.ndarray, env_traj: np.ndarray) -> np.ndarray:
+        """Way-point steering to g1's centre then g2's (``[B, T, 2]``): the expert's starting point."""
+        g1, g2 = goal_order(x_ag0, env_traj)
+        switch_by = np.full((x_ag0.shape[0], 1), 7)
+        return steer_towards(self, x_ag0, np.stack((g1, g2), axis=1), switch_by=switch_by)[1]
+
     def expert(self, n: int, rng: np.random.Generator, progress: ProgressCallback | None = None):
         """``n`` expert demonstrations: per-episode control optimisation (see :mod:`stlgan.envs.experts`)."""
         from stlgan.envs.experts import optimise_controls
@@ -193,52 +199,138 @@ class NavigationSystem(System):
     def negatives(self, n: int, rng: np.random.Generator):
         """``n`` plausible failures, each verified to violate the ground truth by the exact monitor.
 
-        Four kinds, in turn: goals in the wrong order, the second goal missed, the obstacle hit,
-        random wandering. Each kind is a steering law toward a sequence of way-points (or random
-        controls), with noise; episodes that happen to satisfy the formula are redrawn.
+        Four kinds in turn (:data:`NEGATIVE_KINDS`): goals in the wrong order, the second goal
+        missed, through the obstacle, random wandering. The first three are way-point steering
+        with a random speed; wandering is a random walk of the controls. Episodes that happen to
+        satisfy the formula are redrawn.
         """
-        from stlgan.envs.negatives import navigation_negatives
+        from stlgan.formula.robustness import satisfied
 
-        return navigation_negatives(self, check_count(n, "number of negatives"), rng)
+        n = check_count(n, "number of negatives")
+        kinds = np.arange(n) % len(NEGATIVE_KINDS)
+        states = np.empty((n, self.horizon + 1, 3))
+        controls = np.empty((n, self.horizon, 2))
+        env = np.empty((n, self.horizon + 1, 6))
+        todo = np.arange(n)
+        for _ in range(50):
+            x0 = self.sample_initial_agent(todo.size, rng)
+            env_todo = self.sample_environment(todo.size, rng)
+            traj, acts = self._failures(kinds[todo], x0, env_todo, rng)
+            with torch.no_grad():
+                feats = self.features(torch.as_tensor(traj), torch.as_tensor(env_todo)).numpy()
+            bad = ~satisfied(self.true_formula, feats, self.feature_names)
+            states[todo[bad]], controls[todo[bad]], env[todo[bad]] = traj[bad], acts[bad], env_todo[bad]
+            todo = todo[~bad]
+            if todo.size == 0:
+                break
+        else:
+            raise StlganError(f"could not draw {todo.size} violating navigation episodes")
+        meta = {"kind": "negatives", "behaviour": [NEGATIVE_KINDS[k] for k in kinds]}
+        return self.make_demonstrations(states, env, controls, -np.ones(n, dtype=np.int64), meta)
+
+    def _failures(
+        self, kinds: np.ndarray, x0: np.ndarray, env: np.ndarray, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Trajectories ``[B, T+1, 3]`` and controls ``[B, T, 2]`` of the failure kinds ``[B]``."""
+        batch = x0.shape[0]
+        g1, g2 = goal_order(x0, env)
+        obstacle = env[:, 0, 4:6]
+        # a spot to wander to instead of the second goal: 1.5–2.5 away from it, inside the strip
+        angle = rng.uniform(0, 2 * math.pi, batch)
+        radius = rng.uniform(1.5, 2.5, batch)
+        elsewhere = g2 + radius[:, None] * np.stack((np.cos(angle), np.sin(angle)), axis=-1)
+        elsewhere[:, 1] = np.clip(elsewhere[:, 1], 0.3, 3.7)
+        plans = {
+            "wrong-order": (g2, g1, g1),
+            "misses-second-goal": (g1, elsewhere, elsewhere),
+            "hits-obstacle": (g1, obstacle, g2),
+        }
+        waypoints = np.empty((batch, 3, 2))
+        for code, name in enumerate(NEGATIVE_KINDS):
+            if name in plans:
+                rows = kinds == code
+                waypoints[rows] = np.stack([p[rows] for p in plans[name]], axis=1)
+        switch_by = np.stack((rng.integers(6, 12, batch), rng.integers(14, 20, batch)), axis=-1)
+        speed = rng.uniform(0.8, 1.5, batch)
+        states, controls = steer_towards(self, x0, waypoints, switch_by=switch_by, reach=0.15, speed=speed)
+        wander = kinds == NEGATIVE_KINDS.index("wandering")
+        if wander.any():
+            states[wander], controls[wander] = self._wander(x0[wander], rng)
+        return states, controls
+
+    def _wander(self, x0: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Random-walk controls (speed and turn rate drift within the box): ``(states, controls)``."""
+        batch = x0.shape[0]
+        span = self.control_high - self.control_low
+        steps = rng.normal(0.0, 0.15, size=(batch, self.horizon, 2)) * span
+        start = rng.uniform(self.control_low, self.control_high, size=(batch, 1, 2))
+        controls = np.clip(start + np.cumsum(steps, axis=1), self.control_low, self.control_high)
+        with torch.no_grad():
+            states = simulate(self, torch.as_tensor(x0), torch.as_tensor(controls)).numpy()
+        return states, controls
+
+
+#: Kinds of navigation negatives, generated in turn.
+NEGATIVE_KINDS = ("wrong-order", "misses-second-goal", "hits-obstacle", "wandering")
 
 
 def steer_towards(
     system: NavigationSystem,
     x0: np.ndarray,
     waypoints: np.ndarray,
-    switch_steps: np.ndarray,
-    speed: np.ndarray,
-    gain: float = 2.0,
+    *,
+    switch_by: np.ndarray,
+    reach: float = 0.2,
+    speed: np.ndarray | float = 1.2,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Drive unicycles to way-points with a proportional heading controller (numpy, batched).
+    """Drive unicycles through way-points with a proportional heading controller (numpy, batched).
+
+    The target moves on to way-point ``k+1`` once the robot is within ``reach`` of way-point ``k``
+    or at step ``switch_by[:, k]``, whichever comes first; the speed drops near the target so the
+    robot stops on the last one. Controls: ``ω = wrap(bearing − θ)/dt``, ``v = min(speed, dist/dt) ·
+    max(cos(heading error), 0.1)``, clipped into the box.
 
     Args:
         system: the navigation system (dynamics, dt, control box).
         x0: initial states ``[B, 3]``.
         waypoints: ``[B, K, 2]`` targets visited in order.
-        switch_steps: ``[B, K]`` the step from which way-point ``k`` is the target (``switch[:,0] = 0``).
-        speed: ``[B]`` cruising speed (clipped to the box); slows down near the final way-point.
-        gain: heading gain ``ω = gain · wrap(bearing − θ)``.
+        switch_by: ``[B, K-1]`` latest step at which each way-point but the last is left.
+        reach: distance at which a way-point counts as reached.
+        speed: cruising speed ``[B]`` or a scalar.
 
     Returns:
         ``(states [B, T+1, 3], controls [B, T, 2])``.
     """
-    batch = x0.shape[0]
+    batch, count = waypoints.shape[:2]
+    speed = np.broadcast_to(np.asarray(speed, dtype=np.float64), (batch,))
+    rows = np.arange(batch)
+    current = np.zeros(batch, dtype=np.int64)
     states = np.empty((batch, system.horizon + 1, 3))
     controls = np.empty((batch, system.horizon, 2))
     states[:, 0] = x0
-    rows = np.arange(batch)
     for t in range(system.horizon):
-        k = (switch_steps <= t).sum(axis=1) - 1
-        target = waypoints[rows, k]
-        delta = target - states[:, t, :2]
-        bearing = np.arctan2(delta[:, 1], delta[:, 0])
-        heading_error = (bearing - states[:, t, 2] + math.pi) % (2 * math.pi) - math.pi
+        for _ in range(count - 1):  # several way-points may be passed in one step
+            not_last = current < count - 1
+            near = np.hypot(*(waypoints[rows, current] - states[:, t, :2]).T) < reach
+            late = t >= switch_by[rows, np.minimum(current, count - 2)]
+            current = np.where(not_last & (near | late), current + 1, current)
+        delta = waypoints[rows, current] - states[:, t, :2]
+        heading_error = (np.arctan2(delta[:, 1], delta[:, 0]) - states[:, t, 2] + math.pi) % (
+            2 * math.pi
+        ) - math.pi
         dist = np.hypot(delta[:, 0], delta[:, 1])
-        v = np.minimum(speed, dist / system.dt) * np.clip(np.cos(heading_error), 0.0, 1.0)
-        u = np.stack((v, gain * heading_error), axis=-1)
-        u = np.clip(u, system.control_low, system.control_high)
+        v = np.minimum(speed, dist / system.dt) * np.clip(np.cos(heading_error), 0.1, 1.0)
+        u = np.clip(
+            np.stack((v, heading_error / system.dt), axis=-1), system.control_low, system.control_high
+        )
         controls[:, t] = u
         with torch.no_grad():
             states[:, t + 1] = system.step(torch.as_tensor(states[:, t]), torch.as_tensor(u)).numpy()
     return states, controls
+
+
+def goal_order(x0: np.ndarray, env: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centres ``[B, 2]`` of the closer goal (g1) and the other (g2), judged from ``x0`` ``[B, ≥2]``."""
+    goal_a, goal_b = env[:, 0, 0:2], env[:, 0, 2:4]
+    a_first = np.hypot(*(goal_a - x0[:, :2]).T) <= np.hypot(*(goal_b - x0[:, :2]).T)
+    return np.where(a_first[:, None], goal_a, goal_b), np.where(a_first[:, None], goal_b, goal_a)

@@ -1,0 +1,229 @@
+"""Optimisation experts: each episode's control sequence climbs the formula's smooth robustness.
+
+The expert of a system with known dynamics and a known formula needs no training: for a batch of
+episodes (initial agent states and environment trajectories) it optimises the controls directly,
+through the differentiable dynamics and features, with Adam:
+
+    u = low + (high − low) · sigmoid(z)                     (controls stay inside the box)
+    loss(z) = −mean_b min(r̃_b(h(x(u))), margin)             (robust, not just barely satisfying)
+              + smoothness · mean_t ‖u(t+1) − u(t)‖² / ‖high − low‖²
+
+``r̃`` is the compiled formula's sound smooth robustness (:func:`stlgan.nn.compile.compile_formula`).
+Capping at ``margin`` stops episodes that are already robust from pulling the batch, and the small
+smoothness term makes the control sequences consistent (behaviour cloning learns from them).
+The controls start from a heuristic (way-point steering for navigation); the best controls per
+episode by *exact* robustness are kept, and episodes still below the target after the first round
+are restarted from perturbed controls with more steps.
+
+Runs single-threaded inside (and restores the thread count), so a seed gives the same bytes on any
+machine.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from stlgan.envs.base import ProgressCallback, System, simulate
+
+
+@dataclass(frozen=True)
+class ExpertSettings:
+    """Optimiser settings of the optimisation expert.
+
+    Attributes:
+        steps: Adam steps of the first round.
+        lr: Adam learning rate on the unconstrained controls ``z``.
+        margin: robustness above which an episode stops pulling (the hinge ``min(r̃, margin)``).
+        target: exact robustness an episode must reach to count as done (``0 < target ≤ margin``).
+        smoothness: weight of the control-smoothness penalty.
+        restarts: extra rounds for the episodes below ``target``.
+        restart_steps: Adam steps of each extra round.
+        restart_noise: std of the noise added to ``z`` at a restart.
+        check_every: steps between exact-robustness checks (best controls kept).
+    """
+
+    steps: int = 120
+    lr: float = 0.08
+    margin: float = 0.35
+    target: float = 0.1
+    smoothness: float = 0.02
+    restarts: int = 4
+    restart_steps: int = 150
+    restart_noise: float = 0.5
+    check_every: int = 10
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class ExpertResult:
+    """What :func:`optimise_controls` returns (numpy, float64).
+
+    Attributes:
+        states: agent trajectories ``[B, T+1, n_a]``.
+        controls: controls ``[B, T, m]``.
+        robustness: exact robustness of the formula ``[B]``.
+        success: ``robustness > 0`` (Boolean semantics) ``[B]``.
+        settings: the settings used, JSON-ready.
+    """
+
+    states: np.ndarray
+    controls: np.ndarray
+    robustness: np.ndarray
+    success: np.ndarray
+    settings: dict[str, Any] = field(default_factory=dict)
+
+
+@contextlib.contextmanager
+def _single_thread() -> Iterator[None]:
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _logit(p: torch.Tensor) -> torch.Tensor:
+    p = p.clamp(1e-3, 1 - 1e-3)
+    return torch.log(p) - torch.log1p(-p)
+
+
+def optimise_controls(
+    system: System,
+    x_ag0: np.ndarray,
+    env_traj: np.ndarray,
+    *,
+    initial_controls: np.ndarray | None = None,
+    objective: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    settings: ExpertSettings | None = None,
+    seed: int = 0,
+    progress: ProgressCallback | None = None,
+) -> ExpertResult:
+    """Optimise each episode's controls against ``system.true_formula`` (see the module docstring).
+
+    Args:
+        system: a system with a ``true_formula``.
+        x_ag0: initial agent states ``[B, n_a]``.
+        env_traj: environment trajectories ``[B, T+1, n_e]``.
+        initial_controls: ``[B, T, m]`` starting controls; the system's heuristic
+            (``system.heuristic_controls``) or the box centre if None.
+        objective: ``features [B, T+1, D] -> [B]`` smooth robustness; the compiled true formula if None.
+        settings: optimiser settings (defaults: :class:`ExpertSettings`).
+        seed: seeds the restart noise.
+        progress: ``progress(done, total)`` after each round (done = episodes at the target).
+
+    Returns:
+        An :class:`ExpertResult`; ``success`` tells which episodes satisfy the formula.
+    """
+    from stlgan.formula.robustness import robustness
+
+    settings = settings or ExpertSettings()
+    formula = system.true_formula
+    if formula is None:
+        raise ValueError(f"system {system.name!r} has no true formula to optimise against")
+    if objective is None:
+        from stlgan.nn.compile import compile_formula
+
+        objective = compile_formula(formula, system.feature_names, dtype=torch.float64)
+    if initial_controls is None:
+        heuristic = getattr(system, "heuristic_controls", None)
+        if heuristic is not None:
+            initial_controls = heuristic(x_ag0, env_traj)
+        else:
+            initial_controls = np.broadcast_to(
+                (system.control_low + system.control_high) / 2,
+                (x_ag0.shape[0], system.horizon, system.n_controls),
+            )
+    with _single_thread():
+        return _optimise(
+            system,
+            formula,
+            objective,
+            x_ag0,
+            env_traj,
+            initial_controls,
+            settings,
+            seed,
+            progress,
+            robustness,
+        )
+
+
+def _optimise(system, formula, objective, x_ag0, env_traj, initial_controls, settings, seed, progress, exact):
+    batch = x_ag0.shape[0]
+    generator = torch.Generator().manual_seed(seed)
+    low = torch.as_tensor(system.control_low, dtype=torch.float64)
+    span = torch.as_tensor(system.control_high - system.control_low, dtype=torch.float64)
+    x0 = torch.as_tensor(x_ag0, dtype=torch.float64)
+    env = torch.as_tensor(env_traj, dtype=torch.float64)
+    z_init = _logit((torch.as_tensor(np.asarray(initial_controls), dtype=torch.float64) - low) / span)
+
+    best_z = z_init.clone()
+    best_r = np.full(batch, -np.inf)
+
+    def exact_robustness(z: torch.Tensor, rows: torch.Tensor) -> np.ndarray:
+        with torch.no_grad():
+            traj = simulate(system, x0[rows], low + span * torch.sigmoid(z))
+            feats = system.features(traj, env[rows]).numpy()
+        return exact(formula, feats, system.feature_names)
+
+    def run(rows: torch.Tensor, z_start: torch.Tensor, steps: int) -> None:
+        z = z_start.clone().requires_grad_(True)
+        optimiser = torch.optim.Adam([z], lr=settings.lr)
+        for step in range(steps + 1):
+            if step % settings.check_every == 0 or step == steps:
+                r = exact_robustness(z.detach(), rows)
+                # keep the best, counting anything above the target as equally good (prefer earlier)
+                capped = np.minimum(r, settings.margin)
+                better = capped > np.minimum(best_r[rows.numpy()], settings.margin)
+                idx = rows[torch.as_tensor(better)]
+                best_z[idx] = z.detach()[torch.as_tensor(better)]
+                best_r[idx.numpy()] = r[better]
+            if step == steps:
+                break
+            u = low + span * torch.sigmoid(z)
+            feats = system.features(simulate(system, x0[rows], u), env[rows])
+            smooth = objective(feats)
+            jerk = (((u[:, 1:] - u[:, :-1]) / span) ** 2).sum(-1).mean()
+            loss = -torch.clamp(smooth, max=settings.margin).mean() + settings.smoothness * jerk
+            optimiser.zero_grad()
+            loss.backward()
+            optimiser.step()
+
+    all_rows = torch.arange(batch)
+    run(all_rows, z_init, settings.steps)
+    if progress is not None:
+        progress(int((best_r >= settings.target).sum()), batch)
+    for _ in range(settings.restarts):
+        todo = np.flatnonzero(best_r < settings.target)
+        if todo.size == 0:
+            break
+        rows = torch.as_tensor(todo)
+        noise = settings.restart_noise * torch.randn(
+            best_z[rows].shape, generator=generator, dtype=torch.float64
+        )
+        run(rows, best_z[rows] + noise, settings.restart_steps)
+        if progress is not None:
+            progress(int((best_r >= settings.target).sum()), batch)
+
+    with torch.no_grad():
+        controls = low + span * torch.sigmoid(best_z)
+        states = simulate(system, x0, controls)
+    from stlgan.formula.robustness import satisfied
+
+    feats = system.features(states, env).detach().numpy()
+    return ExpertResult(
+        states=states.numpy(),
+        controls=controls.numpy(),
+        robustness=exact(formula, feats, system.feature_names),
+        success=satisfied(formula, feats, system.feature_names),
+        settings={**settings.as_dict(), "seed": seed},
+    )

@@ -1,0 +1,187 @@
+"""The LSTM control policy ``u(t) = π(x^{0:t})`` with its output squashed into the control box.
+
+The policy reads the full state ``x = (x_ag, x_env)`` at every step, normalised with a mean and a
+standard deviation stored in the policy (so a saved policy carries its own input scaling), feeds it
+through a stack of LSTM layers and a linear head, and maps the head's output ``z`` into the box
+``U = [low, high]`` with
+
+    u = low + (high − low) · (tanh(z) + 1) / 2,
+
+so every action respects the box by construction (paper §2.3, after Yaghoubi & Fainekos).
+
+Two ways to run it:
+
+- closed loop, one step at a time (:meth:`LSTMPolicy.initial_hidden`, :meth:`LSTMPolicy.step`),
+  carrying the LSTM's hidden state, as rollouts through the dynamics need;
+- open loop over a whole recorded state sequence (:meth:`LSTMPolicy.forward`), as behavioural
+  cloning with teacher forcing needs. Both give the same actions on the same states.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import nn
+
+from stlgan.errors import ArtifactError
+
+POLICY_KIND = "stlgan.policy"
+
+Hidden = tuple[torch.Tensor, torch.Tensor]
+
+
+class LSTMPolicy(nn.Module):
+    """A recurrent policy with a box-constrained output.
+
+    Args:
+        n_inputs: size ``n`` of the state ``x = (x_ag, x_env)`` it reads each step.
+        low: lower corner of the control box, length ``m``.
+        high: upper corner of the control box, length ``m`` (each ``high > low``).
+        hidden_size: units per LSTM layer (paper: 64).
+        num_layers: stacked LSTM layers (paper: 3).
+        input_mean: per-input mean used to normalise the state (default 0).
+        input_std: per-input standard deviation used to normalise the state (default 1).
+    """
+
+    def __init__(
+        self,
+        n_inputs: int,
+        low: Sequence[float],
+        high: Sequence[float],
+        *,
+        hidden_size: int = 64,
+        num_layers: int = 3,
+        input_mean: Sequence[float] | torch.Tensor | None = None,
+        input_std: Sequence[float] | torch.Tensor | None = None,
+    ) -> None:
+        super().__init__()
+        low_t = torch.as_tensor(low, dtype=torch.float32).reshape(-1)
+        high_t = torch.as_tensor(high, dtype=torch.float32).reshape(-1)
+        if low_t.shape != high_t.shape or low_t.numel() == 0:
+            raise ValueError(f"control box: low {tuple(low_t.shape)} and high {tuple(high_t.shape)} differ")
+        if not bool(torch.all(high_t > low_t)):
+            raise ValueError(
+                f"control box: every high must exceed its low (low={low_t.tolist()}, high={high_t.tolist()})"
+            )
+        if n_inputs < 1 or hidden_size < 1 or num_layers < 1:
+            raise ValueError("n_inputs, hidden_size and num_layers must be positive")
+        self.n_inputs = int(n_inputs)
+        self.n_controls = int(low_t.numel())
+        self.hidden_size = int(hidden_size)
+        self.num_layers = int(num_layers)
+        mean = (
+            torch.zeros(n_inputs) if input_mean is None else torch.as_tensor(input_mean, dtype=torch.float32)
+        )
+        std = torch.ones(n_inputs) if input_std is None else torch.as_tensor(input_std, dtype=torch.float32)
+        if mean.shape != (n_inputs,) or std.shape != (n_inputs,):
+            raise ValueError(f"input_mean and input_std must have shape ({n_inputs},)")
+        self.register_buffer("input_mean", mean.clone())
+        # A constant input (e.g. a fixed obstacle x-coordinate) has std 0: scale it by 1 instead.
+        self.register_buffer("input_std", torch.where(std > 1e-6, std, torch.ones_like(std)).clone())
+        self.register_buffer("low", low_t.clone())
+        self.register_buffer("high", high_t.clone())
+        self.lstm = nn.LSTM(n_inputs, hidden_size, num_layers=num_layers, batch_first=True)
+        self.head = nn.Linear(hidden_size, self.n_controls)
+        # A small head starts every policy near the middle of the box, with gradients far from
+        # tanh's flat tails.
+        with torch.no_grad():
+            self.head.weight.mul_(0.1)
+            self.head.bias.zero_()
+
+    # ------------------------------------------------------------------ normalisation and squashing
+    def set_normalisation(self, states: torch.Tensor) -> None:
+        """Set the input scaling from example states ``[..., n]`` (their per-input mean and std)."""
+        flat = torch.as_tensor(states, dtype=torch.float32).reshape(-1, self.n_inputs)
+        std = flat.std(dim=0, unbiased=False) if flat.shape[0] > 1 else torch.ones(self.n_inputs)
+        self.input_mean.copy_(flat.mean(dim=0))
+        self.input_std.copy_(torch.where(std > 1e-6, std, torch.ones_like(std)))
+
+    def squash(self, z: torch.Tensor) -> torch.Tensor:
+        """Map raw head outputs ``z [..., m]`` into the box: ``low + (high − low)(tanh z + 1)/2``."""
+        return self.low + (self.high - self.low) * (torch.tanh(z) + 1.0) * 0.5
+
+    def _normalise(self, x: torch.Tensor) -> torch.Tensor:
+        return (x.to(self.input_mean.dtype) - self.input_mean) / self.input_std
+
+    # ------------------------------------------------------------------ closed loop
+    def initial_hidden(self, batch_size: int) -> Hidden:
+        """Zero LSTM state ``(h, c)``, each ``[num_layers, B, hidden_size]``."""
+        weight = self.head.weight
+        zeros = torch.zeros(
+            self.num_layers, batch_size, self.hidden_size, dtype=weight.dtype, device=weight.device
+        )
+        return zeros, zeros.clone()
+
+    def step(self, x: torch.Tensor, hidden: Hidden) -> tuple[torch.Tensor, Hidden]:
+        """One closed-loop step.
+
+        Args:
+            x: the current state ``[B, n]``.
+            hidden: the LSTM state from the previous step (or :meth:`initial_hidden`).
+
+        Returns:
+            ``(u [B, m], hidden)``: the action in the box and the updated LSTM state.
+        """
+        out, hidden = self.lstm(self._normalise(x).unsqueeze(1), hidden)
+        return self.squash(self.head(out[:, 0])), hidden
+
+    # ------------------------------------------------------------------ open loop (teacher forcing)
+    def forward(self, states: torch.Tensor) -> torch.Tensor:
+        """Actions for a whole recorded state sequence ``[B, T, n]`` → ``[B, T, m]``.
+
+        Action ``t`` depends on ``states[:, :t+1]`` only (the LSTM is causal), exactly as in a
+        closed-loop rollout that visited these states.
+        """
+        out, _ = self.lstm(self._normalise(states))
+        return self.squash(self.head(out))
+
+    # ------------------------------------------------------------------ persistence
+    def config(self) -> dict[str, Any]:
+        """The constructor arguments (without the learned weights), JSON-serialisable."""
+        return {
+            "n_inputs": self.n_inputs,
+            "low": self.low.tolist(),
+            "high": self.high.tolist(),
+            "hidden_size": self.hidden_size,
+            "num_layers": self.num_layers,
+        }
+
+
+def save_policy(path: str | os.PathLike[str], policy: LSTMPolicy, meta: dict[str, Any]) -> None:
+    """Write ``policy`` and JSON ``meta`` (with ``system``) atomically as an ``stlgan.policy`` bundle."""
+    from stlgan.artifacts import save_bundle
+
+    save_bundle(path, POLICY_KIND, policy.state_dict(), {**meta, "policy": policy.config()})
+
+
+def load_policy(path: str | os.PathLike[str]) -> tuple[LSTMPolicy, dict[str, Any]]:
+    """Load a policy written by :func:`save_policy`.
+
+    Returns:
+        ``(policy, meta)``; ``meta["system"]`` names the system it was trained for.
+
+    Raises:
+        ArtifactError: not a policy file, corrupt, or its weights do not fit its configuration.
+    """
+    from stlgan.artifacts import load_bundle
+
+    state, meta = load_bundle(path, POLICY_KIND)
+    cfg = meta.get("policy")
+    if not isinstance(cfg, dict):
+        raise ArtifactError(f"{path}: policy file without its configuration")
+    try:
+        policy = LSTMPolicy(
+            int(cfg["n_inputs"]),
+            cfg["low"],
+            cfg["high"],
+            hidden_size=int(cfg["hidden_size"]),
+            num_layers=int(cfg["num_layers"]),
+        )
+        policy.load_state_dict(state)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise ArtifactError(f"{path}: damaged policy file ({str(exc).splitlines()[0]})") from None
+    policy.eval()
+    return policy, meta

@@ -11,7 +11,12 @@ Robustness conventions (discrete time, see :mod:`stlgan.formula.robustness`):
   forms have the same robustness and differ only in the Boolean verdict at exactly 0.
 - ``And``/``Or``: min/max over the operands; ``Not``: negation; ``Implies(a, b)`` = ``!a | b``.
 - ``Always``/``Eventually`` over ``[a, b]``: min/max over steps ``t+a .. min(t+b, T)``.
-- ``Until(l, r, [a, b])``: max over ``t' ∈ [t+a, t+b]`` of ``min(r(t'), min_{t ≤ t'' < t'} l(t''))``.
+- ``Until(l, r, [a, b])``: max over ``t' ∈ [t+a, min(t+b, T)]`` of
+  ``min(r(t'), min_{t ≤ t'' < t'} l(t''))`` (rtamt's discrete-time until: the left operand must hold
+  from ``t`` itself up to, not including, the witness ``t'``).
+
+Windows that run past the last step ``T`` are cut to the samples that exist; a window that starts
+past the end (``t + a > T``) has no samples, and evaluating it at ``t = 0`` is an error.
 """
 
 from __future__ import annotations
@@ -195,9 +200,15 @@ class Eventually(_Unary):
 
 @dataclass(frozen=True)
 class Until(Formula):
-    """``φ U[a,b] ψ``: ψ holds at some ``t' ∈ [t+a, t+b]`` and φ holds at every step ``[t, t')``.
+    """``φ U[a,b] ψ``: ψ holds at some ``t' ∈ [t+a, t+b]`` and φ holds at every step of ``[t, t')``.
 
-    Robustness ``max_{t'} min(r(ψ, t'), min_{t ≤ t'' < t'} r(φ, t''))``; ``interval=None``: to the end.
+    Robustness (rtamt's discrete-time until, exactly)::
+
+        r(φ U[a,b] ψ, t) = max_{t' ∈ [t+a, min(t+b, T)]} min(r(ψ, t'), min_{t ≤ t'' < t'} r(φ, t''))
+
+    The left operand is required from ``t`` itself (even when ``a > 0``) up to, not including, the
+    witness ``t'``; the inner min over an empty range (``t' = t``) is ``+inf``. ``interval=None``:
+    ``t' ∈ [t, T]``.
     """
 
     left: Formula

@@ -1,0 +1,320 @@
+"""Exact robustness and Boolean semantics: hand-computed cases, a plain reference, errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import stlgan.formula.robustness as robustness_module
+from stlgan.errors import EvaluationError, SchemaError, SignalError
+from stlgan.formula.ast import (
+    FALSE,
+    NODE_TYPES,
+    TRUE,
+    Always,
+    And,
+    Const,
+    Eventually,
+    Formula,
+    Implies,
+    Interval,
+    Not,
+    Or,
+    Predicate,
+    Until,
+)
+from stlgan.formula.robustness import robustness, satisfied
+from tests.strategies import SIGNALS, formulas
+
+NAMES = ("x", "y")
+
+
+def pred(name: str, op: str, bound: float, coef: float = 1.0) -> Predicate:
+    return Predicate(((coef, name),), op, bound)  # type: ignore[arg-type]
+
+
+def signal(x: list[float], y: list[float] | None = None) -> np.ndarray:
+    """One trace ``[1, T+1, 2]`` with columns x, y."""
+    y = [0.0] * len(x) if y is None else y
+    return np.array([list(zip(x, y, strict=True))], dtype=float)
+
+
+# --------------------------------------------------------------------------------------------
+# A plain reference: the definitions written out step by step (None = undefined).
+
+
+def reference(node: Formula, trace: np.ndarray, t: int, names=SIGNALS, boolean: bool = False):
+    """Robustness (or Boolean value) of ``node`` at step ``t`` on one trace ``[T+1, D]``."""
+    last = trace.shape[0] - 1
+
+    def at(child: Formula, step: int):
+        return reference(child, trace, step, names, boolean)
+
+    def window(interval: Interval | None) -> tuple[int, int]:
+        return (0, last - t) if interval is None else (interval.start, interval.end)
+
+    match node:
+        case Const(value=value):
+            return value if boolean else (math.inf if value else -math.inf)
+        case Predicate(terms=terms, op=op, bound=bound):
+            total = sum(coef * trace[t, names.index(name)] for coef, name in terms)
+            if boolean:
+                holds = {"<": total < bound, "<=": total <= bound, ">": total > bound, ">=": total >= bound}
+                return holds[op]
+            return total - bound if op in (">", ">=") else bound - total
+        case Not(child=child):
+            value = at(child, t)
+            return None if value is None else (not value if boolean else -value)
+        case And() | Or() | Implies() as combo:
+            parts = [at(child, t) for child in combo.children()]
+            if any(value is None for value in parts):
+                return None
+            if isinstance(combo, Implies):
+                parts[0] = (not parts[0]) if boolean else -parts[0]
+            return min(parts) if isinstance(combo, And) else max(parts)
+        case Always(child=child, interval=interval) | Eventually(child=child, interval=interval):
+            a, b = window(interval)
+            if t + a > last:
+                return None
+            parts = [at(child, step) for step in range(t + a, min(t + b, last) + 1)]
+            if any(value is None for value in parts):
+                return None
+            return min(parts) if isinstance(node, Always) else max(parts)
+        case Until(left=left, right=right, interval=interval):
+            a, b = window(interval)
+            if t + a > last:
+                return None
+            best = False if boolean else -math.inf
+            lefts = [at(left, step) for step in range(t, min(t + b, last))]
+            rights = [at(right, step) for step in range(t + a, min(t + b, last) + 1)]
+            if any(value is None for value in lefts + rights):
+                return None
+            for offset, right_value in enumerate(rights):
+                witness = t + a + offset
+                hold = min([True if boolean else math.inf] + lefts[: witness - t])
+                best = max(best, min(right_value, hold))
+            return best
+    raise TypeError(type(node).__name__)
+
+
+# --------------------------------------------------------------------------------------------
+# Hand-computed cases
+
+
+def test_every_node_type_is_handled() -> None:
+    p = pred("x", ">", 0.0)
+    instances = {
+        Const: TRUE,
+        Predicate: p,
+        Not: Not(p),
+        And: And((p, TRUE)),
+        Or: Or((p, FALSE)),
+        Implies: Implies(p, p),
+        Always: Always(p, Interval(0, 1)),
+        Eventually: Eventually(p),
+        Until: Until(p, p, Interval(0, 1)),
+    }
+    assert set(instances) == set(NODE_TYPES)
+    trace = signal([1.0, -2.0, 3.0])
+    for node_type, node in instances.items():
+        value = robustness(node, trace, NAMES)
+        assert value.shape == (1,), node_type
+        assert value[0] == reference(node, trace[0], 0, NAMES)
+        assert satisfied(node, trace, NAMES)[0] == reference(node, trace[0], 0, NAMES, boolean=True)
+
+
+def test_unknown_node_class_is_refused() -> None:
+    class Strange(Formula):
+        pass
+
+    with pytest.raises(TypeError, match="Strange"):
+        robustness(Strange(), signal([1.0]), NAMES)
+
+
+def test_predicates_are_linear_with_the_documented_sign() -> None:
+    trace = signal([1.0, 2.0], [3.0, -1.0])
+    combo = Predicate(((2.0, "x"), (-0.5, "y")), ">=", 1.0)  # 2x - 0.5y - 1 at t=0: 2 - 1.5 - 1
+    assert robustness(combo, trace, NAMES)[0] == pytest.approx(-0.5)
+    assert robustness(pred("x", "<", 4.0), trace, NAMES)[0] == 3.0  # 4 - x
+    assert robustness(pred("x", "<=", 4.0), trace, NAMES)[0] == 3.0
+    assert robustness(pred("x", ">", 4.0), trace, NAMES)[0] == -3.0  # x - 4
+    assert np.array_equal(robustness(pred("y", ">", 0.0), trace, NAMES, trace=True), [[3.0, -1.0]])
+
+
+def test_constants_and_boolean_connectives() -> None:
+    trace = signal([1.0])
+    assert robustness(TRUE, trace, NAMES)[0] == math.inf
+    assert robustness(FALSE, trace, NAMES)[0] == -math.inf
+    x_pos, x_big = pred("x", ">", 0.0), pred("x", ">", 5.0)  # robustness 1 and -4
+    assert robustness(And((x_pos, x_big)), trace, NAMES)[0] == -4.0
+    assert robustness(Or((x_pos, x_big)), trace, NAMES)[0] == 1.0
+    assert robustness(Not(x_big), trace, NAMES)[0] == 4.0
+    assert robustness(Implies(x_pos, x_big), trace, NAMES)[0] == -1.0  # max(-1, -4)
+    assert robustness(And((x_pos, TRUE)), trace, NAMES)[0] == 1.0
+
+
+def test_windows_are_cut_at_the_end_of_the_signal() -> None:
+    trace = signal([5.0, 4.0, 3.0, 2.0, 1.0])  # T = 4
+    x = pred("x", ">", 0.0)
+    assert robustness(Always(x, Interval(1, 3)), trace, NAMES)[0] == 2.0
+    assert robustness(Always(x, Interval(2, 9)), trace, NAMES)[0] == 1.0  # cut to steps 2..4
+    assert robustness(Eventually(x, Interval(2, 9)), trace, NAMES)[0] == 3.0
+    assert robustness(Always(x), trace, NAMES)[0] == 1.0  # unbounded: to the end
+    got = robustness(Always(x, Interval(1, 2)), trace, NAMES, trace=True)[0]
+    # steps 0..3 have windows with samples; step 4's window [5, 6] starts past the end: undefined
+    np.testing.assert_array_equal(got, [3.0, 2.0, 1.0, 1.0, np.nan])
+    np.testing.assert_array_equal(robustness(Eventually(x), trace, NAMES, trace=True)[0], [5, 4, 3, 2, 1])
+
+
+def test_until_requires_the_left_operand_from_t_up_to_the_witness() -> None:
+    # x > 0 holds on steps 0..2; y > 0 first holds at step 3.
+    trace = signal([1.0, 2.0, 3.0, -1.0, -1.0], [-2.0, -2.0, -1.0, 4.0, 1.0])
+    left, right = pred("x", ">", 0.0), pred("y", ">", 0.0)
+    # witness 3: min(y(3)=4, min x on 0..2 = 1) = 1; witness 4: min(1, min x on 0..3 = -1) = -1
+    assert robustness(Until(left, right, Interval(2, 4)), trace, NAMES)[0] == 1.0
+    assert robustness(Until(left, right), trace, NAMES)[0] == 1.0
+    # a window [0, 2] has no witness with y > 0: max(y(0), min(x(0), y(1)), min(x(0..1), y(2))) = -1
+    assert robustness(Until(left, right, Interval(0, 2)), trace, NAMES)[0] == -1.0
+    # with a > 0 the left operand is still required from t itself: x(0) = -5 spoils every witness
+    spoiled = signal([-5.0, 2.0, 3.0, -1.0, -1.0], [-2.0, -2.0, -1.0, 4.0, 1.0])
+    assert robustness(Until(left, right, Interval(3, 3)), spoiled, NAMES)[0] == -5.0
+
+
+def test_shared_subformulas_are_evaluated_consistently() -> None:
+    rule = Always(pred("x", "<", 3.0), Interval(1, 2))
+    formula = Or((And((rule, pred("y", ">", 0.0))), And((rule, Not(rule)))))
+    trace = signal([0.0, 1.0, 2.0, 5.0], [1.0, 0.0, 0.0, 0.0])
+    assert robustness(formula, trace, NAMES)[0] == reference(formula, trace[0], 0, NAMES)
+
+
+def test_the_t0_result_reads_only_the_steps_it_needs() -> None:
+    # Demand-driven: G[2,3] reads steps 2..3 only, so a NaN elsewhere is never touched.
+    trace = signal([math.nan, math.nan, 1.0, 2.0, math.nan])
+    assert robustness(Always(pred("x", ">", 0.0), Interval(2, 3)), trace, NAMES)[0] == 1.0
+
+
+def test_batches_larger_than_a_chunk_match_trace_by_trace(monkeypatch, rng) -> None:
+    monkeypatch.setattr(robustness_module, "CHUNK", 7)
+    signals = rng.normal(size=(30, 9, 2))
+    formula = Or((Always(Eventually(pred("x", ">", 0.0), Interval(0, 2)), Interval(1, 4)), pred("y", "<", 0)))
+    batched = robustness(formula, signals, NAMES)
+    one_by_one = [robustness(formula, signals[i : i + 1], NAMES)[0] for i in range(30)]
+    np.testing.assert_array_equal(batched, one_by_one)
+    traces = robustness(formula, signals, NAMES, trace=True)
+    assert traces.shape == (30, 9)
+    np.testing.assert_array_equal(traces[:, 0], batched)
+    assert satisfied(formula, signals, NAMES).tolist() == [value > 0 for value in one_by_one]
+
+
+def test_empty_batch_and_integer_signals() -> None:
+    assert robustness(pred("x", ">", 0.0), np.zeros((0, 3, 2)), NAMES).shape == (0,)
+    assert robustness(pred("x", ">", 0.0), np.array([[[2, 0]]]), NAMES)[0] == 2.0
+
+
+# --------------------------------------------------------------------------------------------
+# Boolean semantics and ties at exactly 0
+
+
+@pytest.mark.parametrize(
+    ("op", "holds_at_zero"),
+    [(">=", True), (">", False), ("<=", True), ("<", False)],
+)
+def test_strictness_decides_at_exactly_zero(op: str, holds_at_zero: bool) -> None:
+    trace = signal([2.0, 2.0, 2.0])
+    at_bound = pred("x", op, 2.0)
+    assert robustness(at_bound, trace, NAMES)[0] == 0.0
+    assert satisfied(at_bound, trace, NAMES)[0] == holds_at_zero
+    assert satisfied(Not(at_bound), trace, NAMES)[0] == (not holds_at_zero)
+    assert satisfied(Always(at_bound, Interval(0, 2)), trace, NAMES)[0] == holds_at_zero
+    assert satisfied(Eventually(at_bound), trace, NAMES)[0] == holds_at_zero
+
+
+def test_tie_resolution_through_connectives() -> None:
+    trace = signal([0.0, 1.0], [0.0, -1.0])
+    strict, loose = pred("x", ">", 0.0), pred("y", ">=", 0.0)  # both robustness 0 at t = 0
+    assert satisfied(Or((strict, loose)), trace, NAMES)[0]
+    assert not satisfied(And((strict, loose)), trace, NAMES)[0]
+    assert satisfied(Implies(strict, pred("x", "<", -1.0)), trace, NAMES)[0]  # false antecedent
+    assert satisfied(Until(loose, strict, Interval(0, 1)), trace, NAMES)[0]  # witness at step 1
+
+
+@settings(max_examples=300, derandomize=True, deadline=None)
+@given(
+    formula=formulas(max_depth=3, max_horizon=8),
+    length=st.integers(1, 12),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_matches_the_plain_reference(formula: Formula, length: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    signals = np.round(rng.normal(0.0, 2.0, size=(3, length, len(SIGNALS))) * 2) / 2  # many ties
+    expected = [[reference(formula, trace, t) for t in range(length)] for trace in signals]
+    if expected[0][0] is None:  # undefined at t = 0 (for every trace alike)
+        with pytest.raises(EvaluationError):
+            robustness(formula, signals, SIGNALS)
+        with pytest.raises(EvaluationError):
+            satisfied(formula, signals, SIGNALS)
+        return
+    got = robustness(formula, signals, SIGNALS, trace=True)
+    want = np.array([[math.nan if v is None else v for v in row] for row in expected])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(robustness(formula, signals, SIGNALS), got[:, 0])
+    verdicts = [reference(formula, trace, 0, boolean=True) for trace in signals]
+    assert satisfied(formula, signals, SIGNALS).tolist() == verdicts
+    # Soundness of the sign: positive robustness means satisfied, negative means violated.
+    for value, verdict in zip(got[:, 0], verdicts, strict=True):
+        assert not (value > 0 and not verdict) and not (value < 0 and verdict)
+
+
+# --------------------------------------------------------------------------------------------
+# Errors
+
+
+def test_window_starting_past_the_end_is_an_error_naming_the_operator() -> None:
+    trace = signal([1.0, 2.0, 3.0])  # 3 samples
+    with pytest.raises(EvaluationError) as info:
+        robustness(Always(pred("x", ">", 0.0), Interval(3, 5)), trace, NAMES)
+    message = str(info.value)
+    assert "[3,5]" in message and "3 samples" in message and "steps 0..2" in message
+    nested = Eventually(Always(pred("x", ">", 0.0), Interval(2, 2)), Interval(0, 1))  # G needed at step 1
+    with pytest.raises(EvaluationError, match="up to step t=1"):
+        satisfied(nested, trace, NAMES)
+    with pytest.raises(EvaluationError):
+        robustness(Until(TRUE, pred("x", ">", 0.0), Interval(4, 4)), trace, NAMES, trace=True)
+    # ... but only where the t = 0 value needs it: later steps of a trace are NaN.
+    partial = robustness(Always(pred("x", ">", 0.0), Interval(2, 2)), trace, NAMES, trace=True)
+    np.testing.assert_array_equal(partial, [[3.0, np.nan, np.nan]])
+
+
+def test_unknown_signal_lists_the_known_ones() -> None:
+    with pytest.raises(SignalError, match=r"unknown signal v_eg; the signals are: x, y"):
+        robustness(pred("v_eg", ">", 0.0), signal([1.0]), NAMES)
+
+
+@pytest.mark.parametrize(
+    ("signals", "names", "message"),
+    [
+        (np.zeros((3, 2)), NAMES, r"shape \[B, T\+1, D\] \(rank 3\), got shape \[3, 2\]"),
+        (np.zeros((1, 3, 3)), NAMES, r"3 features .* but 2 names"),
+        (np.zeros((1, 0, 2)), NAMES, "no time steps"),
+        (np.array([[["a", "b"]]]), NAMES, "real-valued"),
+        (np.zeros((1, 2, 2)), ("x", "x"), "duplicate feature names: x"),
+        (np.zeros((1, 2, 1)), "x", "sequence of feature names"),
+    ],
+)
+def test_malformed_signals_are_schema_errors(signals, names, message) -> None:
+    with pytest.raises(SchemaError, match=message):
+        robustness(pred("x", ">", 0.0), signals, names)
+
+
+def test_non_finite_values_name_the_trace_step_and_signal() -> None:
+    signals = np.zeros((4, 5, 2))
+    signals[2, 3, 1] = np.inf
+    with pytest.raises(SchemaError, match=r"signal 'y' is inf in trace 2 at step 3"):
+        robustness(Eventually(pred("y", ">", 0.0), Interval(1, 4)), signals, NAMES)
+    signals[1, 0, 0] = np.nan
+    with pytest.raises(SchemaError, match=r"signal 'x' is nan in trace 1 at step 0"):
+        satisfied(pred("x", ">", 0.0), signals, NAMES)

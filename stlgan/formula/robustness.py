@@ -418,7 +418,7 @@ class _Evaluator:
         return out
 
 
-_DUAL = {np.minimum: np.maximum, np.maximum: np.minimum}
+_DUAL: dict[np.ufunc, np.ufunc] = {np.minimum: np.maximum, np.maximum: np.minimum}
 
 
 def _reduce(combine: np.ufunc, arrays: list[np.ndarray]) -> np.ndarray:

@@ -96,6 +96,11 @@ class MujocoSystem(System):
         """The gymnasium observation ``[..., obs_dim]`` as ``(x_ag [..., n_a], x_env [..., n_e])``."""
         raise NotImplementedError
 
+    def observations(self, demos: Any) -> np.ndarray:
+        """The gymnasium observations ``[N, T+1, obs_dim]`` of this system's demonstrations."""
+        self._check_states(demos)
+        return np.asarray(demos.states, dtype=np.float64)
+
     # ---------------------------------------------------------------- learned dynamics
     def step(self, x_ag: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
         """One step of the *learned* dynamics ``x_ag(t+1) = f̂(x_ag(t), u(t))`` (differentiable).
@@ -294,6 +299,20 @@ class ReacherSystem(MujocoSystem):
         """Observation ``[cos θ1, cos θ2, sin θ1, sin θ2, target_x, target_y, ω1, ω2, d_x, d_y, d_z]``."""
         obs = np.asarray(obs, dtype=np.float64)
         return obs[..., [0, 1, 2, 3, 6, 7]], obs[..., [4, 5]]
+
+    def observations(self, demos: Any) -> np.ndarray:
+        """The 11-D observations ``[N, T+1, 11]`` rebuilt from the states and the ``d_x, d_y`` features.
+
+        (gymnasium's own ``d`` lags one MuJoCo sub-step behind the joint angles, since it reads the
+        body positions computed before the last integration; the rebuilt ``d`` is the exact one,
+        at most ~0.005 away.)
+        """
+        self._check_states(demos)
+        x_ag, x_env = demos.states[..., : self.n_agent], demos.states[..., self.n_agent :]
+        names = list(demos.feature_names)
+        d = demos.features[..., [names.index("d_x"), names.index("d_y")]]
+        zeros = np.zeros(x_ag.shape[:-1] + (1,))
+        return np.concatenate([x_ag[..., :4], x_env, x_ag[..., 4:], d, zeros], axis=-1).astype(np.float64)
 
     def features(self, x_ag_traj: torch.Tensor, x_env_traj: torch.Tensor) -> torch.Tensor:
         """``[cos_th1, cos_th2, sin_th1, sin_th2, omega1, omega2, d_x, d_y]`` ``[B, T+1, 8]``.

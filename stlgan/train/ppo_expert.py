@@ -114,6 +114,7 @@ class PPOExpert:
         obs_mean, obs_var: observation-normalisation statistics ``[obs_dim]``.
         net_arch: hidden layer sizes the policy was built with.
         info: JSON metadata (training steps, seed, evaluation return ...).
+        obs_clip: normalised observations are clipped to ``±obs_clip`` (None: no clipping).
     """
 
     def __init__(
@@ -124,6 +125,7 @@ class PPOExpert:
         obs_var: np.ndarray,
         net_arch: tuple[int, ...],
         info: dict[str, Any] | None = None,
+        obs_clip: float | None = _OBS_CLIP,
     ) -> None:
         import torch
         from stable_baselines3.common.policies import ActorCriticPolicy
@@ -133,6 +135,7 @@ class PPOExpert:
         self.obs_mean = np.asarray(obs_mean, dtype=np.float64)
         self.obs_var = np.asarray(obs_var, dtype=np.float64)
         self.info = dict(info or {})
+        self.obs_clip = None if obs_clip is None else float(obs_clip)
         env = make_env(system_name)
         self.observation_space = env.observation_space
         self.action_space = env.action_space
@@ -152,8 +155,9 @@ class PPOExpert:
         self.policy.set_training_mode(False)
 
     def normalise(self, obs: np.ndarray) -> np.ndarray:
-        """Observations scaled as during training: ``clip((o − mean) / sqrt(var + 1e-8), ±10)``."""
-        return np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + _OBS_EPS), -_OBS_CLIP, _OBS_CLIP)
+        """Observations scaled as during training: ``clip((o − mean) / sqrt(var + 1e-8), ±obs_clip)``."""
+        scaled = (obs - self.obs_mean) / np.sqrt(self.obs_var + _OBS_EPS)
+        return scaled if self.obs_clip is None else np.clip(scaled, -self.obs_clip, self.obs_clip)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Deterministic actions ``[B, m]`` (inside the action box) for observations ``[B, obs_dim]``."""
@@ -172,7 +176,12 @@ class PPOExpert:
         state = {f"policy.{k}": v for k, v in self.policy.state_dict().items()}
         state["obs_mean"] = torch.as_tensor(self.obs_mean)
         state["obs_var"] = torch.as_tensor(self.obs_var)
-        meta = {"system": self.system_name, "net_arch": list(self.net_arch), "info": self.info}
+        meta = {
+            "system": self.system_name,
+            "net_arch": list(self.net_arch),
+            "info": self.info,
+            "obs_clip": self.obs_clip,
+        }
         save_bundle(path, EXPERT_KIND, state, meta)
 
     @classmethod
@@ -190,6 +199,7 @@ class PPOExpert:
                 state["obs_var"].numpy(),
                 tuple(meta["net_arch"]),
                 meta.get("info", {}),
+                meta.get("obs_clip", _OBS_CLIP),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise ArtifactError(f"{path}: damaged PPO expert ({exc!r})") from None

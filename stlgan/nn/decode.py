@@ -1,0 +1,183 @@
+"""Decoding a TLINet into an STL formula, and the greedy pruning of redundant operands.
+
+The decoded formula is the network in hard mode (see :mod:`stlgan.nn.tlinet`), written as an AST:
+
+- predicate i: ``y_c > θ`` if ``a > 0``, ``y_c < θ`` if ``a < 0`` (θ in the data's units, the
+  normalisation undone); linear predicates print as ``Σ coef·y > bound``;
+- temporal module: ``F`` if κ > 0.5 else ``G``, interval = the hard window ``{k : w_k ≥ 0.5}``; an
+  outer window over an inner operator is cut where the inner one would start past the end of the
+  signal (``[a2, min(b2, T − a1)]``), which is exactly the part the network reads;
+- Boolean module: ``∨`` if κ > 0.5 else ``∧`` over the inputs with ``p ≥ 0.5``; a module with no
+  operands is ``true`` (∧) or ``false`` (∨) and is absorbed by its parent (TLINET §11.6: an
+  inactive module is pruned, and nothing that is not a formula is ever emitted).
+
+The hard network output equals the exact robustness of :func:`decode_tlinet`'s formula (a property
+test checks this on random networks). :func:`greedy_prune` then drops operands one at a time
+(top layer first) when doing so leaves the number of misclassified training traces unchanged.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+
+from stlgan.formula.ast import (
+    FALSE,
+    TRUE,
+    Always,
+    And,
+    Const,
+    Eventually,
+    Formula,
+    Interval,
+    Or,
+    Predicate,
+)
+from stlgan.nn.tlinet import TLINet
+
+
+def conjoin(operands: Sequence[Formula]) -> Formula:
+    """``∧`` of the operands, flattened, with duplicates and ``true`` dropped (``false`` absorbs)."""
+    return _nary(And, operands, unit=TRUE, zero=FALSE)
+
+
+def disjoin(operands: Sequence[Formula]) -> Formula:
+    """``∨`` of the operands, flattened, with duplicates and ``false`` dropped (``true`` absorbs)."""
+    return _nary(Or, operands, unit=FALSE, zero=TRUE)
+
+
+def _nary(cls: type, operands: Sequence[Formula], *, unit: Const, zero: Const) -> Formula:
+    flat: list[Formula] = []
+    for operand in operands:
+        parts = operand.operands if isinstance(operand, cls) else (operand,)
+        for part in parts:
+            if part == zero:
+                return zero
+            if part != unit and part not in flat:
+                flat.append(part)
+    if not flat:
+        return unit
+    return flat[0] if len(flat) == 1 else cls(tuple(flat))
+
+
+def decode_predicates(net: TLINet, feature_names: Sequence[str]) -> list[Predicate]:
+    """One :class:`Predicate` per predicate module, in real units."""
+    pred = net.predicates
+    u, v = (t.detach().cpu().tolist() for t in pred.real_units())
+    if pred.kind == "coordinate":
+        return [
+            Predicate(((1.0, feature_names[c]),), ">" if sign > 0 else "<", float(theta))
+            for sign, theta, c in zip(u, v, pred.coords.tolist(), strict=True)
+        ]
+    return [
+        Predicate(
+            tuple((float(c), name) for c, name in zip(row, feature_names, strict=True)), ">", float(bound)
+        )
+        for row, bound in zip(u, v, strict=True)
+    ]
+
+
+def decode_intervals(net: TLINet) -> list[list[Interval]]:
+    """The decoded interval of every temporal module, ``[layer][branch]`` (innermost layer first)."""
+    horizon = net.horizon
+    spans = []
+    for layer in net.temporal:
+        w = layer.windows(hard=True).detach().cpu() > 0
+        k = torch.arange(w.shape[1])
+        starts = torch.where(w, k, horizon + 1).amin(1).tolist()
+        ends = torch.where(w, k, -1).amax(1).tolist()
+        spans.append([[int(s), int(e)] for s, e in zip(starts, ends, strict=True)])
+    if len(spans) == 2:  # the outer window reads the inner operator only where it is defined
+        for inner, outer in zip(spans[0], spans[1], strict=True):
+            outer[1] = min(outer[1], horizon - inner[0])
+    return [[Interval(s, e) for s, e in layer] for layer in spans]
+
+
+def decode_branches(net: TLINet, feature_names: Sequence[str]) -> list[Formula]:
+    """The temporal branches ``O2 O1 π_i`` as formulas, one per predicate module."""
+    formulas: list[Formula] = list(decode_predicates(net, feature_names))
+    for layer, intervals in zip(net.temporal, decode_intervals(net), strict=True):
+        kinds = layer.eventually_mask().tolist()
+        formulas = [
+            (Eventually if is_f else Always)(child, interval)
+            for child, interval, is_f in zip(formulas, intervals, kinds, strict=True)
+        ]
+    return formulas
+
+
+def decode_tlinet(
+    net: TLINet, feature_names: Sequence[str], masks: Sequence[torch.Tensor] | None = None
+) -> Formula:
+    """The formula a TLINet represents in hard mode.
+
+    Args:
+        net: the network.
+        feature_names: the names of the D feature columns.
+        masks: operand selections per Boolean layer (``[m, n]`` bool); default ``p ≥ 0.5``.
+
+    Returns:
+        A :class:`Formula` whose exact robustness equals ``net(signals, hard=True, masks=masks)``.
+    """
+    if len(feature_names) != net.config.n_features:
+        raise ValueError(f"expected {net.config.n_features} feature names, got {len(feature_names)}")
+    formulas = decode_branches(net, feature_names)
+    masks = net.hard_masks() if masks is None else masks
+    for layer, mask in zip(net.boolean, masks, strict=True):
+        kinds = layer.disjunction_mask().tolist()
+        rows = mask.detach().cpu().tolist()
+        formulas = [
+            (disjoin if is_or else conjoin)([f for f, used in zip(formulas, row, strict=True) if used])
+            for row, is_or in zip(rows, kinds, strict=True)
+        ]
+    return formulas[0]
+
+
+def misclassified(robustness: torch.Tensor, labels: torch.Tensor) -> int:
+    """How many traces the sign of ``robustness`` gets wrong (``r > 0`` → +1, else −1)."""
+    predicted = torch.where(robustness > 0, 1, -1)
+    return int((predicted != labels.to(predicted.dtype)).sum())
+
+
+@torch.no_grad()
+def greedy_prune(
+    net: TLINet,
+    signals: torch.Tensor,
+    labels: torch.Tensor,
+    masks: Sequence[torch.Tensor] | None = None,
+    *,
+    extra: torch.Tensor | None = None,
+) -> list[torch.Tensor]:
+    """Drop operands that do not change the training misclassification count.
+
+    Tries the active operands of the top Boolean layer first, then the layers below, each once, in
+    order; a removal is kept when the number of misclassified traces (exact, hard mode) stays the
+    same. The temporal branches are computed once; only the Boolean layers are re-evaluated.
+
+    Args:
+        net: the network.
+        signals: training signals ``[N, T+1, D]``.
+        labels: ``[N]`` in {1, −1}.
+        masks: the starting selections (default ``p ≥ 0.5``).
+        extra: ``[N]`` exact robustness of frozen rules conjoined with the network (their min is
+            what is classified), or None.
+
+    Returns:
+        The pruned selections, one ``[m, n]`` bool tensor per Boolean layer.
+    """
+    current = [m.clone() for m in (net.hard_masks() if masks is None else masks)]
+    branches = net.branches(signals, hard=True)
+
+    def errors() -> int:
+        r = net.combine(branches, hard=True, masks=current)
+        if extra is not None:
+            r = torch.minimum(r, extra)
+        return misclassified(r, labels)
+
+    baseline = errors()
+    for layer in reversed(range(len(current))):
+        for j, i in current[layer].nonzero().tolist():
+            current[layer][j, i] = False
+            if errors() != baseline:
+                current[layer][j, i] = True
+    return current

@@ -1,5 +1,165 @@
-"""Commands: generate, envs and plot."""
+"""Commands: generate, envs and plot.
+
+``generate`` writes a demonstrations file of a registered system (experts and negatives), ``envs``
+lists the registered systems, ``plot`` draws demonstrations (and a policy's rollouts from the same
+starts). Heavy imports (torch, matplotlib) happen inside the functions.
+"""
 
 from __future__ import annotations
 
-from stlgan.cli.app import app  # noqa: F401
+import contextlib
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from stlgan.cli.app import app, fail
+
+#: Default sizes of ``stlgan generate`` (the paper's data sets).
+DEFAULT_SIZES = {"navigation": 1000, "navigation-ood": 1000, "driving": 800}
+
+
+@contextlib.contextmanager
+def _progress(description: str) -> Iterator[Any]:
+    """A rich progress bar on a terminal's stderr (quiet otherwise); yields ``update(done, total)``."""
+    if not sys.stderr.isatty():
+        yield lambda done, total: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(description, total=None)
+        yield lambda done, total: bar.update(task, completed=done, total=total)
+
+
+@app.command("generate")
+def generate(
+    env: Annotated[str, typer.Argument(help="System name (see `stlgan envs`).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Demonstrations file to write (.npz).")],
+    n: Annotated[
+        int | None,
+        typer.Option(
+            "-n", help="Expert demonstrations (driving: total, split in quarters). Default: paper size."
+        ),
+    ] = None,
+    negatives: Annotated[int, typer.Option("--negatives", help="Also add K negatives (labelled -1).")] = 0,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed: same seed → same file.")] = 0,
+) -> None:
+    """Generate demonstrations of a case-study system (reproducible; written atomically)."""
+    from stlgan.envs import get_system
+    from stlgan.envs.generate import generate_demonstrations
+
+    system = get_system(env)
+    size = DEFAULT_SIZES.get(system.name, 100) if n is None else n
+    with _progress(f"generating {system.name}") as update:
+        demos = generate_demonstrations(system, size, negatives=negatives, seed=seed, progress=update)
+    from stlgan.data import save_demonstrations
+
+    save_demonstrations(output, demos)
+    positives = int((demos.labels == 1).sum())
+    print(
+        f"wrote {output}: {demos.labels.shape[0]} episodes of {system.name} "
+        f"({positives} positive, {demos.labels.shape[0] - positives} negative), T={demos.horizon}",
+        file=sys.stderr,
+    )
+
+
+@app.command("envs")
+def envs(
+    as_json: Annotated[bool, typer.Option("--json", help="Print the systems as one JSON object.")] = False,
+) -> None:
+    """List the registered systems: name, description, horizon and features."""
+    from stlgan.envs import describe_systems
+
+    systems = describe_systems()
+    if as_json:
+        print(json.dumps({"systems": systems}))
+        return
+    from rich.console import Console
+    from rich.markup import escape
+    from rich.table import Table
+
+    table = Table(title="stlgan systems")
+    for column in ("name", "description", "T", "dt", "features", "controls"):
+        table.add_column(column, overflow="fold")
+    for info in systems:
+        table.add_row(
+            escape(info["name"]),
+            escape(info["description"]),
+            str(info["horizon"]),
+            f"{info['dt']:g}",
+            ", ".join(info["features"]),
+            ", ".join(info["controls"]),
+        )
+    Console().print(table)
+
+
+@app.command("plot")
+def plot(
+    demos_path: Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Figure to write (.png, .pdf or .svg).")],
+    policy: Annotated[
+        Path | None, typer.Option("--policy", help="Also draw this policy's rollouts from the same starts.")
+    ] = None,
+    n: Annotated[int, typer.Option("-n", help="Episodes to draw (per situation for driving).")] = 4,
+    title: Annotated[str | None, typer.Option("--title", help="Figure title.")] = None,
+) -> None:
+    """Draw demonstrations: navigation in the plane, driving positions over time."""
+    from stlgan.plots import check_figure_path
+
+    check_figure_path(output)
+    if n < 1:
+        raise fail(f"-n must be a positive number of episodes, got {n}")
+    from stlgan.data import load_demonstrations
+    from stlgan.envs import get_system
+    from stlgan.plots import plot_demonstrations, select_episodes
+
+    demos = load_demonstrations(demos_path)
+    system = get_system(demos.env) if demos.env else None
+    if system is None and policy is not None:
+        raise fail(f"{demos_path}: the file names no system, so a policy cannot be rolled out in it")
+    situations = system.situations(system.env_from_demos(demos)) if system is not None else None
+    rows = select_episodes(demos, n, situations)
+    policy_states = None
+    if policy is not None:
+        policy_states = _policy_rollouts(system, policy, demos, rows)
+    path = plot_demonstrations(
+        demos, system, output, n=n, policy_states=policy_states, rows=rows, title=title
+    )
+    print(f"wrote {path}", file=sys.stderr)
+
+
+def _policy_rollouts(system: Any, policy_path: Path, demos: Any, rows: dict[str, Any]) -> Any:
+    """The policy's agent trajectories from the demos' initial states and environments (all rows)."""
+    import numpy as np
+    import torch
+
+    from stlgan.nn.policy import load_policy
+    from stlgan.train.rollout import rollout
+
+    policy, meta = load_policy(policy_path)
+    trained_for = meta.get("system")
+    if isinstance(trained_for, str) and trained_for != system.name:
+        from stlgan.envs import get_system
+
+        if get_system(trained_for).state_names != system.state_names:
+            raise fail(f"{policy_path}: the policy was trained for {trained_for!r}, not for {system.name!r}")
+    index = np.concatenate(list(rows.values()))
+    states = np.zeros(demos.states.shape[:2] + (system.n_agent,))
+    with torch.no_grad():
+        x_ag, _, _ = rollout(
+            system, policy, system.agent_initial_from_demos(demos)[index], system.env_from_demos(demos)[index]
+        )
+    states[index] = x_ag.numpy()
+    return states

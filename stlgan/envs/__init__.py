@@ -11,6 +11,7 @@ A user's own system is a subclass of :class:`System`; :func:`register_system` ad
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from stlgan.envs.base import System, simulate
 from stlgan.errors import StlganError
@@ -30,7 +31,7 @@ def _navigation_ood() -> System:
         goal_a_x=4.75,
         obstacle_x=3.5,
         goal_b_x=6.0,
-        description="navigation with the regions moved (obstacle x=3.5 first, goals x=4.75,6): the OOD study",
+        description="navigation with the regions moved: obstacle x=3.5 first, goals x=4.75, 6 (OOD study)",
     )
 
 
@@ -80,9 +81,39 @@ def get_system(name: str) -> System:
     return factory()
 
 
+def describe_systems() -> list[dict[str, Any]]:
+    """Name, description, horizon, dt, features, states and control box of every registered system."""
+    out = []
+    for name in SYSTEMS:
+        system = get_system(name)
+        out.append(
+            {
+                "name": name,
+                "description": system.description,
+                "horizon": system.horizon,
+                "dt": system.dt,
+                "features": list(system.feature_names),
+                "agent_state": list(system.agent_state_names),
+                "env_state": list(system.env_state_names),
+                "controls": list(system.control_names),
+                "control_low": [float(v) for v in system.control_low],
+                "control_high": [float(v) for v in system.control_high],
+            }
+        )
+    return out
+
+
 def register_system(name: str, factory: Callable[[], System]) -> None:
     """Register a user-defined system under ``name`` (replacing any system of that name)."""
     SYSTEMS[name] = factory
 
 
-__all__ = ["SYSTEMS", "System", "get_system", "list_systems", "register_system", "simulate"]
+__all__ = [
+    "SYSTEMS",
+    "System",
+    "describe_systems",
+    "get_system",
+    "list_systems",
+    "register_system",
+    "simulate",
+]

@@ -101,7 +101,7 @@ class DrivingSystem(System):
     """The self-driving scenario: ego double integrator, other vehicle and pedestrian scripted."""
 
     name = "driving"
-    description = "ego double integrator meets a crosswalk; the other vehicle brakes if a pedestrian crosses"
+    description = "ego at a crosswalk: stop if the other vehicle brakes for a hidden pedestrian"
     agent_state_names = ("p_eg", "v_eg")
     env_state_names = ("p_ot", "v_ot")
     feature_names = ("p_eg", "v_eg", "p_ot", "v_ot")

@@ -6,11 +6,12 @@ through the differentiable dynamics and features, with Adam:
 
     u = low + (high − low) · sigmoid(z)                     (controls stay inside the box)
     loss(z) = −mean_b min(r̃_b(h(x(u))), margin)             (robust, not just barely satisfying)
-              + smoothness · mean_t ‖u(t+1) − u(t)‖² / ‖high − low‖²
+              + smoothness · mean_t ‖(u(t+1) − u(t)) / (high − low)‖²
+              + effort · mean_t ‖u(t) / (high − low)‖²
 
 ``r̃`` is the compiled formula's sound smooth robustness (:func:`stlgan.nn.compile.compile_formula`).
 Capping at ``margin`` stops episodes that are already robust from pulling the batch, and the small
-smoothness term makes the control sequences consistent (behaviour cloning learns from them).
+smoothness and effort terms make the control sequences consistent (behaviour cloning learns from them).
 The controls start from a heuristic (way-point steering for navigation); the best controls per
 episode by *exact* robustness are kept, and episodes still below the target after the first round
 are restarted from perturbed controls with more steps.
@@ -42,6 +43,7 @@ class ExpertSettings:
         margin: robustness above which an episode stops pulling (the hinge ``min(r̃, margin)``).
         target: exact robustness an episode must reach to count as done (``0 < target ≤ margin``).
         smoothness: weight of the control-smoothness penalty.
+        effort: weight of the control-effort penalty (no needless motion, e.g. spinning at rest).
         restarts: extra rounds for the episodes below ``target``.
         restart_steps: Adam steps of each extra round.
         restart_noise: std of the noise added to ``z`` at a restart.
@@ -53,6 +55,7 @@ class ExpertSettings:
     margin: float = 0.35
     target: float = 0.1
     smoothness: float = 0.02
+    effort: float = 0.01
     restarts: int = 4
     restart_steps: int = 150
     restart_noise: float = 0.5
@@ -181,9 +184,10 @@ def _optimise(system, formula, objective, x_ag0, env_traj, initial_controls, set
         for step in range(steps + 1):
             if step % settings.check_every == 0 or step == steps:
                 r = exact_robustness(z.detach(), rows)
-                # keep the best, counting anything above the target as equally good (prefer earlier)
+                # keep the best; anything above the margin is equally good, and ties go to the later
+                # (smoother) controls
                 capped = np.minimum(r, settings.margin)
-                better = capped > np.minimum(best_r[rows.numpy()], settings.margin)
+                better = capped >= np.minimum(best_r[rows.numpy()], settings.margin)
                 idx = rows[torch.as_tensor(better)]
                 best_z[idx] = z.detach()[torch.as_tensor(better)]
                 best_r[idx.numpy()] = r[better]
@@ -193,7 +197,9 @@ def _optimise(system, formula, objective, x_ag0, env_traj, initial_controls, set
             feats = system.features(simulate(system, x0[rows], u), env[rows])
             smooth = objective(feats)
             jerk = (((u[:, 1:] - u[:, :-1]) / span) ** 2).sum(-1).mean()
+            effort = ((u / span) ** 2).sum(-1).mean()
             loss = -torch.clamp(smooth, max=settings.margin).mean() + settings.smoothness * jerk
+            loss = loss + settings.effort * effort
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()

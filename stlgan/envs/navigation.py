@@ -95,8 +95,8 @@ class NavigationSystem(System):
         self.goal_b_x = float(goal_b_x)
         self.obstacle_x = float(obstacle_x)
         self.description = description or (  # type: ignore[misc]
-            f"unicycle visits the closer goal then the other, avoiding an obstacle "
-            f"(goals x={self.goal_a_x:g},{self.goal_b_x:g}; obstacle x={self.obstacle_x:g})"
+            f"unicycle: closer goal, then the other, avoiding an obstacle (goals x={self.goal_a_x:g}, "
+            f"{self.goal_b_x:g}; obstacle x={self.obstacle_x:g})"
         )
         self.control_low = np.array([0.0, -2.0])
         self.control_high = np.array([1.5, 2.0])
@@ -287,8 +287,8 @@ def steer_towards(
 
     The target moves on to way-point ``k+1`` once the robot is within ``reach`` of way-point ``k``
     or at step ``switch_by[:, k]``, whichever comes first; the speed drops near the target so the
-    robot stops on the last one. Controls: ``ω = wrap(bearing − θ)/dt``, ``v = min(speed, dist/dt) ·
-    max(cos(heading error), 0.1)``, clipped into the box.
+    robot stops on the last one. Controls, clipped into the box: ``ω = wrap(bearing − θ)/dt`` (0 once
+    on the target), ``v = min(speed, dist/dt) · max(cos(heading error), 0.1)``.
 
     Args:
         system: the navigation system (dynamics, dt, control box).
@@ -315,14 +315,12 @@ def steer_towards(
             late = t >= switch_by[rows, np.minimum(current, count - 2)]
             current = np.where(not_last & (near | late), current + 1, current)
         delta = waypoints[rows, current] - states[:, t, :2]
-        heading_error = (np.arctan2(delta[:, 1], delta[:, 0]) - states[:, t, 2] + math.pi) % (
-            2 * math.pi
-        ) - math.pi
+        bearing = np.arctan2(delta[:, 1], delta[:, 0])
+        heading_error = (bearing - states[:, t, 2] + math.pi) % (2 * math.pi) - math.pi
         dist = np.hypot(delta[:, 0], delta[:, 1])
         v = np.minimum(speed, dist / system.dt) * np.clip(np.cos(heading_error), 0.1, 1.0)
-        u = np.clip(
-            np.stack((v, heading_error / system.dt), axis=-1), system.control_low, system.control_high
-        )
+        omega = np.where(dist < 0.05, 0.0, heading_error / system.dt)  # on the target: no spinning
+        u = np.clip(np.stack((v, omega), axis=-1), system.control_low, system.control_high)
         controls[:, t] = u
         with torch.no_grad():
             states[:, t + 1] = system.step(torch.as_tensor(states[:, t]), torch.as_tensor(u)).numpy()

@@ -1,0 +1,303 @@
+"""Training a policy to satisfy formulas: maximise their robustness over differentiable rollouts.
+
+Paper eq. (4): sample initial agent states from ``P0`` and environment trajectories from the data
+(or the system's generator), roll the policy out through the known dynamics, and ascend the mean
+smooth robustness of the objective with Adam, resampling the batch at every step.
+
+The objective is a conjunction of frozen robustness modules — a trained TLINet
+(:class:`~stlgan.nn.inference_model.InferenceModel`, possibly with its own rules), compiled
+formulas (:class:`~stlgan.nn.compile.CompiledFormula`), or both (``φ_θ ∧ φ_sl``). Two losses:
+
+- ``"mean"`` (the paper's): ``−mean_j min_k r̃_k(y^j)``;
+- ``"hinge"`` (default): ``Σ_k mean_j ReLU(margin − r̃_k(y^j))`` — a rollout that already
+  satisfies every conjunct by ``margin`` stops pulling on the policy, so the batch's effort goes to
+  the rollouts that still fail (the mean loss keeps over-optimising the easy ones and lets a few
+  hard ones fail), and each conjunct gets its own gradient instead of only the current minimum.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from stlgan.errors import ConfigError, SignalError
+from stlgan.nn.policy import LSTMPolicy
+from stlgan.train.rollout import Starts, policy_input_size, random_rollout, rollout, sample_starts
+
+#: ``progress(done, total, metrics)``: called after every optimisation step.
+PolicyProgress = Callable[[int, int, dict[str, float]], None]
+
+OBJECTIVES = ("hinge", "mean")
+
+
+@dataclass
+class PolicyConfig:
+    """Settings of policy training (YAML section ``policy:``).
+
+    Attributes:
+        steps: Adam steps (each on a freshly sampled batch of rollouts).
+        batch_size: rollouts per step.
+        lr: Adam learning rate.
+        objective: ``"hinge"`` or ``"mean"`` (see the module docstring).
+        margin: the hinge's target robustness.
+        grad_clip: maximum gradient norm (0 = no clipping).
+        hidden_size: LSTM units per layer for a new policy (paper: 64).
+        num_layers: LSTM layers for a new policy (paper: 3).
+        eval_every: every this many steps, score the policy on a fixed validation batch and keep
+            the best one seen (0 = keep the last).
+        eval_size: size of that validation batch.
+    """
+
+    steps: int = 300
+    batch_size: int = 128
+    lr: float = 3e-3
+    objective: str = "hinge"
+    margin: float = 0.1
+    grad_clip: float = 1.0
+    hidden_size: int = 64
+    num_layers: int = 3
+    eval_every: int = 25
+    eval_size: int = 256
+
+    def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ConfigError(
+                f"policy.objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}"
+            )
+        for name in ("steps", "batch_size", "hidden_size", "num_layers", "eval_size"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"policy.{name} must be a positive integer, got {value!r}")
+        if self.eval_every < 0:
+            raise ConfigError(f"policy.eval_every must be >= 0, got {self.eval_every!r}")
+        if not (isinstance(self.lr, (int, float)) and self.lr > 0):
+            raise ConfigError(f"policy.lr must be a positive number, got {self.lr!r}")
+        if not isinstance(self.margin, (int, float)) or self.margin < 0:
+            raise ConfigError(f"policy.margin must be a number >= 0, got {self.margin!r}")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None, where: str = "policy") -> PolicyConfig:
+        """Build from a mapping, refusing unknown keys (``ConfigError`` naming them and the known ones)."""
+        return config_from_dict(cls, data, where)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def config_from_dict(cls: Any, data: dict[str, Any] | None, where: str) -> Any:
+    """A dataclass from a YAML mapping; unknown keys → ConfigError listing the known ones."""
+    if data is None:
+        return cls()
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where}: expected a mapping of settings, got {type(data).__name__}")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+        )
+    try:
+        return cls(**data)
+    except TypeError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+class Objective(nn.Module):
+    """A conjunction of frozen robustness modules over a system's features.
+
+    Each conjunct is any module mapping signals ``[B, T+1, D_k] → [B]`` (smooth robustness);
+    ``columns[k]`` selects (by name) the system features it reads, in the order it expects.
+    """
+
+    def __init__(
+        self, conjuncts: Sequence[nn.Module], columns: Sequence[Sequence[int]], labels: Sequence[str]
+    ):
+        super().__init__()
+        if not conjuncts:
+            raise ValueError("an objective needs at least one formula or model")
+        self.conjuncts = nn.ModuleList(conjuncts)
+        self.columns = [list(c) for c in columns]
+        self.labels = list(labels)
+        for parameter in self.parameters():
+            parameter.requires_grad_(False)
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        """Smooth robustness of each conjunct: features ``[B, T+1, D]`` → ``[K, B]``."""
+        values = []
+        for module, cols in zip(self.conjuncts, self.columns, strict=True):
+            dtype = _module_dtype(module)
+            values.append(module(features[..., cols].to(dtype)).to(features.dtype))
+        return torch.stack(values)
+
+
+def _module_dtype(module: nn.Module) -> torch.dtype:
+    for tensor in (*module.parameters(), *module.buffers()):
+        if tensor.is_floating_point():
+            return tensor.dtype
+    return torch.float32
+
+
+def _columns(feature_names: Sequence[str], wanted: Sequence[str], what: str) -> list[int]:
+    unknown = [n for n in wanted if n not in feature_names]
+    if unknown:
+        raise SignalError(
+            f"{what} uses signal(s) {', '.join(unknown)} that the system does not have; "
+            f"known signals: {', '.join(feature_names)}"
+        )
+    return [list(feature_names).index(n) for n in wanted]
+
+
+def build_objective(system: Any, models: Sequence[Any] = (), formulas: Sequence[Any] = ()) -> Objective:
+    """Conjoin trained inference models and formulas into one objective over ``system``'s features.
+
+    Formulas are compiled (frozen, float32) against the system's feature names; models are bound to
+    the system's features by their own ``feature_names``.
+
+    Raises:
+        SignalError: a formula or model names a signal the system does not have.
+        EvaluationError: a formula has a window that starts past the end of the system's episodes.
+    """
+    from stlgan.formula import to_string
+    from stlgan.nn.compile import compile_formula
+
+    names = tuple(system.feature_names)
+    conjuncts: list[nn.Module] = []
+    columns: list[list[int]] = []
+    labels: list[str] = []
+    for model in models:
+        model_names = tuple(getattr(model, "feature_names", names))
+        columns.append(_columns(names, model_names, "the inference model"))
+        conjuncts.append(model)
+        labels.append("model")
+    for formula in formulas:
+        compiled = compile_formula(formula, names, dtype=torch.float32)
+        # A window that starts past the episode's end is an error the user must see now, not
+        # at the first training step: evaluate once on a dummy episode of the system's length.
+        compiled(torch.zeros(1, int(system.horizon) + 1, len(names), dtype=torch.float32))
+        conjuncts.append(compiled)
+        columns.append(list(range(len(names))))
+        labels.append(to_string(formula))
+    return Objective(conjuncts, columns, labels)
+
+
+def policy_loss(robustness: torch.Tensor, objective: str, margin: float) -> torch.Tensor:
+    """The loss to minimise from per-conjunct robustness ``[K, B]`` (see the module docstring)."""
+    if objective == "mean":
+        return -robustness.min(dim=0).values.mean()
+    return torch.relu(margin - robustness).mean(dim=1).sum()
+
+
+def new_policy(
+    system: Any, config: PolicyConfig, rng: np.random.Generator, states: np.ndarray | None = None
+) -> LSTMPolicy:
+    """A fresh policy for ``system`` whose input scaling fits ``states`` ``[..., n_a + n_e]``.
+
+    Without states, the scaling is fitted to random-policy rollouts of the system (they cover the
+    reachable region roughly; the scaling only conditions the LSTM's inputs).
+    """
+    policy = LSTMPolicy(
+        policy_input_size(system),
+        system.control_low,
+        system.control_high,
+        hidden_size=config.hidden_size,
+        num_layers=config.num_layers,
+    )
+    if states is None:
+        starts = sample_starts(system, 256, rng)
+        x_ag, _ = random_rollout(system, starts, rng)
+        states = np.concatenate([x_ag, starts.env_traj], axis=-1)
+    policy.set_normalisation(torch.as_tensor(np.asarray(states), dtype=torch.float32))
+    return policy
+
+
+def _score(objective: Objective, system: Any, policy: LSTMPolicy, starts: Starts) -> tuple[float, float]:
+    """(share of rollouts satisfying every conjunct, mean min-robustness) on fixed starts."""
+    with torch.no_grad():
+        _, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
+        rob = objective(feats).min(dim=0).values
+    return float((rob > 0).float().mean()), float(rob.mean())
+
+
+def train_policy(
+    system: Any,
+    objective: Objective,
+    *,
+    config: PolicyConfig | None = None,
+    policy: LSTMPolicy | None = None,
+    seed: int = 0,
+    env_pool: np.ndarray | None = None,
+    normalisation_states: np.ndarray | None = None,
+    progress: PolicyProgress | None = None,
+    device: str = "cpu",
+) -> tuple[LSTMPolicy, dict[str, Any]]:
+    """Train (or continue training) a policy to maximise the objective's robustness.
+
+    Args:
+        system: the system (dynamics, features, samplers).
+        objective: from :func:`build_objective`.
+        config: training settings (default :class:`PolicyConfig`).
+        policy: warm start (trained further, on a copy); None → a new policy.
+        seed: seeds the batches and a new policy's weights (same seed → same result on the CPU).
+        env_pool: environment trajectories ``[N, T+1, n_e]`` to resample from (the data's);
+            None → the system's generator.
+        normalisation_states: states ``[..., n]`` to fit a new policy's input scaling to.
+        progress: called after every step with ``(step, steps, metrics)``.
+        device: ``"cpu"`` or ``"cuda"``.
+
+    Returns:
+        ``(policy, metrics)``: the trained policy (on the CPU, in eval mode) and
+        ``{"steps", "loss", "robustness_mean", "satisfaction", "best_step"}`` where ``satisfaction``
+        is the share of validation rollouts with positive smooth robustness.
+    """
+    config = config or PolicyConfig()
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    if policy is None:
+        policy = new_policy(system, config, rng, normalisation_states)
+    else:
+        policy = copy.deepcopy(policy)
+    policy.to(device).train()
+    objective.to(device)
+    optimiser = torch.optim.Adam(policy.parameters(), lr=config.lr)
+    validation = sample_starts(system, config.eval_size, rng, env_pool)
+    best_state, best_key, best_step = None, (-math.inf, -math.inf), 0
+    loss_value = float("nan")
+    rob_mean = float("nan")
+    for step in range(1, config.steps + 1):
+        starts = sample_starts(system, config.batch_size, rng, env_pool)
+        _, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
+        rob = objective(feats)
+        loss = policy_loss(rob, config.objective, config.margin)
+        optimiser.zero_grad(set_to_none=True)
+        loss.backward()
+        if config.grad_clip > 0:
+            nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip)
+        optimiser.step()
+        loss_value = float(loss.detach())
+        rob_mean = float(rob.detach().min(dim=0).values.mean())
+        if config.eval_every and (step % config.eval_every == 0 or step == config.steps):
+            key = _score(objective, system, policy, validation)
+            if key > best_key:
+                best_key, best_step = key, step
+                best_state = copy.deepcopy(policy.state_dict())
+        if progress is not None:
+            progress(step, config.steps, {"loss": loss_value, "robustness": rob_mean})
+    if best_state is not None:
+        policy.load_state_dict(best_state)
+    satisfaction, val_rob = _score(objective, system, policy, validation)
+    policy.cpu().eval()
+    objective.cpu()
+    return policy, {
+        "steps": config.steps,
+        "loss": loss_value,
+        "robustness_mean": val_rob,
+        "satisfaction": satisfaction,
+        "best_step": best_step if best_state is not None else config.steps,
+    }

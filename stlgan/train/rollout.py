@@ -1,0 +1,138 @@
+"""Closed-loop rollouts of a policy through a system's differentiable dynamics.
+
+A rollout starts from initial agent states ``x_ag(0)`` (sampled from the system's ``P0``) and runs
+against given environment trajectories ``x_env(0..T)`` (sampled from the data, as the paper does,
+or from the system's own generator):
+
+    u(t) = π(x^{0:t}),   x_ag(t+1) = f(x_ag(t), u(t)),   y(t) = h(x_ag(t), x_env(t)),
+
+with ``x(t) = (x_ag(t), x_env(t))``. Everything stays in torch, so the mean robustness of the
+features can be back-propagated to the policy's parameters (paper eq. 4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+DTYPE = torch.float32
+
+
+@dataclass(frozen=True)
+class Starts:
+    """A batch of rollout starting conditions.
+
+    Attributes:
+        x_ag0: initial agent states ``[B, n_a]``.
+        env_traj: environment trajectories ``[B, T+1, n_e]``.
+        indices: for starts taken from a demonstrations file, the row of each start (else None).
+    """
+
+    x_ag0: np.ndarray
+    env_traj: np.ndarray
+    indices: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return int(self.x_ag0.shape[0])
+
+
+def rollout(
+    system: Any,
+    policy: Any,
+    x_ag0: torch.Tensor | np.ndarray,
+    env_traj: torch.Tensor | np.ndarray,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Roll ``policy`` out in closed loop through ``system``'s dynamics, differentiably.
+
+    Args:
+        system: a :class:`stlgan.envs.base.System` (uses ``horizon``, ``step``, ``features``).
+        policy: an :class:`stlgan.nn.policy.LSTMPolicy` reading ``x = (x_ag, x_env)``.
+        x_ag0: initial agent states ``[B, n_a]``.
+        env_traj: environment trajectories ``[B, T+1, n_e]`` (``T = system.horizon``).
+
+    Returns:
+        ``(x_ag_traj [B, T+1, n_a], actions [B, T, m], features [B, T+1, D])``, all differentiable
+        w.r.t. the policy's parameters.
+    """
+    device = policy.low.device
+    x0 = torch.as_tensor(x_ag0, dtype=DTYPE, device=device)
+    env = torch.as_tensor(env_traj, dtype=DTYPE, device=device)
+    horizon = int(system.horizon)
+    if x0.ndim != 2 or env.ndim != 3 or env.shape[0] != x0.shape[0] or env.shape[1] != horizon + 1:
+        raise ValueError(
+            f"rollout: expected x_ag0 [B, n_a] and env_traj [B, {horizon + 1}, n_e], "
+            f"got {tuple(x0.shape)} and {tuple(env.shape)}"
+        )
+    hidden = policy.initial_hidden(x0.shape[0])
+    states = [x0]
+    actions = []
+    for t in range(horizon):
+        u, hidden = policy.step(torch.cat([states[-1], env[:, t]], dim=-1), hidden)
+        actions.append(u)
+        states.append(system.step(states[-1], u).to(DTYPE))
+    x_ag_traj = torch.stack(states, dim=1)
+    features = system.features(x_ag_traj, env).to(DTYPE)
+    return x_ag_traj, torch.stack(actions, dim=1), features
+
+
+def random_rollout(system: Any, starts: Starts, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Roll out the uniformly random policy (each action drawn independently in the box).
+
+    Used by the adversarial loop's iteration 0 as negatives when the data has none.
+
+    Returns:
+        ``(x_ag_traj [B, T+1, n_a], features [B, T+1, D])`` as numpy arrays.
+    """
+    low = np.asarray(system.control_low, dtype=np.float64)
+    high = np.asarray(system.control_high, dtype=np.float64)
+    batch, horizon = len(starts), int(system.horizon)
+    controls = rng.uniform(low, high, size=(batch, horizon, low.size))
+    with torch.no_grad():
+        x = torch.as_tensor(starts.x_ag0, dtype=DTYPE)
+        states = [x]
+        for t in range(horizon):
+            states.append(system.step(states[-1], torch.as_tensor(controls[:, t], dtype=DTYPE)).to(DTYPE))
+        x_ag_traj = torch.stack(states, dim=1)
+        features = system.features(x_ag_traj, torch.as_tensor(starts.env_traj, dtype=DTYPE))
+    return x_ag_traj.numpy().astype(np.float64), features.numpy().astype(np.float64)
+
+
+def policy_input_size(system: Any) -> int:
+    """Size of the policy's input ``x = (x_ag, x_env)``."""
+    return len(system.agent_state_names) + len(system.env_state_names)
+
+
+def split_states(system: Any, demos: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The agent and environment state trajectories recorded in a demonstrations file.
+
+    Returns:
+        ``(x_ag [N, T+1, n_a], x_env [N, T+1, n_e])``.
+
+    Raises:
+        SchemaError: the file has no states, or states or horizon of another system
+            (checked by :meth:`stlgan.envs.base.System.env_from_demos`).
+    """
+    env = system.env_from_demos(demos)
+    return np.asarray(demos.states[:, :, : system.n_agent], dtype=np.float64), env
+
+
+def sample_starts(
+    system: Any,
+    n: int,
+    rng: np.random.Generator,
+    env_pool: np.ndarray | None = None,
+) -> Starts:
+    """Fresh starting conditions: ``x_ag(0) ~ P0``, environments from ``env_pool`` or the system.
+
+    Args:
+        env_pool: environment trajectories ``[N, T+1, n_e]`` to resample from (the data's, as the
+            paper does); None → the system's own generator.
+    """
+    x_ag0 = np.asarray(system.sample_initial_agent(n, rng), dtype=np.float64)
+    if env_pool is None:
+        return Starts(x_ag0, np.asarray(system.sample_environment(n, rng), dtype=np.float64))
+    indices = rng.integers(0, env_pool.shape[0], size=n)
+    return Starts(x_ag0, env_pool[indices], indices)

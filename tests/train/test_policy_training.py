@@ -1,0 +1,72 @@
+"""Policy training on formulas: objectives bind by name, training raises robustness, seeds reproduce."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from stlgan.envs import get_system
+from stlgan.errors import ConfigError, EvaluationError, SignalError
+from stlgan.formula import parse
+from stlgan.train.policy import PolicyConfig, build_objective, policy_loss, train_policy
+from stlgan.train.rollout import rollout, sample_starts
+
+torch.set_num_threads(1)  # tiny tensors: threads only add contention on a shared machine
+
+TINY = PolicyConfig(steps=12, batch_size=16, hidden_size=16, num_layers=1, eval_every=4, eval_size=32, lr=1e-2)
+
+
+def test_hinge_loss_ignores_rollouts_satisfied_by_the_margin_and_mean_uses_the_minimum():
+    rob = torch.tensor([[0.5, -0.2, 0.05], [1.0, 0.3, -0.1]])
+    hinge = policy_loss(rob, "hinge", 0.1)
+    expected = (0.0 + 0.3 + 0.05) / 3 + (0.0 + 0.0 + 0.2) / 3
+    assert float(hinge) == pytest.approx(expected)
+    assert float(policy_loss(rob, "mean", 0.1)) == pytest.approx(-(0.5 - 0.2 - 0.1) / 3)
+
+
+def test_objective_refuses_unknown_signals_and_windows_starting_past_the_end():
+    system = get_system("navigation")
+    with pytest.raises(SignalError, match="v_eg.*p_x, p_y, d_g1, d_g2, d_o"):
+        build_objective(system, formulas=[parse("G[0,5] (v_eg <= 4)")])
+    with pytest.raises(EvaluationError, match="past the end"):
+        build_objective(system, formulas=[parse("F[30,40] (p_y < 4)")])
+    build_objective(system, formulas=[parse("G[0,40] (p_y < 4)")])  # windows running past the end are cut
+
+
+def test_training_raises_the_robustness_of_a_reachable_formula():
+    system = get_system("navigation")
+    formula = parse("F[0,24] (p_y > 3.5)")  # the robot starts facing +x: it must learn to turn left
+    objective = build_objective(system, formulas=[formula])
+    rng = np.random.default_rng(0)
+    starts = sample_starts(system, 32, rng)
+    policy, metrics = train_policy(system, objective, config=TINY, seed=3)
+    with torch.no_grad():
+        after = objective(rollout(system, policy, starts.x_ag0, starts.env_traj)[2]).mean()
+    untrained, _ = train_policy(system, objective, config=PolicyConfig(**{**TINY.to_dict(), "steps": 1}), seed=3)
+    with torch.no_grad():
+        before = objective(rollout(system, untrained, starts.x_ag0, starts.env_traj)[2]).mean()
+    assert float(after) > float(before) + 0.2
+    assert metrics["satisfaction"] > 0.9
+
+
+def test_same_seed_same_policy_and_warm_start_does_not_touch_the_original():
+    system = get_system("navigation")
+    objective = build_objective(system, formulas=[parse("F[0,24] (p_x > 3)")])
+    cfg = PolicyConfig(**{**TINY.to_dict(), "steps": 3})
+    a, ma = train_policy(system, objective, config=cfg, seed=5)
+    b, mb = train_policy(system, objective, config=cfg, seed=5)
+    assert ma == mb
+    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
+    before = {k: v.clone() for k, v in a.state_dict().items()}
+    train_policy(system, objective, config=cfg, policy=a, seed=6)
+    assert all(torch.equal(before[k], v) for k, v in a.state_dict().items())
+
+
+def test_config_rejects_unknown_keys_and_bad_values():
+    with pytest.raises(ConfigError, match="unknown setting.*stepz"):
+        PolicyConfig.from_dict({"stepz": 3})
+    with pytest.raises(ConfigError, match="objective"):
+        PolicyConfig(objective="max")
+    with pytest.raises(ConfigError, match="steps"):
+        PolicyConfig(steps=0)

@@ -1,0 +1,495 @@
+"""Demonstrations: labelled trajectories and their ``.npz`` file format.
+
+A demonstrations file is a NumPy ``.npz`` archive (no pickled objects anywhere) with the keys
+
+=================  ==============  ======================================================
+key                shape / type    meaning
+=================  ==============  ======================================================
+``features``       [N, T+1, D]     float; the signals formulas talk about (``v_eg``, ``d_o``)
+``feature_names``  [D] str         the name of each feature column (unique)
+``labels``         [N] int         +1 (desired, e.g. expert) or −1 (undesired)
+``states``         [N, T+1, n]     optional float; the system states behind the features
+``state_names``    [n] str         with ``states``: the name of each state column
+``actions``        [N, T, m]       optional float; the controls applied at steps 0..T−1
+``env``            str             optional; the registered system name (``navigation``)
+``meta``           str             optional; JSON object text (seed, generator, ...)
+=================  ==============  ======================================================
+
+Every array must be finite. :func:`load_demonstrations` checks all of this and reports each
+problem as one :class:`~stlgan.errors.SchemaError` naming the file and the key;
+:func:`save_demonstrations` writes atomically and reproducibly (the same content gives the same
+bytes).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stlgan.artifacts import atomic_open
+from stlgan.errors import SchemaError
+
+__all__ = ["Demonstrations", "load_demonstrations", "save_demonstrations"]
+
+REQUIRED_KEYS = ("features", "feature_names", "labels")
+OPTIONAL_KEYS = ("states", "state_names", "actions", "env", "meta")
+KEYS = REQUIRED_KEYS + OPTIONAL_KEYS
+
+#: A fixed timestamp for every archive member, so that saving is byte-for-byte reproducible.
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+@dataclass(frozen=True, eq=False)
+class Demonstrations:
+    """A batch of N labelled trajectories over T steps, checked on construction.
+
+    Attributes:
+        features: ``[N, T+1, D]`` float array (integers are converted to float64).
+        feature_names: the D feature names, unique.
+        labels: ``[N]`` int64 array of +1 / −1.
+        states: optional ``[N, T+1, n]`` float array of system states.
+        state_names: the n state names (required with ``states``, forbidden without).
+        actions: optional ``[N, T, m]`` float array of the controls at steps ``0..T−1``.
+        env: optional registered system name.
+        meta: JSON-serialisable metadata. A list value with one entry per trajectory is kept
+            aligned by :meth:`subset` and :func:`concatenate`.
+
+    An empty batch (N = 0) is a valid value (e.g. ``negatives()`` of expert-only data), but it cannot
+    be saved or loaded.
+
+    Raises:
+        SchemaError: any array of the wrong rank, mismatched sizes (quoted), NaN/inf (trace and
+            step given), labels outside {1, −1}, duplicate or non-string names, meta not JSON.
+    """
+
+    features: np.ndarray
+    feature_names: tuple[str, ...]
+    labels: np.ndarray
+    states: np.ndarray | None = None
+    state_names: tuple[str, ...] | None = None
+    actions: np.ndarray | None = None
+    env: str | None = None
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        features = _float_array("features", self.features, rank=3, layout="[N, T+1, D]")
+        n, steps, dims = features.shape
+        if steps == 0:
+            raise SchemaError(f"'features' has shape {list(features.shape)}: no time steps (T+1 = 0)")
+        if dims == 0:
+            raise SchemaError(f"'features' has shape {list(features.shape)}: no feature columns (D = 0)")
+        names = _names("feature_names", self.feature_names, dims, f"the D = {dims} columns of 'features'")
+        labels = _labels(self.labels, n)
+        states, state_names = None, None
+        if self.states is not None:
+            states = _float_array("states", self.states, rank=3, layout="[N, T+1, n]")
+            if states.shape[:2] != (n, steps):
+                raise SchemaError(
+                    f"'states' has shape {list(states.shape)}, expected [N, T+1, n] = [{n}, {steps}, n] "
+                    f"to match 'features' {list(features.shape)}"
+                )
+            if self.state_names is None:
+                raise SchemaError("'states' is given without 'state_names'")
+            state_names = _names(
+                "state_names",
+                self.state_names,
+                states.shape[2],
+                f"the n = {states.shape[2]} columns of 'states'",
+            )
+        elif self.state_names is not None:
+            raise SchemaError("'state_names' is given without 'states'")
+        actions = None
+        if self.actions is not None:
+            actions = _float_array("actions", self.actions, rank=3, layout="[N, T, m]")
+            if actions.shape[:2] != (n, steps - 1):
+                raise SchemaError(
+                    f"'actions' has shape {list(actions.shape)}, expected [N, T, m] = [{n}, {steps - 1}, m] "
+                    f"(one action per step before the last) to match 'features' {list(features.shape)}"
+                )
+        if self.env is not None and (not isinstance(self.env, str) or not self.env):
+            raise SchemaError(f"'env' must be a non-empty string, got {self.env!r}")
+        if not isinstance(self.meta, dict):
+            raise SchemaError(f"'meta' must be a JSON object (dict), got {type(self.meta).__name__}")
+        try:
+            json.dumps(self.meta, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise SchemaError(f"'meta' is not JSON-serialisable: {exc}") from None
+        for name, value in (
+            ("features", features),
+            ("feature_names", names),
+            ("labels", labels),
+            ("states", states),
+            ("state_names", state_names),
+            ("actions", actions),
+        ):
+            object.__setattr__(self, name, value)
+
+    # ----------------------------------------------------------------------------------------
+    # Sizes and views
+
+    def __len__(self) -> int:
+        return int(self.features.shape[0])
+
+    @property
+    def horizon(self) -> int:
+        """T: the number of steps (each trajectory has T+1 samples)."""
+        return int(self.features.shape[1]) - 1
+
+    @property
+    def n_positive(self) -> int:
+        return int(np.count_nonzero(self.labels == 1))
+
+    @property
+    def n_negative(self) -> int:
+        return int(np.count_nonzero(self.labels == -1))
+
+    def subset(self, indices: Sequence[int] | np.ndarray) -> Demonstrations:
+        """The trajectories at ``indices`` (integer positions or a boolean mask ``[N]``), in that order."""
+        index = np.asarray(indices)
+        if index.dtype == bool:
+            if index.shape != (len(self),):
+                raise SchemaError(f"a boolean mask must have shape [{len(self)}], got {list(index.shape)}")
+            index = np.flatnonzero(index)
+        elif index.size == 0:
+            index = index.astype(np.int64)
+        elif index.dtype.kind not in "iu":
+            raise SchemaError(f"subset indices must be integers or a boolean mask, got dtype {index.dtype}")
+        if index.size and (index.min() < -len(self) or index.max() >= len(self)):
+            raise SchemaError(f"subset index out of range for {len(self)} trajectories")
+        meta = {
+            key: [value[i] for i in index.tolist()] if _per_trace(value, len(self)) else value
+            for key, value in self.meta.items()
+        }
+        return Demonstrations(
+            features=self.features[index],
+            feature_names=self.feature_names,
+            labels=self.labels[index],
+            states=None if self.states is None else self.states[index],
+            state_names=self.state_names,
+            actions=None if self.actions is None else self.actions[index],
+            env=self.env,
+            meta=meta,
+        )
+
+    def positives(self) -> Demonstrations:
+        """The trajectories labelled +1 (possibly none)."""
+        return self.subset(self.labels == 1)
+
+    def negatives(self) -> Demonstrations:
+        """The trajectories labelled −1 (possibly none)."""
+        return self.subset(self.labels == -1)
+
+    # ----------------------------------------------------------------------------------------
+    # Construction helpers
+
+    @classmethod
+    def from_arrays(
+        cls,
+        features: Any,
+        feature_names: Iterable[str],
+        labels: Any = None,
+        *,
+        states: Any = None,
+        state_names: Iterable[str] | None = None,
+        actions: Any = None,
+        env: str | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> Demonstrations:
+        """Build from array-likes (lists, tensors via ``np.asarray``); ``labels=None`` means all +1."""
+        feature_array = np.asarray(features)
+        if labels is None:
+            labels = np.ones(feature_array.shape[0] if feature_array.ndim else 0, dtype=np.int64)
+        return cls(
+            features=feature_array,
+            feature_names=tuple(feature_names),
+            labels=np.asarray(labels),
+            states=None if states is None else np.asarray(states),
+            state_names=None if state_names is None else tuple(state_names),
+            actions=None if actions is None else np.asarray(actions),
+            env=env,
+            meta=dict(meta or {}),
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Demonstrations):
+            return NotImplemented
+        return (
+            self.feature_names == other.feature_names
+            and self.state_names == other.state_names
+            and self.env == other.env
+            and self.meta == other.meta
+            and _same(self.features, other.features)
+            and _same(self.labels, other.labels)
+            and _same(self.states, other.states)
+            and _same(self.actions, other.actions)
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # arrays are mutable: no hashing
+
+    def __repr__(self) -> str:
+        parts = [
+            f"n={len(self)} (+{self.n_positive}/-{self.n_negative})",
+            f"T={self.horizon}",
+            f"features={list(self.feature_names)}",
+        ]
+        if self.states is not None:
+            parts.append(f"states={self.states.shape[2]}")
+        if self.actions is not None:
+            parts.append(f"actions={self.actions.shape[2]}")
+        if self.env:
+            parts.append(f"env={self.env!r}")
+        return f"Demonstrations({', '.join(parts)})"
+
+
+def concatenate(parts: Sequence[Demonstrations]) -> Demonstrations:
+    """The trajectories of every part, in order.
+
+    All parts must share feature names, state names, horizon, and have states/actions either all
+    present or all absent. ``env`` must agree (parts without one adopt the others'). ``meta`` is the
+    first part's, except that list values with one entry per trajectory in every part are joined.
+
+    Raises:
+        SchemaError: no parts, or parts that do not fit together (the difference is named).
+    """
+    if not parts:
+        raise SchemaError("concatenate needs at least one Demonstrations")
+    first = parts[0]
+    envs = {part.env for part in parts if part.env is not None}
+    if len(envs) > 1:
+        raise SchemaError(f"cannot concatenate demonstrations of different systems: {sorted(envs)}")
+    for index, part in enumerate(parts[1:], start=1):
+        for what, mine, theirs in (
+            ("feature names", first.feature_names, part.feature_names),
+            ("state names", first.state_names, part.state_names),
+            ("horizon T", first.horizon, part.horizon),
+            ("actions present", first.actions is not None, part.actions is not None),
+        ):
+            if mine != theirs:
+                raise SchemaError(f"cannot concatenate: part {index} has {what} {theirs}, part 0 has {mine}")
+        if (
+            first.actions is not None
+            and part.actions is not None
+            and first.actions.shape[2] != part.actions.shape[2]
+        ):
+            raise SchemaError(
+                f"cannot concatenate: part {index} has {part.actions.shape[2]} action columns, "
+                f"part 0 has {first.actions.shape[2]}"
+            )
+    meta = dict(first.meta)
+    for key in first.meta:
+        if all(_per_trace(part.meta.get(key), len(part)) for part in parts):
+            meta[key] = [item for part in parts for item in part.meta[key]]
+
+    def joined(arrays: list[np.ndarray | None]) -> np.ndarray | None:
+        present = [array for array in arrays if array is not None]
+        return np.concatenate(present, axis=0) if present else None
+
+    return Demonstrations(
+        features=np.concatenate([part.features for part in parts], axis=0),
+        feature_names=first.feature_names,
+        labels=np.concatenate([part.labels for part in parts], axis=0),
+        states=joined([part.states for part in parts]),
+        state_names=first.state_names,
+        actions=joined([part.actions for part in parts]),
+        env=next(iter(envs), None),
+        meta=meta,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Files
+
+
+def save_demonstrations(path: str | os.PathLike[str], demos: Demonstrations) -> None:
+    """Write ``demos`` to ``path`` as an ``.npz`` archive, atomically and reproducibly.
+
+    The archive holds only plain arrays (strings as unicode arrays, ``meta`` as JSON text), so it
+    loads with ``allow_pickle=False``. Members are stored uncompressed, in a fixed order, with a
+    fixed timestamp: the same content always gives the same bytes.
+
+    Raises:
+        SchemaError: ``demos`` is empty (N = 0).
+    """
+    if not isinstance(demos, Demonstrations):
+        raise SchemaError(f"expected Demonstrations, got {type(demos).__name__}")
+    if len(demos) == 0:
+        raise SchemaError(f"{path}: refusing to save an empty set of demonstrations (N = 0)")
+    arrays: dict[str, np.ndarray] = {
+        "features": demos.features,
+        "feature_names": np.array(demos.feature_names, dtype=str),
+        "labels": demos.labels.astype(np.int64),
+    }
+    if demos.states is not None and demos.state_names is not None:
+        arrays["states"] = demos.states
+        arrays["state_names"] = np.array(demos.state_names, dtype=str)
+    if demos.actions is not None:
+        arrays["actions"] = demos.actions
+    if demos.env is not None:
+        arrays["env"] = np.array(demos.env)
+    if demos.meta:
+        arrays["meta"] = np.array(json.dumps(demos.meta, sort_keys=True, allow_nan=False))
+    with atomic_open(path, "wb") as handle, zipfile.ZipFile(handle, "w", zipfile.ZIP_STORED) as archive:
+        for key, value in arrays.items():
+            buffer = io.BytesIO()
+            np.lib.format.write_array(buffer, np.asarray(value, order="C"), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_DATE)
+            info.external_attr = 0o644 << 16
+            archive.writestr(info, buffer.getvalue())
+
+
+def load_demonstrations(path: str | os.PathLike[str]) -> Demonstrations:
+    """Read and validate a demonstrations ``.npz`` file (never unpickles anything).
+
+    Raises:
+        SchemaError: the file is missing, not an ``.npz`` archive, has missing or unknown keys, or
+            violates the schema; the message starts with the file name and names the key.
+    """
+    source = Path(path)
+    if not source.is_file():
+        raise SchemaError(f"{source}: no such file (expected a demonstrations .npz file)")
+    try:
+        archive = np.load(source, allow_pickle=False)
+    except Exception as exc:  # np.load raises assorted types for non-npz input
+        raise SchemaError(f"{source}: not a demonstrations .npz file ({_first_line(exc)})") from None
+    if not isinstance(archive, np.lib.npyio.NpzFile):
+        raise SchemaError(f"{source}: this is a single .npy array, not a demonstrations .npz archive")
+    with archive:
+        keys = set(archive.files)
+        missing = [key for key in REQUIRED_KEYS if key not in keys]
+        if missing:
+            raise SchemaError(
+                f"{source}: missing key{'s' if len(missing) > 1 else ''} {', '.join(map(repr, missing))} "
+                f"(the file has: {', '.join(sorted(keys)) or 'nothing'})"
+            )
+        unknown = sorted(keys - set(KEYS))
+        if unknown:
+            raise SchemaError(
+                f"{source}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))} "
+                f"(the schema's keys are: {', '.join(KEYS)})"
+            )
+        raw: dict[str, np.ndarray] = {}
+        for key in sorted(keys):
+            try:
+                raw[key] = archive[key]
+            except Exception as exc:  # object arrays (pickles), truncated members, bad headers
+                raise SchemaError(f"{source}: key {key!r} cannot be read ({_first_line(exc)})") from None
+    try:
+        demos = Demonstrations(
+            features=raw["features"],
+            feature_names=_text_tuple("feature_names", raw["feature_names"]),
+            labels=raw["labels"],
+            states=raw.get("states"),
+            state_names=_text_tuple("state_names", raw["state_names"]) if "state_names" in raw else None,
+            actions=raw.get("actions"),
+            env=_text_scalar("env", raw["env"]) if "env" in raw else None,
+            meta=_meta(raw["meta"]) if "meta" in raw else {},
+        )
+    except SchemaError as exc:
+        raise SchemaError(f"{source}: {exc}") from None
+    if len(demos) == 0:
+        raise SchemaError(f"{source}: the file holds no trajectories ('features' has N = 0)")
+    return demos
+
+
+# --------------------------------------------------------------------------------------------
+# Checks
+
+
+def _float_array(key: str, value: Any, *, rank: int, layout: str) -> np.ndarray:
+    array = np.asarray(value)
+    if array.dtype.kind not in "fiu":
+        raise SchemaError(f"{key!r} must be a float array {layout}, got dtype {array.dtype}")
+    if array.ndim != rank:
+        raise SchemaError(f"{key!r} has shape {list(array.shape)} (rank {array.ndim}), expected {layout}")
+    if array.dtype.kind != "f":
+        array = array.astype(np.float64)
+    finite = np.isfinite(array)
+    if not finite.all():
+        trace, step, column = (int(i) for i in np.argwhere(~finite)[0])
+        raise SchemaError(
+            f"{key!r} is {array[trace, step, column]} at trace {trace}, time step {step}, column {column}; "
+            "every value must be finite"
+        )
+    return array
+
+
+def _names(key: str, value: Any, count: int, what: str) -> tuple[str, ...]:
+    if isinstance(value, str):
+        raise SchemaError(f"{key!r} must be a list of names, got the single string {value!r}")
+    names = tuple(value)
+    for name in names:
+        if not isinstance(name, str) or not name:
+            raise SchemaError(f"{key!r} must hold non-empty strings, got {name!r}")
+    if len(names) != count:
+        raise SchemaError(f"{key!r} has {len(names)} names {list(names)} but {what} need {count}")
+    duplicates = sorted({name for name in names if names.count(name) > 1})
+    if duplicates:
+        raise SchemaError(f"{key!r} has duplicate names: {', '.join(duplicates)}")
+    return names
+
+
+def _labels(value: Any, n: int) -> np.ndarray:
+    array = np.asarray(value)
+    if array.ndim != 1 or array.shape[0] != n:
+        raise SchemaError(
+            f"'labels' has shape {list(array.shape)}, expected [N] = [{n}] (one per trajectory)"
+        )
+    if array.dtype.kind not in "fiu":
+        raise SchemaError(f"'labels' must be integers +1/-1, got dtype {array.dtype}")
+    valid = (array == 1) | (array == -1)
+    if not valid.all():
+        index = int(np.flatnonzero(~valid)[0])
+        raise SchemaError(f"'labels' must be +1 or -1, got {array[index].item()!r} at trajectory {index}")
+    return array.astype(np.int64)
+
+
+def _text_tuple(key: str, array: np.ndarray) -> tuple[str, ...]:
+    if array.dtype.kind not in "US" or array.ndim != 1:
+        raise SchemaError(
+            f"{key!r} must be a 1-D array of strings, got dtype {array.dtype}, shape {list(array.shape)}"
+        )
+    return tuple(item.decode("utf-8") if isinstance(item, bytes) else str(item) for item in array.tolist())
+
+
+def _text_scalar(key: str, array: np.ndarray) -> str:
+    if array.dtype.kind not in "US" or array.ndim != 0:
+        raise SchemaError(
+            f"{key!r} must be a single string, got dtype {array.dtype}, shape {list(array.shape)}"
+        )
+    item = array.item()
+    return item.decode("utf-8") if isinstance(item, bytes) else str(item)
+
+
+def _meta(array: np.ndarray) -> dict[str, Any]:
+    text = _text_scalar("meta", array)
+    try:
+        meta = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise SchemaError(f"'meta' is not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise SchemaError(f"'meta' must be a JSON object, got a JSON {type(meta).__name__}")
+    return meta
+
+
+def _per_trace(value: Any, n: int) -> bool:
+    """A meta value with one entry per trajectory (kept aligned by subset/concatenate)."""
+    return isinstance(value, list) and len(value) == n and n > 0
+
+
+def _same(a: np.ndarray | None, b: np.ndarray | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return a.shape == b.shape and bool(np.array_equal(a, b))
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

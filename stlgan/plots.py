@@ -179,6 +179,8 @@ def _driving_figure(
                     label="ego (policy)" if first else None,
                 )
         ax.axhline(CROSSWALK, color="grey", ls="--", lw=1, label="crosswalk")
+        top = max(ax.get_ylim()[1], CROSSWALK + 4.0)  # keep the crosswalk line off the frame
+        ax.set_ylim(top=top)
         ax.set_title("pedestrian" if situation == "pedestrian" else "no pedestrian", fontsize=10)
         ax.set_ylabel("position (m)")
         ax.legend(loc="upper left", fontsize=8)

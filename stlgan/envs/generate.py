@@ -8,7 +8,6 @@ writes the same bytes.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 
@@ -55,9 +54,9 @@ def generate_demonstrations(
     else:
         demos = system.expert(n, np.random.default_rng(expert_seed), progress)
         if negatives:
-            demos = join_demonstrations(
-                demos, system.negatives(negatives, np.random.default_rng(negative_seed))
-            )
+            from stlgan.data import concatenate
+
+            demos = concatenate([demos, system.negatives(negatives, np.random.default_rng(negative_seed))])
     meta = {
         **demos.meta,
         "generated_by": "stlgan generate",
@@ -66,37 +65,3 @@ def generate_demonstrations(
         "negatives": negatives,
     }
     return dataclasses.replace(demos, meta=meta)
-
-
-def join_demonstrations(first: Any, second: Any):
-    """``first`` then ``second`` (same system): arrays concatenated, per-episode ``meta`` lists too.
-
-    A ``meta`` value that is a list with one entry per episode in both parts is concatenated; any
-    other key keeps ``first``'s value, and ``second``'s is kept under ``"<key>_2"`` where it differs.
-    """
-    if first.feature_names != second.feature_names or first.state_names != second.state_names:
-        raise StlganError("cannot join demonstrations with different features or states")
-    n1, n2 = first.labels.shape[0], second.labels.shape[0]
-
-    def cat(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
-        return None if a is None or b is None else np.concatenate((a, b), axis=0)
-
-    meta: dict[str, Any] = {}
-    for key in dict.fromkeys([*first.meta, *second.meta]):
-        a, b = first.meta.get(key), second.meta.get(key)
-        if isinstance(a, list) and isinstance(b, list) and len(a) == n1 and len(b) == n2:
-            meta[key] = a + b
-        elif key not in first.meta:
-            meta[key] = b
-        else:
-            meta[key] = a
-            if key in second.meta and b != a:
-                meta[f"{key}_2"] = b
-    return dataclasses.replace(
-        first,
-        features=np.concatenate((first.features, second.features), axis=0),
-        labels=np.concatenate((first.labels, second.labels), axis=0),
-        states=cat(first.states, second.states),
-        actions=cat(first.actions, second.actions),
-        meta=meta,
-    )

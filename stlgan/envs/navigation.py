@@ -193,7 +193,7 @@ class NavigationSystem(System):
             env,
             result.controls,
             np.ones(n, dtype=np.int64),
-            {"kind": "expert", "expert": result.settings},
+            {"kind": "expert", "expert": result.settings, "behaviour": ["expert"] * n},
         )
 
     def negatives(self, n: int, rng: np.random.Generator):

@@ -19,56 +19,31 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from stlgan.errors import EvaluationError
-from stlgan.formula.ast import (
-    Always,
-    And,
-    Const,
-    Eventually,
-    Formula,
-    Implies,
-    Interval,
-    Not,
-    Or,
-    Predicate,
-    Until,
-)
+from stlgan.formula.ast import Const, Formula, Predicate
+from stlgan.formula.printer import to_string
 from stlgan.formula.robustness import robustness
 from tests.strategies import SIGNALS, formulas
 
 rtamt = pytest.importorskip("rtamt")
 
-#: rtamt has no ``true``/``false`` literal: they become predicates over a signal fixed at +inf,
-#: whose robustness is exactly ±inf.
+#: rtamt has no ``true``/``false`` literal (and the printer refuses them in its rtamt style): they
+#: become predicates over a signal held at +inf, whose robustness is exactly ±inf.
 TOP = "stlgan_top"
+TOP_TRUE = Predicate(((1.0, TOP),), ">", 0.0)
+TOP_FALSE = Predicate(((1.0, TOP),), "<", 0.0)
 
 
-def _window(interval: Interval | None) -> str:
-    return "" if interval is None else f"[{interval.start},{interval.end}]"
+def constants_as_signals(node: Formula) -> Formula:
+    """``node`` with ``true``/``false`` replaced by predicates over the +inf signal ``TOP``."""
+    if isinstance(node, Const):
+        return TOP_TRUE if node.value else TOP_FALSE
+    children = node.children()
+    return node.with_children(tuple(constants_as_signals(child) for child in children)) if children else node
 
 
 def to_rtamt(node: Formula) -> str:
-    """A spec string for rtamt's discrete-time STL parser (fully parenthesised)."""
-    match node:
-        case Const(value=value):
-            return f"({TOP} > 0)" if value else f"({TOP} < 0)"
-        case Predicate(terms=terms, op=op, bound=bound):
-            total = " + ".join(f"{coef!r}*{name}" for coef, name in terms)
-            return f"(({total}) {op} {bound!r})"
-        case Not(child=child):
-            return f"(not {to_rtamt(child)})"
-        case And(operands=operands):
-            return "(" + " and ".join(to_rtamt(o) for o in operands) + ")"
-        case Or(operands=operands):
-            return "(" + " or ".join(to_rtamt(o) for o in operands) + ")"
-        case Implies(left=left, right=right):
-            return f"({to_rtamt(left)} implies {to_rtamt(right)})"
-        case Always(child=child, interval=interval):
-            return f"(always{_window(interval)} {to_rtamt(child)})"
-        case Eventually(child=child, interval=interval):
-            return f"(eventually{_window(interval)} {to_rtamt(child)})"
-        case Until(left=left, right=right, interval=interval):
-            return f"({to_rtamt(left)} until{_window(interval)} {to_rtamt(right)})"
-    raise TypeError(type(node).__name__)
+    """The spec string rtamt parses, from stlgan's own printer (rtamt style)."""
+    return to_string(constants_as_signals(node), "rtamt")
 
 
 def rtamt_robustness(formula: Formula, trace: np.ndarray) -> float:

@@ -17,9 +17,10 @@ formulas (:class:`~stlgan.nn.compile.CompiledFormula`), or both (``φ_θ ∧ φ_
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -125,8 +126,21 @@ class Objective(nn.Module):
         self.conjuncts = nn.ModuleList(conjuncts)
         self.columns = [list(c) for c in columns]
         self.labels = list(labels)
-        for parameter in self.parameters():
+
+    @contextlib.contextmanager
+    def frozen(self) -> Iterator[None]:
+        """Freeze the conjuncts' parameters while the policy trains; restore their flags after.
+
+        (A model trained further by the adversarial loop must come back trainable.)
+        """
+        flags = [(p, p.requires_grad) for p in self.parameters()]
+        for parameter, _ in flags:
             parameter.requires_grad_(False)
+        try:
+            yield
+        finally:
+            for parameter, flag in flags:
+                parameter.requires_grad_(flag)
 
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """Smooth robustness of each conjunct: features ``[B, T+1, D]`` → ``[K, B]``."""
@@ -263,6 +277,21 @@ def train_policy(
         policy = new_policy(system, config, rng, normalisation_states)
     else:
         policy = copy.deepcopy(policy)
+    with objective.frozen():
+        return _train(system, objective, config, policy, rng, env_pool, progress, device)
+
+
+def _train(
+    system: Any,
+    objective: Objective,
+    config: PolicyConfig,
+    policy: LSTMPolicy,
+    rng: np.random.Generator,
+    env_pool: np.ndarray | None,
+    progress: PolicyProgress | None,
+    device: str,
+) -> tuple[LSTMPolicy, dict[str, Any]]:
+    """The optimisation loop of :func:`train_policy` (objective already frozen)."""
     policy.to(device).train()
     objective.to(device)
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.lr)

@@ -14,7 +14,9 @@ from stlgan.train.rollout import rollout, sample_starts
 
 torch.set_num_threads(1)  # tiny tensors: threads only add contention on a shared machine
 
-TINY = PolicyConfig(steps=12, batch_size=16, hidden_size=16, num_layers=1, eval_every=4, eval_size=32, lr=1e-2)
+TINY = PolicyConfig(
+    steps=12, batch_size=16, hidden_size=16, num_layers=1, eval_every=4, eval_size=32, lr=1e-2
+)
 
 
 def test_hinge_loss_ignores_rollouts_satisfied_by_the_margin_and_mean_uses_the_minimum():
@@ -43,7 +45,9 @@ def test_training_raises_the_robustness_of_a_reachable_formula():
     policy, metrics = train_policy(system, objective, config=TINY, seed=3)
     with torch.no_grad():
         after = objective(rollout(system, policy, starts.x_ag0, starts.env_traj)[2]).mean()
-    untrained, _ = train_policy(system, objective, config=PolicyConfig(**{**TINY.to_dict(), "steps": 1}), seed=3)
+    untrained, _ = train_policy(
+        system, objective, config=PolicyConfig(**{**TINY.to_dict(), "steps": 1}), seed=3
+    )
     with torch.no_grad():
         before = objective(rollout(system, untrained, starts.x_ag0, starts.env_traj)[2]).mean()
     assert float(after) > float(before) + 0.2
@@ -57,7 +61,9 @@ def test_same_seed_same_policy_and_warm_start_does_not_touch_the_original():
     a, ma = train_policy(system, objective, config=cfg, seed=5)
     b, mb = train_policy(system, objective, config=cfg, seed=5)
     assert ma == mb
-    assert all(torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True))
+    assert all(
+        torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True)
+    )
     before = {k: v.clone() for k, v in a.state_dict().items()}
     train_policy(system, objective, config=cfg, policy=a, seed=6)
     assert all(torch.equal(before[k], v) for k, v in a.state_dict().items())

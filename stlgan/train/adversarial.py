@@ -1,0 +1,392 @@
+"""The generative adversarial loop of paper §4.3: infer a formula, train a policy, repeat.
+
+Iteration ``k`` (0-based):
+
+1. **Negatives.** Iteration 0 starts the negative pool with the data's negatives, or — when the
+   data has only positives — with rollouts of the uniformly random policy.
+2. **Inference.** Train TLINet (warm-started from iteration ``k−1``) on the positives against an
+   equal-size random sample of the negative pool; decode its formula.
+3. **Policy.** Train the policy (warm-started) to maximise the network's robustness ∧ any rules.
+4. **Score.** Roll the policy out from every expert demonstration's initial state against its
+   environment trajectory and score it by ``r(π) = −Σ_i DTW(x^{i,π}, x^i)``; also record the
+   success rate against the system's true formula when it has one.
+5. **Grow the pool.** Roll the policy out from fresh starts and add the rollouts as negatives.
+
+The run folder (:mod:`stlgan.runs`) keeps every iteration's formula, model, policy and rollouts;
+the metrics line of an iteration is written last and marks it complete, so an interrupted run
+resumes from the last complete iteration. Each iteration draws its randomness from
+``(seed, iteration)`` alone and reloads its warm starts from disk, so a resumed run reproduces an
+uninterrupted one with the same seed exactly (on the CPU).
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from stlgan.artifacts import atomic_write_bytes, atomic_write_text
+from stlgan.errors import ArtifactError, ConfigError, SchemaError, StlganError
+from stlgan.train.policy import PolicyConfig, build_objective, config_from_dict, train_policy
+from stlgan.train.rollout import Starts, random_rollout, rollout, sample_starts, split_states
+
+#: ``progress(event)`` with ``event = {"iteration", "iterations", "phase", "done", "total", ...}``;
+#: phases: ``"negatives"``, ``"inference"``, ``"policy"``, ``"score"``, ``"done"``.
+AdversarialProgress = Callable[[dict[str, Any]], None]
+
+RUN_KIND = "adversarial"
+
+
+@dataclass
+class AdversarialConfig:
+    """Settings of the adversarial loop (a YAML file with these keys).
+
+    Attributes:
+        iterations: number of iterations.
+        boolean_layers: TLINet structure: 1 (navigation) or 2 (driving: an extra Boolean layer).
+        inference: TLINet config keys overriding :func:`stlgan.nn.config.default_config`
+            (``epochs``, ``lr``, ``batch_size``, ``beta`` ...).
+        policy: :class:`PolicyConfig` keys.
+        random_negatives: random-policy rollouts for iteration 0 (default: the number of positives).
+        rollouts_per_iteration: policy rollouts added to the pool each iteration (default: the
+            number of positives).
+        rules: formulas (text) conjoined to the learned one as frozen rules (``φ_θ ∧ φ_sl``).
+    """
+
+    iterations: int = 8
+    boolean_layers: int = 1
+    inference: dict[str, Any] = field(default_factory=dict)
+    policy: dict[str, Any] = field(default_factory=dict)
+    random_negatives: int | None = None
+    rollouts_per_iteration: int | None = None
+    rules: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 1:
+            raise ConfigError(f"iterations must be a positive integer, got {self.iterations!r}")
+        if self.boolean_layers not in (1, 2):
+            raise ConfigError(f"boolean_layers must be 1 or 2, got {self.boolean_layers!r}")
+        for name in ("random_negatives", "rollouts_per_iteration"):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.inference, dict):
+            raise ConfigError("inference: expected a mapping of TLINet config keys")
+        if not isinstance(self.rules, list) or not all(isinstance(r, str) for r in self.rules):
+            raise ConfigError("rules: expected a list of formulas (strings)")
+        self.policy_config()  # validate early
+
+    def policy_config(self) -> PolicyConfig:
+        return PolicyConfig.from_dict(self.policy, "policy")
+
+    def tlinet_config(self, n_features: int, horizon: int) -> Any:
+        """The TLINet config: the default structure for the features, with :attr:`inference` applied."""
+        from stlgan.nn.config import TLINetConfig, default_config
+
+        base = default_config(n_features, horizon, self.boolean_layers).to_dict()
+        return TLINetConfig.from_dict({**base, **self.inference}, where="inference")
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any] | None, where: str = "adversarial config") -> AdversarialConfig:
+        return config_from_dict(cls, data, where)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def load_adversarial_config(path: str | Path) -> AdversarialConfig:
+    """Read an adversarial config YAML file (``yaml.safe_load``; unknown keys are errors)."""
+    import yaml
+
+    source = Path(path)
+    try:
+        data = yaml.safe_load(source.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{source}: cannot read config ({exc.strerror or exc})") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{source}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    return AdversarialConfig.from_dict(data or {}, where=str(source))
+
+
+def derived_seed(seed: int, iteration: int, purpose: int) -> int:
+    """A 31-bit seed that depends only on ``(seed, iteration, purpose)``."""
+    return int(np.random.SeedSequence([seed, iteration, purpose]).generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def _save_npz(path: Path, **arrays: np.ndarray) -> None:
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def _load_npz(path: Path, name: str) -> np.ndarray:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return np.asarray(data[name])
+    except (OSError, KeyError, ValueError) as exc:
+        raise ArtifactError(f"{path}: damaged rollouts file ({exc})") from None
+
+
+def _parse_rules(rules: Sequence[str]) -> list[Any]:
+    from stlgan.formula import parse
+
+    return [parse(text, source=f"rule {i + 1}") for i, text in enumerate(rules)]
+
+
+def _policy_rollouts(system: Any, policy: Any, starts: Starts) -> tuple[np.ndarray, np.ndarray]:
+    with torch.no_grad():
+        x_ag, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
+    return x_ag.double().numpy(), feats.double().numpy()
+
+
+def run_adversarial(
+    system: Any,
+    demos: Any,
+    run_dir: str | Path,
+    *,
+    config: AdversarialConfig | None = None,
+    seed: int = 0,
+    resume: bool = False,
+    iterations: int | None = None,
+    data_path: str | None = None,
+    progress: AdversarialProgress | None = None,
+    device: str = "cpu",
+) -> dict[str, Any]:
+    """Run (or resume) the adversarial loop, writing everything to ``run_dir``.
+
+    Args:
+        system: the system the demonstrations come from.
+        demos: :class:`stlgan.data.Demonstrations` with states (positives; negatives optional).
+        run_dir: the run folder; must not hold a run unless ``resume``.
+        config: loop settings (on resume: must equal the run's, or be None to reuse them).
+        seed: the run's seed (on resume: taken from the run).
+        resume: continue the run in ``run_dir`` from its last complete iteration.
+        iterations: total iterations (overrides the config; on resume it may extend the run).
+        data_path: the demonstrations file, recorded with its SHA-256 in ``run.json`` (on resume
+            the hash must match).
+        progress: called as the work advances.
+        device: ``"cpu"`` or ``"cuda"`` for policy training.
+
+    Returns:
+        ``{"run_dir", "iterations", "best_iteration", "best": metrics of the best iteration,
+        "metrics": all iterations' metrics}``.
+
+    Raises:
+        ArtifactError: ``run_dir`` already holds a run (without ``resume``), is not a run (with
+            ``resume``), or its data or config differ from the ones given.
+        SchemaError: the demonstrations have no positives or no states, or are of another system.
+    """
+    from stlgan import runs
+
+    run_path = Path(run_dir)
+    data_hash = runs.file_sha256(data_path) if data_path is not None else None
+    if resume:
+        info = runs.read_run(run_path)
+        if info.get("kind") != RUN_KIND:
+            raise ArtifactError(f"{run_path}: a {info.get('kind')} folder, not an adversarial run")
+        if info.get("env") != system.name:
+            raise ArtifactError(
+                f"{run_path}: this run is for the {info.get('env')} system, not {system.name}"
+            )
+        if data_hash is not None and info.get("data", {}).get("sha256") not in (None, data_hash):
+            raise ArtifactError(f"{run_path}: the run was trained on other data than {data_path}")
+        stored = AdversarialConfig.from_dict(info["config"], where=f"{run_path}/run.json")
+        if config is not None and config.to_dict() != {**stored.to_dict(), "iterations": config.iterations}:
+            raise ConfigError(f"{run_path}: the config differs from the run's; resume without -c to reuse it")
+        config = stored
+        seed = int(info["seed"])
+    else:
+        if run_path.exists() and (not run_path.is_dir() or any(run_path.iterdir())):
+            raise ArtifactError(f"{run_path}: already exists and is not empty; pass --resume to continue it")
+        config = config or AdversarialConfig()
+        info = {}
+    total = int(iterations if iterations is not None else config.iterations)
+    if total < 1:
+        raise ConfigError(f"iterations must be a positive integer, got {total}")
+    config.iterations = total
+
+    positives = demos.positives()
+    n_pos = int(positives.features.shape[0])
+    if n_pos == 0:
+        raise SchemaError("the adversarial loop needs positive demonstrations; the file has none")
+    if tuple(demos.feature_names) != tuple(system.feature_names):
+        raise SchemaError(
+            f"the demonstrations' features are {list(demos.feature_names)}, the {system.name} system's "
+            f"are {list(system.feature_names)}"
+        )
+    expert_ag, expert_env = split_states(system, positives)
+    expert_starts = Starts(expert_ag[:, 0], expert_env)
+    pos_features = np.asarray(positives.features, dtype=np.float64)
+    data_negatives = np.asarray(demos.negatives().features, dtype=np.float64)
+    rules = _parse_rules(config.rules)
+    tlinet_config = config.tlinet_config(len(system.feature_names), int(system.horizon))
+    policy_config = config.policy_config()
+    normalisation = np.concatenate([expert_ag, expert_env], axis=-1)
+
+    run_path.mkdir(parents=True, exist_ok=True)
+    runs.write_run(
+        run_path,
+        {
+            "kind": RUN_KIND,
+            "env": system.name,
+            "seed": seed,
+            "config": config.to_dict(),
+            "data": info.get("data") or {"path": data_path, "sha256": data_hash, "positives": n_pos},
+            "created": info.get("created") or time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        },
+    )
+    records = runs.read_metrics(run_path)
+    runs.remove_incomplete(run_path, len(records))
+    runs.sync_best(run_path, records)
+
+    def report(**event: Any) -> None:
+        if progress is not None:
+            progress({"iterations": total, **event})
+
+    # The negative pool: the data's negatives, iteration 0's random rollouts (regenerated
+    # deterministically from the seed), and every complete iteration's policy rollouts.
+    pool = [data_negatives] if data_negatives.shape[0] else []
+    if not pool:
+        report(iteration=0, phase="negatives", done=0, total=1)
+        rng0 = np.random.default_rng(derived_seed(seed, 0, 0))
+        starts = sample_starts(system, config.random_negatives or n_pos, rng0, expert_env)
+        pool.append(random_rollout(system, starts, rng0)[1])
+    for record in records:
+        pool.append(_load_npz(runs.iteration_dir(run_path, record["iteration"]) / "rollouts.npz", "features"))
+
+    model = policy = None
+    if records:
+        from stlgan.nn.inference_model import InferenceModel
+        from stlgan.nn.policy import load_policy
+
+        last = runs.iteration_dir(run_path, len(records) - 1)
+        model = InferenceModel.load(last / "model.pt")
+        policy, _ = load_policy(last / "policy.pt")
+
+    for k in range(len(records), total):
+        started = time.perf_counter()
+        rng = np.random.default_rng(derived_seed(seed, k, 1))
+        negatives = np.concatenate(pool)
+        chosen = rng.choice(negatives.shape[0], size=min(n_pos, negatives.shape[0]), replace=False)
+
+        report(iteration=k, phase="inference", done=0, total=int(tlinet_config.epochs))
+        model, inf_metrics = _train_inference(
+            model if model is not None else tlinet_config,
+            pos_features,
+            negatives[chosen],
+            tuple(system.feature_names),
+            rules=rules,
+            seed=derived_seed(seed, k, 2),
+            progress=lambda done, tot, *_, _k=k: report(
+                iteration=_k, phase="inference", done=done, total=tot
+            ),
+        )
+        formula = model.decode()
+
+        objective = build_objective(system, models=[model])
+        policy, pol_metrics = train_policy(
+            system,
+            objective,
+            config=policy_config,
+            policy=policy,
+            seed=derived_seed(seed, k, 3),
+            env_pool=expert_env,
+            normalisation_states=normalisation,
+            progress=lambda done, tot, m, _k=k: report(
+                iteration=_k, phase="policy", done=done, total=tot, **m
+            ),
+            device=device,
+        )
+
+        report(iteration=k, phase="score", done=0, total=1)
+        policy_ag, policy_feats = _policy_rollouts(system, policy, expert_starts)
+        from stlgan.evaluate import dtw_score, evaluate_features
+
+        score = dtw_score(policy_ag, expert_ag)
+        record: dict[str, Any] = {
+            "iteration": k,
+            "formula": _ascii(formula),
+            "train_mcr": float(inf_metrics.get("train_mcr", float("nan"))),
+            "val_mcr": float(inf_metrics.get("val_mcr", float("nan"))),
+            "margin": float(inf_metrics.get("margin", float("nan"))),
+            "negatives": int(chosen.size),
+            "pool": int(negatives.shape[0]),
+            "policy_robustness": pol_metrics["robustness_mean"],
+            "policy_satisfaction": pol_metrics["satisfaction"],
+            "dtw_score": score,
+        }
+        true_formula = getattr(system, "true_formula", None)
+        if true_formula is not None:
+            summary = evaluate_features(system, true_formula, policy_feats, expert_env)
+            record["success_rate"] = summary["success_rate"]
+            record["true_robustness_mean"] = summary["robustness_mean"]
+            if "situations" in summary:
+                record["situations"] = {n: s["success_rate"] for n, s in summary["situations"].items()}
+
+        fresh_rng = np.random.default_rng(derived_seed(seed, k, 4))
+        fresh = sample_starts(system, config.rollouts_per_iteration or n_pos, fresh_rng, expert_env)
+        new_negatives = _policy_rollouts(system, policy, fresh)[1]
+
+        folder = runs.iteration_dir(run_path, k)
+        folder.mkdir(parents=True, exist_ok=True)
+        from stlgan.nn.policy import save_policy
+
+        meta = {"system": system.name, "iteration": k, "seed": seed, "formula": _ascii(formula)}
+        atomic_write_text(folder / "formula.stl", _ascii(formula) + "\n")
+        model.save(folder / "model.pt", meta)
+        save_policy(folder / "policy.pt", policy, meta)
+        _save_npz(folder / "rollouts.npz", features=new_negatives)
+        record["seconds"] = round(time.perf_counter() - started, 3)
+        runs.append_metrics(run_path, record)  # the completion marker: written last
+        records.append(record)
+        runs.sync_best(run_path, records)
+        pool.append(new_negatives)
+        report(iteration=k, phase="done", done=1, total=1, record=record)
+
+    best = runs.best_iteration(records)
+    return {
+        "run_dir": str(run_path),
+        "iterations": len(records),
+        "best_iteration": best,
+        "best": records[best] if best is not None else None,
+        "metrics": records,
+    }
+
+
+def _ascii(formula: Any) -> str:
+    from stlgan.formula import to_string
+
+    return to_string(formula)
+
+
+def _train_inference(
+    model_or_config: Any,
+    positives: np.ndarray,
+    negatives: np.ndarray,
+    feature_names: tuple[str, ...],
+    *,
+    rules: list[Any],
+    seed: int,
+    progress: Callable[..., None] | None,
+) -> tuple[Any, dict[str, Any]]:
+    """Train (or continue training) TLINet with frozen ``rules`` conjoined."""
+    from stlgan.train.inference import train_inference
+
+    try:
+        return train_inference(
+            model_or_config,
+            positives,
+            negatives,
+            feature_names,
+            rules=rules,
+            seed=seed,
+            progress=progress,
+        )
+    except StlganError:
+        raise

@@ -1,0 +1,137 @@
+"""The adversarial loop on navigation with tiny sizes: run folder, best, resume = uninterrupted run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from stlgan import runs
+from stlgan.data import load_demonstrations, save_demonstrations
+from stlgan.envs import get_system
+from stlgan.errors import ArtifactError, ConfigError
+from stlgan.formula import parse_file
+from stlgan.nn.policy import load_policy
+from stlgan.train.adversarial import AdversarialConfig, run_adversarial
+
+torch.set_num_threads(1)
+
+TINY = {
+    "inference": {"epochs": 3, "batch_size": 16, "eval_every": 1},
+    "policy": {
+        "steps": 3,
+        "batch_size": 8,
+        "hidden_size": 8,
+        "num_layers": 1,
+        "eval_every": 0,
+        "eval_size": 8,
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def demos_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("data") / "nav.npz"
+    save_demonstrations(path, get_system("navigation").expert(10, np.random.default_rng(7)))
+    return path
+
+
+def tiny_config(iterations: int = 1) -> AdversarialConfig:
+    return AdversarialConfig.from_dict({"iterations": iterations, **json.loads(json.dumps(TINY))})
+
+
+def without_times(records):
+    return [{k: v for k, v in r.items() if k != "seconds"} for r in records]
+
+
+def test_one_iteration_writes_a_complete_run_folder(tmp_path, demos_path):
+    system = get_system("navigation")
+    run_dir = tmp_path / "run"
+    result = run_adversarial(
+        system,
+        load_demonstrations(demos_path),
+        run_dir,
+        config=tiny_config(1),
+        seed=1,
+        data_path=str(demos_path),
+    )
+    assert result["iterations"] == 1 and result["best_iteration"] == 0
+    info = runs.read_run(run_dir)
+    assert info["kind"] == "adversarial" and info["env"] == "navigation" and info["seed"] == 1
+    assert info["data"]["sha256"] == runs.file_sha256(demos_path)
+    (record,) = runs.read_metrics(run_dir)
+    for key in ("train_mcr", "margin", "policy_robustness", "dtw_score", "success_rate", "formula"):
+        assert key in record
+    assert record["dtw_score"] < 0 and 0.0 <= record["success_rate"] <= 1.0
+    folder = runs.iteration_dir(run_dir, 0)
+    for name in ("formula.stl", "model.pt", "policy.pt", "rollouts.npz"):
+        assert (folder / name).is_file(), name
+    formula = parse_file(str(run_dir / "best" / "formula.stl"))
+    assert formula.signals() <= set(system.feature_names)
+    assert runs.resolve_policy_path(run_dir) == run_dir / "best" / "policy.pt"
+    assert runs.resolve_model_path(run_dir) == run_dir / "best" / "model.pt"
+    _, meta = load_policy(runs.resolve_policy_path(run_dir))
+    assert meta["system"] == "navigation"
+    with np.load(folder / "rollouts.npz") as data:  # the policy's rollouts joined the negative pool
+        assert data["features"].shape == (10, system.horizon + 1, system.n_features)
+
+
+class Interrupt(Exception):
+    pass
+
+
+def test_interrupted_run_resumes_to_the_same_result_as_an_uninterrupted_one(tmp_path, demos_path):
+    system = get_system("navigation")
+    demos = load_demonstrations(demos_path)
+    straight = run_adversarial(system, demos, tmp_path / "a", config=tiny_config(2), seed=3)
+
+    def interrupt_in_second_iteration(event):
+        if event["iteration"] == 1 and event["phase"] == "policy":
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        run_adversarial(
+            system,
+            demos,
+            tmp_path / "b",
+            config=tiny_config(2),
+            seed=3,
+            progress=interrupt_in_second_iteration,
+        )
+    assert len(runs.read_metrics(tmp_path / "b")) == 1  # only iteration 0 is complete
+    resumed = run_adversarial(system, demos, tmp_path / "b", resume=True)
+    assert resumed["iterations"] == 2
+    assert without_times(resumed["metrics"]) == without_times(straight["metrics"])
+    a, _ = load_policy(tmp_path / "a" / "iter_001" / "policy.pt")
+    b, _ = load_policy(tmp_path / "b" / "iter_001" / "policy.pt")
+    assert all(
+        torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True)
+    )
+    # Resuming a finished run with more iterations extends it.
+    longer = run_adversarial(system, demos, tmp_path / "b", resume=True, iterations=3)
+    assert longer["iterations"] == 3 and (tmp_path / "b" / "iter_002" / "policy.pt").is_file()
+
+
+def test_bad_run_folders_are_refused(tmp_path, demos_path):
+    system = get_system("navigation")
+    demos = load_demonstrations(demos_path)
+    busy = tmp_path / "busy"
+    busy.mkdir()
+    (busy / "something.txt").write_text("x")
+    with pytest.raises(ArtifactError, match="not empty; pass --resume"):
+        run_adversarial(system, demos, busy, config=tiny_config())
+    with pytest.raises(ArtifactError, match="not an stlgan run folder"):
+        run_adversarial(system, demos, busy, resume=True)
+    with pytest.raises(ArtifactError, match="not a run folder with a policy"):
+        runs.resolve_policy_path(busy)
+
+
+def test_config_refuses_unknown_keys():
+    with pytest.raises(ConfigError, match="unknown setting.*iteration"):
+        AdversarialConfig.from_dict({"iteration": 3})
+    with pytest.raises(ConfigError, match="policy.*unknown setting.*step"):
+        AdversarialConfig.from_dict({"policy": {"step": 3}})
+    with pytest.raises(ConfigError, match="inference.*epoch"):
+        AdversarialConfig.from_dict({"inference": {"epoch": 3}}).tlinet_config(5, 24)

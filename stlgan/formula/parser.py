@@ -41,7 +41,7 @@ from stlgan.formula.ast import (
     Until,
 )
 
-__all__ = ["parse", "parse_file"]
+__all__ = ["leading_comments", "parse", "parse_file", "read_formula_text"]
 
 # Terminal names of the grammar, grouped by what they mean to a person reading an error.
 _PREFIX_OPERATORS = frozenset(
@@ -120,10 +120,23 @@ def parse_file(path: str | Path) -> Formula:
         StlSyntaxError: the file's text is not a formula.
         StlganError: the file cannot be read (missing, a folder, not UTF-8 text).
     """
+    text, source = read_formula_text(path)
+    return parse(text, source=source)
+
+
+def read_formula_text(path: str | Path) -> tuple[str, str]:
+    """The text of a formula file (``"-"``: standard input) and its name for error messages.
+
+    Raises:
+        StlganError: the file cannot be read (missing, a folder, not UTF-8 text).
+    """
     if str(path) == "-":
-        return parse(sys.stdin.read(), source="<stdin>")
+        try:
+            return sys.stdin.read(), "<stdin>"
+        except UnicodeDecodeError as exc:
+            raise StlganError(f"standard input is not UTF-8 text (byte {exc.start})") from None
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        return Path(path).read_text(encoding="utf-8"), str(path)
     except FileNotFoundError:
         raise StlganError(f"formula file not found: {path}") from None
     except IsADirectoryError:
@@ -132,7 +145,21 @@ def parse_file(path: str | Path) -> Formula:
         raise StlganError(f"formula file {path} is not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise StlganError(f"cannot read formula file {path}: {exc.strerror}") from None
-    return parse(text, source=str(path))
+
+
+def leading_comments(text: str) -> list[str]:
+    """The comment block at the top of a formula file: the lines before the formula's first line
+    that are blank or start with ``#`` (trailing whitespace removed). ``stlgan fmt``/``edit`` keep it.
+    """
+    lines: list[str] = []
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped and not stripped.startswith("#"):
+            break
+        lines.append(line.rstrip())
+    while lines and not lines[-1]:
+        lines.pop()
+    return lines
 
 
 # --------------------------------------------------------------------------------------------

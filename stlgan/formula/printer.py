@@ -47,9 +47,15 @@ from stlgan.formula.ast import (
     Until,
 )
 
-__all__ = ["STYLES", "format_number", "to_string"]
+__all__ = ["FILE_WIDTH", "STYLES", "file_text", "format_number", "to_string"]
 
 STYLES: tuple[str, ...] = ("ascii", "unicode", "latex", "rtamt", "english")
+
+#: Longest one-line form ``file_text`` keeps on one line (longer ones put each top-level operand on a line).
+FILE_WIDTH = 100
+
+#: Styles whose text the parser reads back, so a ``#`` comment block can precede the formula.
+_COMMENTED_STYLES = ("ascii", "unicode")
 
 # Binding strength, loosest first. An operand is parenthesised when it binds more loosely than
 # its position requires.
@@ -288,6 +294,19 @@ def to_string(formula: Formula, style: str = "ascii", *, width: int | None = Non
     joiner = spec.conjunction if isinstance(formula, And) else spec.disjunction
     lines = [_operand(child, _UNTIL, spec) for child in formula.operands]
     return ("\n  " + joiner.lstrip()).join(lines)
+
+
+def file_text(formula: Formula, style: str = "ascii", comments: list[str] | tuple[str, ...] = ()) -> str:
+    """The content of a formula file: the comment lines, the formula, a final newline.
+
+    This is the canonical file form that ``stlgan fmt --check`` compares with: for ``ascii`` and
+    ``unicode`` the comment block is kept and a formula longer than :data:`FILE_WIDTH` gets one
+    top-level operand per line; other styles print the bare one-line formula.
+    """
+    if style not in _COMMENTED_STYLES:
+        return to_string(formula, style) + "\n"
+    header = "".join(line + "\n" for line in comments)
+    return header + to_string(formula, style, width=FILE_WIDTH) + "\n"
 
 
 def _operand(child: Formula, level: int, spec: _Style) -> str:

@@ -1,5 +1,163 @@
-"""Commands: infer and extract-formula."""
+"""Commands: ``infer`` (train TLINet on demonstrations) and ``extract-formula`` (decode a model).
+
+Both stay thin: parse options → one library call → render. torch and the trainer are imported
+inside the functions, so other commands start without them.
+"""
 
 from __future__ import annotations
 
-from stlgan.cli.app import app  # noqa: F401
+import contextlib
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from stlgan.cli.app import app
+from stlgan.errors import ConfigError
+
+
+@contextlib.contextmanager
+def _progress_bar(description: str, total: int) -> Iterator[Any]:
+    """Yields ``update(epoch, epochs, metrics)``: a rich bar on a terminal's stderr, else silent."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[info]}"),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(description, total=total, info="")
+
+        def update(epoch: int, epochs: int, metrics: dict[str, float]) -> None:
+            info = f"loss {metrics.get('loss', float('nan')):.4f}"
+            if "decoded_train_mcr" in metrics:
+                info += f"  decoded MCR {100 * metrics['decoded_train_mcr']:.1f}%"
+            bar.update(task, completed=epoch, total=epochs, info=info)
+
+        yield update
+
+
+def model_file(path: Path) -> Path:
+    """The one place where a MODEL argument becomes a model file (a file, or a run folder's best)."""
+    from stlgan.runs import resolve_model_path
+
+    return resolve_model_path(path)
+
+
+def _style(requested: str | None) -> str:
+    from stlgan.formula import STYLES
+
+    if requested is None:
+        return "unicode" if sys.stdout.isatty() else "ascii"
+    if requested not in STYLES:
+        raise ConfigError(f"--style must be one of {', '.join(STYLES)}, got {requested!r}")
+    return requested
+
+
+def _percent(value: float | None) -> str:
+    return "n/a" if value is None else f"{100 * value:.2f}%"
+
+
+@app.command("infer")
+def infer(
+    demos: Annotated[Path, typer.Argument(help="Demonstrations file (.npz) with positives and negatives.")],
+    config: Annotated[Path | None, typer.Option("-c", "--config", help="TLINet YAML config.")] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Write the model here (.pt).")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+    epochs: Annotated[int | None, typer.Option("--epochs", help="Override the config's epochs.")] = None,
+    val_split: Annotated[
+        float | None, typer.Option("--val-split", help="Fraction held out for validation.")
+    ] = None,
+    boolean_layers: Annotated[
+        int, typer.Option("--boolean-layers", help="1 or 2 Boolean layers (without -c).")
+    ] = 1,
+    add: Annotated[
+        list[str] | None, typer.Option("--add", help="A frozen rule conjoined with the network (repeatable).")
+    ] = None,
+    rules: Annotated[
+        list[Path] | None, typer.Option("--rules", help="A formula file of frozen rules (repeatable).")
+    ] = None,
+    device: Annotated[str, typer.Option("--device", help="cpu (default) or cuda.")] = "cpu",
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as one JSON object.")] = False,
+) -> None:
+    """Infer an STL formula that separates the positive from the negative trajectories."""
+    import torch
+
+    from stlgan.data import load_demonstrations
+    from stlgan.formula import parse, parse_file, to_string
+    from stlgan.nn.config import default_config, load_config
+    from stlgan.train.inference import train_inference
+
+    if device not in ("cpu", "cuda"):
+        raise ConfigError(f"--device must be cpu or cuda, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("--device cuda: no CUDA device is available here")
+    data = load_demonstrations(demos)
+    sizes = {"n_features": len(data.feature_names), "horizon": data.horizon}
+    if config is not None:
+        net_config = load_config(config, **sizes)
+    else:
+        net_config = default_config(sizes["n_features"], sizes["horizon"], boolean_layers)
+    frozen = [parse_file(str(p)) for p in rules or []] + [parse(t, source="--add") for t in add or []]
+    total = net_config.epochs if epochs is None else epochs
+    with _progress_bar("TLINet", total) as update:
+        model, metrics = train_inference(
+            net_config,
+            data.positives().features,
+            data.negatives().features,
+            data.feature_names,
+            epochs=epochs,
+            seed=seed,
+            val_split=val_split,
+            rules=frozen,
+            device=device,
+            progress=update,
+        )
+    model.to("cpu")
+    formula = model.decode()
+    if output is not None:
+        model.save(output, {"metrics": metrics, "source": str(demos), "seed": seed})
+    if as_json:
+        result = {"formula": to_string(formula, "ascii"), **metrics, "model": str(output) if output else None}
+        print(json.dumps(result, sort_keys=True))
+        return
+    print(
+        f"# train MCR {_percent(metrics['train_mcr'])}, validation MCR {_percent(metrics['val_mcr'])}, "
+        f"margin {metrics['margin'] if metrics['margin'] is not None else 'n/a'}"
+        + (f" (model: {output})" if output else "")
+    )
+    print(to_string(formula, _style(None)))
+
+
+@app.command("extract-formula")
+def extract_formula(
+    model: Annotated[Path, typer.Argument(help="A model file written by `stlgan infer` (or a run folder).")],
+    style: Annotated[
+        str | None,
+        typer.Option("--style", help="ascii, unicode, latex, rtamt or english (default: unicode on a tty)."),
+    ] = None,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Write the formula here.")] = None,
+) -> None:
+    """Print (or write) the formula a trained inference model decodes to."""
+    from stlgan.artifacts import atomic_write_text
+    from stlgan.formula import to_string
+    from stlgan.nn.inference_model import InferenceModel
+
+    chosen = _style(style) if output is None or style is not None else "ascii"
+    loaded = InferenceModel.load(model_file(model))
+    text = to_string(loaded.decode(), chosen)
+    if output is not None:
+        atomic_write_text(output, text + "\n")
+    else:
+        print(text)

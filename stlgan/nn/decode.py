@@ -66,8 +66,9 @@ def decode_predicates(net: TLINet, feature_names: Sequence[str]) -> list[Predica
     pred = net.predicates
     u, v = (t.detach().cpu().tolist() for t in pred.real_units())
     if pred.kind == "coordinate":
+        # 12 significant digits hide the float noise of θ = offset + scale·b/a (≈1e-16 relative).
         return [
-            Predicate(((1.0, feature_names[c]),), ">" if sign > 0 else "<", float(theta))
+            Predicate(((1.0, feature_names[c]),), ">" if sign > 0 else "<", float(f"{theta:.12g}"))
             for sign, theta, c in zip(u, v, pred.coords.tolist(), strict=True)
         ]
     return [
@@ -76,6 +77,27 @@ def decode_predicates(net: TLINet, feature_names: Sequence[str]) -> list[Predica
         )
         for row, bound in zip(u, v, strict=True)
     ]
+
+
+@torch.no_grad()
+def snap_thresholds_(net: TLINet, digits: int = 2) -> None:
+    """Round every coordinate predicate's threshold θ to a readable grid, in place.
+
+    The grid step is ``10^(⌊log10 scale_c⌋ − digits)`` in the feature's own units (scale_c the
+    normalisation scale, 1 without normalisation): about ``digits + 1`` significant figures of the
+    feature's spread, so ``d_g1 < 0.4137…`` becomes ``d_g1 < 0.41``. ``b`` is set so that the
+    network represents exactly the rounded threshold (decoding stays exact). Linear predicates are
+    left as they are.
+    """
+    pred = net.predicates
+    if pred.kind != "coordinate":
+        return
+    c = pred.coords
+    scale, offset = pred.scale[c], pred.offset[c]
+    step = torch.pow(torch.tensor(10.0, dtype=scale.dtype), torch.floor(torch.log10(scale)) - digits)
+    _, theta = pred.real_units()
+    rounded = torch.round(theta / step) * step
+    pred.b.data.copy_(pred.a * (rounded - offset) / scale)
 
 
 def decode_intervals(net: TLINet) -> list[list[Interval]]:

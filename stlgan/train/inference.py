@@ -11,7 +11,8 @@ by the projection). Training is Adam over shuffled mini-batches, seeded (``torch
 numpy generator); every ``eval_every`` epochs the *decoded* formula is evaluated exactly (the hard
 network, which equals the decoded formula's exact robustness) and the checkpoint with the fewest
 misclassified training traces is kept (ties: larger margin, then later). The kept network is then
-pruned greedily (:func:`stlgan.nn.decode.greedy_prune`) and scored with the exact monitor.
+rounded to readable thresholds, pruned greedily (:func:`stlgan.nn.decode.greedy_prune`) and scored
+with the exact monitor.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import torch
 
 from stlgan.errors import SchemaError, StlganError
 from stlgan.nn.config import TLINetConfig, default_config
-from stlgan.nn.decode import greedy_prune, misclassified
+from stlgan.nn.decode import greedy_prune, misclassified, snap_thresholds_
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.tlinet import TLINet
 
@@ -141,6 +142,7 @@ def train_inference(
     eval_every: int | None = None,
     device: str | torch.device = "cpu",
     prune: bool = True,
+    round_thresholds: bool = True,
 ) -> tuple[InferenceModel, dict[str, Any]]:
     """Train TLINet (∧ frozen rules) to separate positive from negative trajectories.
 
@@ -158,6 +160,8 @@ def train_inference(
             keeps the model's own rules.
         device: ``cpu`` or ``cuda``.
         prune: greedily prune the decoded formula on the training data.
+        round_thresholds: round the kept network's thresholds to readable values
+            (:func:`~stlgan.nn.decode.snap_thresholds_`) before pruning and scoring.
 
     Returns:
         ``(model, metrics)``: metrics holds ``train_mcr``, ``val_mcr`` (None without validation
@@ -275,9 +279,12 @@ def train_inference(
         if progress is not None:
             progress(epoch, epochs, dict(last_metrics))
 
-    assert best is not None  # checkpoint() ran at least once (epochs ≥ 1 ends with one)
+    if best is None:  # unreachable: the last epoch (or epochs == 0) always checkpoints
+        raise RuntimeError("no checkpoint was evaluated")
     net.load_state_dict(best[2])
     model.eval()
+    if round_thresholds:
+        snap_thresholds_(net)
     if prune:
         model.decode_masks = greedy_prune(
             net, x_train, y_train, net.hard_masks(), extra=model.rule_robustness(x_train)

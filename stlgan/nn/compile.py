@@ -66,7 +66,7 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
-from stlgan.nn.smooth import DEFAULT_BETA, masked_sliding_windows, minimum_beta_h, sparse_softmax_max
+from stlgan.nn.smooth import DEFAULT_BETA, binary_softmax_max, minimum_beta_h, sliding_windows
 
 __all__ = ["CompiledFormula", "compile_formula"]
 
@@ -433,20 +433,22 @@ class _Evaluator:
 
     # --- reductions: the only place where smooth and exact differ --------------------------
 
-    def reduce(self, is_max: bool, x: torch.Tensor, weights: torch.Tensor | None, n: int) -> torch.Tensor:
-        """Max (or min) of ``x [..., n]`` over the last axis, where ``weights > 0`` (all if None)."""
+    def reduce(self, is_max: bool, x: torch.Tensor, mask: torch.Tensor | None, n: int) -> torch.Tensor:
+        """Max (or min) of ``x [..., n]`` over the last axis where ``mask`` (bool; all if None).
+
+        Every row has at least one in-window entry; ``n`` is the most any row has (it sets the
+        sound minimum of β).
+        """
         if self.hard:
-            if weights is None:
+            if mask is None:
                 return x.amax(-1) if is_max else x.amin(-1)
-            fill = -np.inf if is_max else np.inf
-            masked = torch.where(weights > 0, x, torch.full_like(x, fill))
-            out = masked.amax(-1) if is_max else masked.amin(-1)
-            return torch.where(torch.isfinite(out), out, torch.zeros_like(out))  # empty → 0
-        beta = max(self.beta, _sound_beta_h(n) / self.h)
-        w = torch.ones((), dtype=x.dtype, device=x.device) if weights is None else weights
+            if is_max:
+                return x.masked_fill(~mask, -np.inf).amax(-1)
+            return x.masked_fill(~mask, np.inf).amin(-1)
+        beta_h = max(self.beta * self.h, _sound_beta_h(n))
         if is_max:
-            return sparse_softmax_max(x, w, beta, self.h)
-        return -sparse_softmax_max(-x, w, beta, self.h)
+            return binary_softmax_max(x, mask, beta_h)
+        return -binary_softmax_max(-x, mask, beta_h)
 
     def pair(self, is_max: bool, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
         if self.hard:
@@ -502,9 +504,11 @@ class _Evaluator:
         if defined == 1:  # one window: the whole child range (already cut at the end)
             result = self.reduce(node.is_max, child, None, child.shape[-1]).unsqueeze(-1)
         else:
-            windows, weights = masked_sliding_windows(child, width)  # [B, n_c, W], [n_c, W]
-            windows, weights = windows[:, :defined], weights[:defined]
-            result = self.reduce(node.is_max, windows, weights, min(width, child.shape[-1]))
+            windows = sliding_windows(child, width, 0.0)[:, :defined]  # [B, defined, W]
+            # In window: samples that exist (the window is cut at the end of the child's range).
+            step = torch.arange(defined, device=child.device).unsqueeze(-1)
+            inside = step + torch.arange(width, device=child.device) < child.shape[-1]
+            result = self.reduce(node.is_max, windows, None if bool(inside.all()) else inside, width)
         return self._pad_steps(result, steps)
 
     def _until(self, node: _Until, lo: int, hi: int) -> torch.Tensor:

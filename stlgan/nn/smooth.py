@@ -144,6 +144,42 @@ def sparse_softmax_max(
     return torch.where(safe, num / torch.where(safe, den, torch.ones_like(den)), torch.zeros_like(num))
 
 
+def binary_softmax_max(
+    x: torch.Tensor, mask: torch.Tensor | None = None, beta_h: float = DEFAULT_BETA * DEFAULT_H, dim: int = -1
+) -> torch.Tensor:
+    """:func:`sparse_softmax_max` for 0/1 weights, in fewer tensor operations (the compiler's path).
+
+    With binary weights ``ŵ`` is uniform on the window and cancels, so with ``M`` the in-window
+    maximum (``|M|`` replaced by 1 if it is 0)::
+
+        SSM(x) = Σ_{i in window} softmax_i(βh · (x_i − M) / |M|) · x_i
+
+    which is the same function (values and gradients) as ``sparse_softmax_max(x, mask, β, h)``.
+    Same soundness bound; every row must have at least one in-window entry.
+
+    Args:
+        x: values, floating point.
+        mask: bool, True where in window, broadcastable to ``x``; None: every entry.
+        beta_h: the product β·h.
+        dim: the axis to reduce.
+
+    Returns:
+        ``x``'s shape with ``dim`` removed.
+    """
+    _check_floating(x)
+    if mask is None:
+        top = x.amax(dim, keepdim=True)
+    else:
+        top = x.masked_fill(~mask, -math.inf).amax(dim, keepdim=True)
+    scale = top.abs()
+    coefficient = beta_h / torch.where(scale > 0, scale, torch.ones_like(scale))
+    logits = (x - top) * coefficient
+    if mask is not None:
+        logits = logits.masked_fill(~mask, -math.inf)
+    weights = torch.exp(logits)  # ≤ 1, and 1 at the top entry: the denominator is ≥ 1
+    return (weights * x).sum(dim) / weights.sum(dim)
+
+
 def sparse_softmax_min(
     x: torch.Tensor,
     weights: torch.Tensor | float,

@@ -11,6 +11,7 @@ import torch
 from stlgan.nn.smooth import (
     averaged_max,
     averaged_min,
+    binary_softmax_max,
     hard_window,
     masked_sliding_windows,
     minimum_beta_h,
@@ -163,6 +164,21 @@ def test_ssm_gradcheck():
     assert torch.autograd.gradcheck(lambda a, b: sparse_softmax_max(a, b, beta=1.5), (x, w))
     binary = torch.tensor([0.0, 1.0, 1.0, 0.0, 1.0], dtype=torch.float64)
     assert torch.autograd.gradcheck(lambda a: sparse_softmax_min(a, binary, beta=3.0), (x,))
+
+
+def test_binary_softmax_max_is_ssm_with_binary_weights(rng):
+    x = torch.tensor(rng.normal(0, 2, size=(30, 7)), requires_grad=True)
+    mask = torch.tensor(rng.uniform(size=(30, 7)) < 0.6)
+    mask[:, 3] = True  # every row has an in-window entry
+    for m in (None, mask):
+        weights = torch.ones(7, dtype=torch.float64) if m is None else m.to(torch.float64)
+        fast = binary_softmax_max(x, m, beta_h=2.0 * 1.5)
+        reference = sparse_softmax_max(x, weights, beta=2.0, h=1.5)
+        torch.testing.assert_close(fast, reference, rtol=1e-12, atol=1e-12)
+        (g_fast,) = torch.autograd.grad(fast.sum(), x)
+        (g_ref,) = torch.autograd.grad(reference.sum(), x)
+        torch.testing.assert_close(g_fast, g_ref, rtol=1e-10, atol=1e-12)
+    assert binary_softmax_max(x.detach().float(), mask, dim=-1).dtype == torch.float32
 
 
 # --- averaged max -------------------------------------------------------------------------------

@@ -42,6 +42,8 @@ Internally arrays are time-major, ``[steps, B]``, so that shifts in time are con
 
 from __future__ import annotations
 
+import sys
+import types
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -518,3 +520,21 @@ def _evaluate(
         else:
             result[chunk_start:stop] = evaluator.values(formula, 0, 0)[0]
     return result
+
+
+class _CallableModule(types.ModuleType):
+    """This module, callable as :func:`robustness`.
+
+    ``stlgan.formula`` re-exports the function ``robustness``, but once this submodule is imported
+    the import system binds the *module* to the package attribute of the same name. Making the
+    module callable keeps ``from stlgan.formula import robustness; robustness(f, x, names)`` right
+    whichever of the two it resolves to.
+    """
+
+    def __call__(
+        self, formula: Formula, signals: np.ndarray, names: Sequence[str], *, trace: bool = False
+    ) -> np.ndarray:
+        return robustness(formula, signals, names, trace=trace)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import numpy as np
@@ -9,7 +10,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import stlgan.formula.robustness as robustness_module
 from stlgan.errors import EvaluationError, SchemaError, SignalError
 from stlgan.formula.ast import (
     FALSE,
@@ -198,7 +198,7 @@ def test_the_t0_result_reads_only_the_steps_it_needs() -> None:
 
 
 def test_batches_larger_than_a_chunk_match_trace_by_trace(monkeypatch, rng) -> None:
-    monkeypatch.setattr(robustness_module, "CHUNK", 7)
+    monkeypatch.setattr(importlib.import_module("stlgan.formula.robustness"), "CHUNK", 7)
     signals = rng.normal(size=(30, 9, 2))
     formula = Or((Always(Eventually(pred("x", ">", 0.0), Interval(0, 2)), Interval(1, 4)), pred("y", "<", 0)))
     batched = robustness(formula, signals, NAMES)
@@ -318,3 +318,14 @@ def test_non_finite_values_name_the_trace_step_and_signal() -> None:
     signals[1, 0, 0] = np.nan
     with pytest.raises(SchemaError, match=r"signal 'x' is nan in trace 1 at step 0"):
         satisfied(pred("x", ">", 0.0), signals, NAMES)
+
+
+def test_package_re_export_is_callable_in_any_import_order() -> None:
+    import stlgan.formula
+
+    trace = signal([1.0, 3.0])
+    formula = Eventually(pred("x", ">", 0.0))
+    # The package attribute is the submodule here (already imported above): it still computes.
+    assert stlgan.formula.robustness(formula, trace, NAMES)[0] == 3.0
+    assert stlgan.formula.robustness(formula, trace, NAMES, trace=True).shape == (1, 2)
+    assert stlgan.formula.satisfied(formula, trace, NAMES)[0]

@@ -79,14 +79,16 @@ class MujocoSystem(System):
         dynamics: a fitted :class:`~stlgan.nn.dynamics.DynamicsModel` of the agent state, or
             None (fit one with :meth:`fit_dynamics` before rolling out).
         cache_dir: the PPO expert cache (default :func:`stlgan.train.ppo_expert.default_cache_dir`).
+        retrain: train a new PPO expert (replacing the cached one) the next time :meth:`expert` runs.
     """
 
     horizon = HORIZON
     gym_id: str = ""
 
-    def __init__(self, dynamics: Any = None, cache_dir: str | None = None) -> None:
+    def __init__(self, dynamics: Any = None, cache_dir: str | None = None, retrain: bool = False) -> None:
         self.dynamics = dynamics
         self.cache_dir = cache_dir
+        self.retrain = retrain
 
     def params(self) -> dict[str, Any]:
         return {**super().params(), "gym_id": self.gym_id, "dynamics": "learned"}
@@ -135,11 +137,8 @@ class MujocoSystem(System):
         if demos.actions is None:
             raise SchemaError(f"fitting the {self.name} dynamics needs demonstrations with actions")
         self._check_states(demos)
-        lengths = demos.meta.get("lengths") if isinstance(demos.meta, dict) else None
         data = Transitions.from_trajectories(
-            demos.states[:, :, : self.n_agent],
-            demos.actions,
-            None if lengths is None else np.asarray(lengths),
+            demos.states[:, :, : self.n_agent], demos.actions, episode_lengths(demos)
         )
         if extra is not None:
             data = data.concat(extra)
@@ -204,18 +203,18 @@ class MujocoSystem(System):
         n: int,
         rng: np.random.Generator,
         progress: ProgressCallback | None = None,
-        *,
-        retrain: bool = False,
     ):
-        """``n`` demonstrations of the cached PPO expert (trained first if the cache has none).
+        """``n`` demonstrations of the cached PPO expert (trained first if the cache has none, or
+        if :attr:`retrain` is set), recorded in the real simulator.
 
         Raises:
-            ArtifactError: the cached expert is corrupt (pass ``retrain=True`` to replace it).
+            ArtifactError: the cached expert is corrupt (set ``retrain`` to replace it).
         """
         from stlgan.train.ppo_expert import expert_episodes, get_expert
 
         n = check_count(n)
-        expert, trained = get_expert(self.name, cache_dir=self.cache_dir, retrain=retrain)
+        expert, trained = get_expert(self.name, cache_dir=self.cache_dir, retrain=self.retrain)
+        self.retrain = False  # retrain once, not on every call
         episodes = expert_episodes(
             expert, n, self.horizon, seed=int(rng.integers(2**31 - n)), progress=progress
         )
@@ -256,8 +255,8 @@ class PendulumSystem(MujocoSystem):
     control_names = ("force",)
     dt = 0.04  # 2 MuJoCo steps of 0.02 s
 
-    def __init__(self, dynamics: Any = None, cache_dir: str | None = None) -> None:
-        super().__init__(dynamics, cache_dir)
+    def __init__(self, dynamics: Any = None, cache_dir: str | None = None, retrain: bool = False) -> None:
+        super().__init__(dynamics, cache_dir, retrain)
         self.control_low = np.array([-3.0])
         self.control_high = np.array([3.0])
 
@@ -290,10 +289,21 @@ class ReacherSystem(MujocoSystem):
     control_names = ("tau1", "tau2")
     dt = 0.02  # 2 MuJoCo steps of 0.01 s
 
-    def __init__(self, dynamics: Any = None, cache_dir: str | None = None) -> None:
-        super().__init__(dynamics, cache_dir)
+    def __init__(self, dynamics: Any = None, cache_dir: str | None = None, retrain: bool = False) -> None:
+        super().__init__(dynamics, cache_dir, retrain)
         self.control_low = np.array([-1.0, -1.0])
         self.control_high = np.array([1.0, 1.0])
+
+    def step(self, x_ag: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
+        """The learned step, with each ``(cos θ, sin θ)`` pair projected back onto the unit circle.
+
+        The projection keeps long rollouts of the learned model on the state manifold (a model
+        error in a cosine would otherwise accumulate into an impossible angle).
+        """
+        nxt = super().step(x_ag, u)
+        cos, sin, rest = nxt[..., 0:2], nxt[..., 2:4], nxt[..., 4:]
+        norm = torch.sqrt(cos**2 + sin**2 + 1e-12)
+        return torch.cat([cos / norm, sin / norm, rest], dim=-1)
 
     def split_observation(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Observation ``[cos θ1, cos θ2, sin θ1, sin θ2, target_x, target_y, ω1, ω2, d_x, d_y, d_z]``."""
@@ -344,6 +354,16 @@ class ReacherSystem(MujocoSystem):
             targets[filled : filled + len(draw)] = draw
             filled += len(draw)
         return np.repeat(targets[:, None, :], self.horizon + 1, axis=1)
+
+
+def episode_lengths(demos: Any) -> np.ndarray:
+    """Steps simulated per demonstration ``[N]``: ``meta["lengths"]`` (written by these systems,
+    kept aligned by ``subset``/``concatenate``), or ``T`` for every row when absent or mismatched."""
+    n, horizon = len(demos.labels), demos.horizon
+    lengths = demos.meta.get("lengths") if isinstance(demos.meta, dict) else None
+    if isinstance(lengths, list) and len(lengths) == n:
+        return np.clip(np.asarray(lengths, dtype=np.int64), 0, horizon)
+    return np.full(n, horizon, dtype=np.int64)
 
 
 def reacher_fingertip(theta1: float, theta2: float) -> tuple[float, float]:

@@ -197,7 +197,7 @@ def fit_dynamics(
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
-            total += float(loss) * idx.numel()
+            total += float(loss.detach()) * idx.numel()
             count += idx.numel()
         train_mse = total / max(count, 1)
     model.eval()

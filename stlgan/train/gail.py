@@ -14,13 +14,14 @@ saved, loaded and evaluated exactly as the expert is.
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from typing import Any
 
 import numpy as np
 
-from stlgan.envs.mujoco import require_extra
+from stlgan.envs.mujoco import episode_lengths, require_extra
 from stlgan.errors import SchemaError, StlganError
 from stlgan.train.ppo_expert import EXPERT_SETTINGS, PPOExpert, Progress, make_env
 
@@ -44,7 +45,7 @@ def demonstration_transitions(system: Any, demos: Any) -> dict[str, np.ndarray]:
     system._check_states(demos)
     obs = system.observations(demos)
     horizon = demos.horizon
-    lengths = np.asarray(demos.meta.get("lengths", [horizon] * len(demos.labels)))
+    lengths = episode_lengths(demos)
     keep = np.arange(horizon)[None, :] < lengths[:, None]
     dones = np.arange(horizon)[None, :] == (lengths[:, None] - 1)
     return {
@@ -138,7 +139,16 @@ def train_gail(
             if progress is not None:
                 progress(min(rounds_done[0] * trainer.gen_train_timesteps, total), total)
 
-        trainer.train(total, callback=report)
+        # imitation draws a tqdm bar per round on stderr; stlgan reports through ``progress``.
+        previous = os.environ.get("TQDM_DISABLE")
+        os.environ["TQDM_DISABLE"] = "1"
+        try:
+            trainer.train(total, callback=report)
+        finally:
+            if previous is None:
+                os.environ.pop("TQDM_DISABLE", None)
+            else:
+                os.environ["TQDM_DISABLE"] = previous
     policy = PPOExpert(
         system.name,
         learner.policy.state_dict(),

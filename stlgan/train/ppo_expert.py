@@ -128,6 +128,8 @@ class PPOExpert:
         obs_clip: float | None = _OBS_CLIP,
     ) -> None:
         import torch
+
+        require_extra("stable_baselines3", "PPO experts")
         from stable_baselines3.common.policies import ActorCriticPolicy
 
         self.system_name = system_name

@@ -157,8 +157,6 @@ def leading_comments(text: str) -> list[str]:
         if stripped and not stripped.startswith("#"):
             break
         lines.append(line.rstrip())
-    while lines and not lines[-1]:
-        lines.pop()
     return lines
 
 

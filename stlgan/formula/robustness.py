@@ -361,6 +361,8 @@ class _Evaluator:
         start, end = _bounds(interval, lo, self.last)
         steps = hi - lo + 1
         defined = min(hi, self.last - start) - lo + 1  # steps whose window has samples
+        if defined <= 0:
+            return np.full((steps, self.batch), np.nan)
         child_lo, child_hi = lo + start, min(hi + end, self.last)
         # A one-signal predicate is a monotone map g of its signal (rounding included), and
         # min/max commute with monotone maps: G (c·y > b) = g(min y) for c > 0, g(max y) for c < 0.
@@ -373,21 +375,16 @@ class _Evaluator:
                 combine, identity = _DUAL[combine], -identity
         else:
             values = self.values(child, child_lo, child_hi)
-        if defined == steps == 1:
+        if defined == 1:  # one window: all of `values`
             result = combine.reduce(values, axis=0, keepdims=True)
+        elif interval is None:  # suffix min/max: the window of every step reaches the end
+            result = combine.accumulate(values[::-1], axis=0)[::-1][:defined]
         else:
-            out = np.full((steps, self.batch), np.nan)
-            if defined == 1:
-                out[0] = combine.reduce(values, axis=0)
-            elif interval is None:  # suffix min/max: the window of every step reaches the end
-                out[:defined] = combine.accumulate(values[::-1], axis=0)[::-1][:defined]
-            elif defined > 1:
-                out[:defined] = _sliding(combine, identity, values, end - start + 1, defined)
-            result = out
+            result = _sliding(combine, identity, values, end - start + 1, defined)
         if monotone is not None:
             coef = monotone.terms[0][0]
             result = self._compare(monotone, result * coef if coef != 1.0 else result)
-        return result
+        return _pad_undefined(result, steps)
 
     def _until(
         self, left: Formula, right: Formula, interval: Interval | None, lo: int, hi: int
@@ -396,9 +393,8 @@ class _Evaluator:
         start, end = _bounds(interval, lo, self.last)
         steps = hi - lo + 1
         defined = min(hi, self.last - start) - lo + 1
-        out = np.full((steps, self.batch), np.nan)
         if defined <= 0:
-            return out
+            return np.full((steps, self.batch), np.nan)
         right_hi = min(hi + end, self.last)
         width = end - start + 1
         # Right child on [lo+a, right_hi], padded with −inf (no witness past the end) so that every
@@ -416,8 +412,16 @@ class _Evaluator:
         result = _sliding_until(rights, lefts_all[start:], width, defined)
         if start > 0:
             np.minimum(result, _sliding(np.minimum, _INF, lefts_all, start, defined), out=result)
-        out[:defined] = result
-        return out
+        return _pad_undefined(result, steps)
+
+
+def _pad_undefined(values: np.ndarray, steps: int) -> np.ndarray:
+    """``values`` for the first steps, then NaN rows (undefined: windows past the end) up to ``steps``."""
+    if len(values) == steps:
+        return values
+    out = np.full((steps, values.shape[1]), np.nan)
+    out[: len(values)] = values
+    return out
 
 
 _DUAL: dict[np.ufunc, np.ufunc] = {np.minimum: np.maximum, np.maximum: np.minimum}
@@ -490,7 +494,7 @@ def _sliding_until(rights: np.ndarray, lefts: np.ndarray, width: int, count: int
 #: Traces evaluated together: small enough that the temporaries of one chunk stay in cache and
 #: are reused from chunk to chunk (fresh multi-megabyte arrays cost more in page faults than in
 #: arithmetic), large enough that the per-node Python overhead is shared by many traces.
-CHUNK = 1024
+CHUNK = 2048
 
 
 def _evaluate(

@@ -324,7 +324,7 @@ class CompiledFormula(nn.Module):
             ``[B]`` (or ``[B, T+1]``) in the module's dtype.
 
         Raises:
-            SchemaError: ``signals`` is not ``[B, T+1, D]`` with D = ``len(feature_names)``.
+            SchemaError: ``signals`` is not a finite ``[B, T+1, D]`` array, D = ``len(feature_names)``.
             EvaluationError: the value at t = 0 needs a window that starts past the end.
         """
         x = self._checked(signals)
@@ -332,12 +332,11 @@ class CompiledFormula(nn.Module):
         self._check_defined(length)
         last = length - 1
         if isinstance(self._root, _Const):
-            value = torch.full((batch, length if trace else 1), np.inf if self._root.value else -np.inf)
-            # Keep the result attached to the signals (zero gradient) so a loss can still backprop.
-            value = value.to(x.dtype) + 0.0 * x[:, :1, 0]
-            out = value
+            value = np.inf if self._root.value else -np.inf
+            out = torch.full((batch, length if trace else 1), value, dtype=x.dtype, device=x.device)
+            out = out + 0.0 * x[:, :1, 0]  # attached to the signals (zero gradient): a loss can backprop
         else:
-            predicates = x @ self.coefficients.T - self.offsets  # [B, T+1, P]
+            predicates = nn.functional.linear(x, self.coefficients, -self.offsets)  # [B, T+1, P]
             evaluator = _Evaluator(predicates, hard, self._operator_beta(length), self.h)
             out = evaluator.values(self._root, 0, last if trace else 0)
         if not trace:
@@ -360,7 +359,15 @@ class CompiledFormula(nn.Module):
             )
         if signals.is_complex() or signals.dtype == torch.bool:
             raise SchemaError(f"signals must be real-valued, got dtype {signals.dtype}")
-        return signals.to(device=self.coefficients.device, dtype=self.dtype)
+        x = signals.to(device=self.coefficients.device, dtype=self.dtype)
+        finite = torch.isfinite(x)
+        if not bool(finite.all()):
+            trace_index, step, column = (int(i) for i in torch.nonzero(~finite)[0])
+            raise SchemaError(
+                f"signal {self.feature_names[column]!r} is {x[trace_index, step, column].item()} in trace "
+                f"{trace_index} at step {step}; signals must be finite"
+            )
+        return x
 
     def _check_defined(self, length: int) -> None:
         """Raise EvaluationError (the exact monitor's message) if t = 0 needs a window past the end."""
@@ -387,7 +394,7 @@ class CompiledFormula(nn.Module):
             base = self.beta
         else:
             longest = _longest_operands(self._root, length)
-            base = max(DEFAULT_BETA, SOUNDNESS_MARGIN * minimum_beta_h(longest) / self.h)
+            base = max(DEFAULT_BETA, _sound_beta_h(longest) / self.h)
         return base * self.temperature
 
 

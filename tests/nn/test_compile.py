@@ -162,6 +162,10 @@ def test_bad_signals_are_refused():
     for bad in (torch.zeros(3, 4), torch.zeros(2, 4, 3), torch.zeros(2, 0, 2), np.array([[["a", "b"]]])):
         with pytest.raises(SchemaError, match="signals"):
             compiled(bad)
+    nan = torch.zeros(2, 4, 2, dtype=torch.float64)
+    nan[1, 2, 1] = float("nan")
+    with pytest.raises(SchemaError, match="signal 'y' is nan in trace 1 at step 2"):
+        compiled(nan)
     with pytest.raises(SchemaError, match="duplicate"):
         compile_formula(gt("x", 0.0), ("x", "x"))
 

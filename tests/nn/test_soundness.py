@@ -33,8 +33,15 @@ def test_smooth_sign_equals_exact_sign(formula, x, scale):
         assume(False)
     decided = np.abs(exact) > 1e-6 * scale
     assume(decided.any())
-    smooth = compile_formula(formula, SIGNALS)(torch.tensor(x)).numpy()
+    compiled = compile_formula(formula, SIGNALS)
+    smooth = compiled(torch.tensor(x)).numpy()
     assert np.array_equal(np.sign(smooth[decided]), np.sign(exact[decided])), (str(formula), exact, smooth)
+    # Every step of the trace, not only t = 0 (undefined steps are NaN in both).
+    exact_trace = robustness(formula, x, SIGNALS, trace=True)
+    smooth_trace = compiled(torch.tensor(x), trace=True).numpy()
+    assert np.array_equal(np.isnan(smooth_trace), np.isnan(exact_trace))
+    decided_steps = np.abs(np.nan_to_num(exact_trace)) > 1e-6 * scale
+    assert np.array_equal(np.sign(smooth_trace[decided_steps]), np.sign(exact_trace[decided_steps]))
 
 
 @settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))

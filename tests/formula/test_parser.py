@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from stlgan.errors import StlganError, StlSyntaxError
-from stlgan.formula import parse, parse_file
+from stlgan.formula import parse, parse_file, to_string
 from stlgan.formula.ast import (
     FALSE,
     TRUE,
@@ -19,6 +21,7 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
+from tests.strategies import formulas
 
 
 def pred(name: str, op: str, bound: float, coef: float = 1.0) -> Predicate:
@@ -254,3 +257,73 @@ def test_no_lark_exception_escapes_deep_nesting():
         parse("!" * 5000 + "(x > 1)")
     deep = parse("!" * 50 + "(x > 1)")
     assert sum(isinstance(node, Not) for node in deep.walk()) == 50
+
+
+# -- fuzzing: any text either parses or raises StlSyntaxError ---------------------------------
+
+_TOKENS = [
+    "x",
+    "y_1",
+    "G",
+    "F",
+    "U",
+    "[",
+    "]",
+    ",",
+    ":",
+    "(",
+    ")",
+    "!",
+    "&",
+    "|",
+    "->",
+    "<",
+    "<=",
+    ">",
+    ">=",
+    "*",
+    "+",
+    "-",
+    "0",
+    "1",
+    "2.5",
+    "e",
+    "#",
+    "\n",
+    "true",
+    "false",
+    "and",
+    "□",
+    "∧",
+    "≤",
+    "$",
+    "=",
+]
+_FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+def _parse_or_syntax_error(text: str) -> None:
+    try:
+        parsed = parse(text)
+    except StlSyntaxError as error:
+        lines = text.splitlines() or [""]
+        assert 1 <= error.line <= len(lines) and error.column >= 1
+        assert error.excerpt.count("^") == 1
+    else:
+        assert parse(to_string(parsed)) == parsed
+
+
+@_FUZZ
+@given(st.lists(st.sampled_from([*_TOKENS, " "]), max_size=30).map("".join))
+def test_fuzzed_token_soup_never_raises_anything_else(text):
+    _parse_or_syntax_error(text)
+
+
+@_FUZZ
+@given(formulas(max_depth=3), st.data())
+def test_mutated_prints_never_raise_anything_else(formula, data):
+    text = to_string(formula)
+    position = data.draw(st.integers(0, len(text)))
+    insert = data.draw(st.sampled_from(["", "(", ")", "[", "]", "&", "G", "1", ",", "!", "x"]))
+    cut = data.draw(st.integers(0, 2))
+    _parse_or_syntax_error(text[:position] + insert + text[position + cut :])

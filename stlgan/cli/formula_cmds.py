@@ -147,7 +147,8 @@ def edit_command(
     formula = parse(text, source=source)
     for new in add or ():
         formula = edit.add_conjunct(formula, parse(new, source="--add"))
-    for old, new in replace or ():  # pairs of strings: see _TwoValueReplace
+    pairs: list[tuple[str, str]] = list(replace or ())  # type: ignore[arg-type]  # see _TwoValueReplace
+    for old, new in pairs:
         formula = edit.replace(
             formula, parse(old, source="--replace OLD"), parse(new, source="--replace NEW")
         )

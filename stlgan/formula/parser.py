@@ -359,7 +359,7 @@ def _unclosed_parenthesis(tokens: list[Token]) -> Token | None:
 def _syntax_error(text: str, exc: UnexpectedInput, source: str) -> StlSyntaxError:
     """Translate a lark exception into one StlSyntaxError that says what was expected, in words."""
     if isinstance(exc, UnexpectedCharacters):
-        char = text[exc.pos_in_stream]
+        char = text[exc.pos_in_stream or 0]
         if char == "=":
             return _error_at(
                 text, source, exc.line, exc.column, "'=' is not a comparison", "one of <, <=, >, >="

@@ -19,7 +19,13 @@ import typer
 from stlgan.cli.app import app, fail
 
 #: Default sizes of ``stlgan generate`` (the paper's data sets).
-DEFAULT_SIZES = {"navigation": 1000, "navigation-ood": 1000, "driving": 800}
+DEFAULT_SIZES = {
+    "navigation": 1000,
+    "navigation-ood": 1000,
+    "driving": 800,
+    "mujoco-pendulum": 1000,
+    "mujoco-reacher": 1000,
+}
 
 
 @contextlib.contextmanager
@@ -55,12 +61,27 @@ def generate(
     ] = None,
     negatives: Annotated[int, typer.Option("--negatives", help="Also add K negatives (labelled -1).")] = 0,
     seed: Annotated[int, typer.Option("--seed", help="Random seed: same seed → same file.")] = 0,
+    cache: Annotated[
+        Path | None,
+        typer.Option(
+            "--cache", help="MuJoCo systems: PPO expert cache folder (default ~/.cache/stlgan/experts)."
+        ),
+    ] = None,
+    retrain: Annotated[
+        bool,
+        typer.Option("--retrain", help="MuJoCo systems: train a new PPO expert, replacing the cached one."),
+    ] = False,
 ) -> None:
     """Generate demonstrations of a case-study system (reproducible; written atomically)."""
     from stlgan.envs import get_system
     from stlgan.envs.generate import generate_demonstrations
 
     system = get_system(env)
+    if hasattr(system, "cache_dir"):  # the MuJoCo systems' PPO expert cache (stlgan.train.ppo_expert)
+        system.cache_dir = None if cache is None else str(cache)
+        system.retrain = retrain
+    elif cache is not None or retrain:
+        raise fail(f"--cache and --retrain apply to the MuJoCo systems only, not {system.name}")
     size = DEFAULT_SIZES.get(system.name, 100) if n is None else n
     with _progress(f"generating {system.name}") as update:
         demos = generate_demonstrations(system, size, negatives=negatives, seed=seed, progress=update)

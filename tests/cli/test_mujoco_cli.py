@@ -1,0 +1,58 @@
+"""`stlgan generate` for the MuJoCo systems: the verified expert cache through the CLI (needs the extra)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture
+def cached_expert(tmp_path, monkeypatch):
+    """A tiny PPO pendulum expert stored in a fresh cache folder (trained in-process, ~100 steps)."""
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("stable_baselines3")
+    from stlgan.train import ppo_expert
+
+    tiny = ppo_expert.ExpertSettings(
+        timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,)
+    )
+    monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, "mujoco-pendulum", tiny)
+    cache = tmp_path / "cache"
+    ppo_expert.store_expert(ppo_expert.train_expert("mujoco-pendulum", seed=0), cache)
+    return cache
+
+
+def test_generate_uses_the_cached_expert(cli, cached_expert, tmp_path):
+    out = tmp_path / "demos.npz"
+    result = cli("generate", "mujoco-pendulum", "-n", "3", "--cache", str(cached_expert), "-o", str(out))
+    assert result.exit_code == 0, result.stderr
+    from stlgan.data import load_demonstrations
+
+    demos = load_demonstrations(out)
+    assert demos.env == "mujoco-pendulum" and demos.features.shape == (3, 51, 4)
+    assert demos.meta["expert"]["trained_now"] is False and len(demos.meta["rewards"]) == 3
+    assert np.isclose(demos.meta["reward_mean"], np.mean(demos.meta["rewards"]))
+
+
+def test_a_corrupt_cached_expert_is_refused_and_names_retrain(cli, cached_expert, tmp_path):
+    bundle = cached_expert / "mujoco-pendulum.pt"
+    manifest = json.loads((cached_expert / "mujoco-pendulum.json").read_text())
+    bundle.write_bytes(bundle.read_bytes()[:-10] + b"0123456789")
+    out = tmp_path / "demos.npz"
+    result = cli("generate", "mujoco-pendulum", "-n", "2", "--cache", str(cached_expert), "-o", str(out))
+    assert result.exit_code == 2
+    assert (
+        "corrupt expert" in result.stderr
+        and "--retrain" in result.stderr
+        and "Traceback" not in result.stderr
+    )
+    assert not out.exists()
+    # The refused files are left for the user to inspect or replace with --retrain.
+    assert json.loads((cached_expert / "mujoco-pendulum.json").read_text()) == manifest
+
+
+def test_cache_options_are_refused_for_other_systems(cli, tmp_path):
+    result = cli("generate", "navigation", "-n", "2", "--retrain", "-o", str(tmp_path / "d.npz"))
+    assert result.exit_code == 2 and "MuJoCo systems only" in result.stderr

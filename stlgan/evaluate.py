@@ -134,8 +134,13 @@ def evaluate_policy(
     Initial agent states come from the system's ``P0`` and environments from its own generator,
     both seeded by ``seed`` (so two policies evaluated with one seed face the same episodes).
 
+    Systems with an ``evaluate_in_simulator`` method (the MuJoCo systems, whose dynamics are
+    learned) run the policy in their real simulator instead, and add the environment's own reward
+    as ``reward_mean`` and ``reward_std`` (over episodes).
+
     Returns:
-        See :func:`evaluate_features`; plus ``"formula"`` (ascii text).
+        See :func:`evaluate_features`; plus ``"formula"`` (ascii text) and, for simulator systems,
+        ``"reward_mean"``, ``"reward_std"``.
     """
     import torch
 
@@ -145,6 +150,15 @@ def evaluate_policy(
     if n < 1:
         raise StlganError(f"the number of evaluation episodes must be at least 1, got {n}")
     formula = default_formula(system) if formula is None else formula
+    if hasattr(system, "evaluate_in_simulator"):
+        # Systems with learned dynamics (MuJoCo) are judged in their real simulator, which also
+        # gives the environment's own reward (stlgan.envs.mujoco).
+        rewards, sim_features, sim_env = system.evaluate_in_simulator(policy, n, seed)
+        result = evaluate_features(system, formula, sim_features, sim_env)
+        result["formula"] = to_string(formula)
+        result["reward_mean"] = float(np.mean(rewards))
+        result["reward_std"] = float(np.std(rewards))
+        return result
     rng = np.random.default_rng(seed)
     starts = sample_starts(system, n, rng)
     features = []

@@ -176,6 +176,20 @@ class MujocoSystem(System):
         x_ag, x_env = self.split_observation(episodes.observations)
         return episodes, x_ag, x_env
 
+    def evaluate_in_simulator(
+        self, policy: Any, n: int, seed: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Rewards and trajectories of ``policy`` in the real simulator (what ``stlgan evaluate`` reports).
+
+        Returns:
+            ``(rewards [n], features [n, T+1, D], env_traj [n, T+1, n_e])``: each episode's return
+            (the environment's own reward) and the features of the simulated trajectories.
+        """
+        episodes, x_ag, x_env = self.simulate_policy(policy, n, seed)
+        with torch.no_grad():
+            feats = self.features(torch.as_tensor(x_ag), torch.as_tensor(x_env)).numpy()
+        return episodes.returns, feats, x_env
+
     def episodes_to_demonstrations(self, episodes: Any, labels: np.ndarray, meta: dict[str, Any]):
         """Recorded :class:`~stlgan.train.ppo_expert.Episodes` as demonstrations of this system.
 

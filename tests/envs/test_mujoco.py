@@ -227,3 +227,19 @@ def test_pendulum_episodes_are_padded_after_the_pole_falls(extra):
     assert length < 50 and episodes.returns[0] == length
     assert np.array_equal(episodes.observations[0, length], episodes.observations[0, -1])
     assert np.all(episodes.actions[0, length:] == 0)
+
+
+def test_evaluate_policy_runs_mujoco_systems_in_the_simulator_and_reports_reward(extra):
+    from stlgan.evaluate import evaluate_policy
+    from stlgan.formula import parse
+    from stlgan.nn.policy import LSTMPolicy
+
+    pendulum = PendulumSystem()  # no dynamics model: evaluation never uses the learned model
+    policy = LSTMPolicy(4, pendulum.control_low, pendulum.control_high, hidden_size=8, num_layers=1)
+    result = evaluate_policy(pendulum, policy, parse("G[0,50] (theta < 0.2 & theta > -0.2)"), n=3, seed=0)
+    assert result["n"] == 3 and 0.0 <= result["success_rate"] <= 1.0
+    assert 1.0 <= result["reward_mean"] <= 50.0 and result["reward_std"] >= 0.0
+    # A pole kept upright for all 50 steps earns 50 and satisfies the formula, and only then.
+    rewards, feats, _ = pendulum.evaluate_in_simulator(policy, 3, 0)
+    upright = np.all(np.abs(feats[:, :, 1]) < 0.2, axis=1)
+    assert np.array_equal(rewards == 50.0, upright)

@@ -113,6 +113,8 @@ def main() -> None:
 
     torch.set_num_threads(args.threads)
     dtype = getattr(torch, args.dtype)
+    # stlcg++ builds its masks with torch.ones(...) in the default dtype: make that the run's dtype.
+    torch.set_default_dtype(dtype)
     traces_np = make_traces(args.n, args.length, seed=0)
     traces = torch.tensor(traces_np, dtype=dtype)
     formulas = {

@@ -29,10 +29,11 @@ own operand count ``n`` (the 5% margin keeps rounding from flipping a sign at th
 ``max(2.5, 1.05 · minimum_beta_h(n_max) / h)``. Raising :attr:`CompiledFormula.temperature` sharpens
 every operator, and the smooth robustness tends to the exact one.
 
-Negation is the negation of the child's smooth robustness. No negation normal form is needed:
-``SSmin(x) = −SSM(−x)`` holds exactly, so ``¬G φ`` and ``F ¬φ`` (and De Morgan's laws, and
-``¬(x ≤ 4)`` vs ``x > 4``) compile to the same numbers; only ``¬(φ U ψ)`` has no dual and stays a
-negation, which is sound too.
+The formula is first put in negation normal form (:func:`stlgan.formula.edit.negation_normal_form`:
+implications eliminated, ``!`` pushed to the predicates), which lets nested ``∧``/``∨`` flatten into
+one smooth min/max. It changes no value: ``SSmin(x) = −SSM(−x)`` holds exactly, so ``¬G φ`` and
+``F ¬φ`` (De Morgan's laws, ``¬(x ≤ 4)`` vs ``x > 4``) give the same numbers. ``¬`` stays only above
+``Until`` (it has no dual in the language), where it is the negation of the smooth value — sound too.
 
 Constants ``true``/``false`` are absorbed at compile time (``φ ∧ true = φ``, ``F true = true``,
 ``φ U false = false``, …) so no infinity enters the smooth path. A formula that is constant
@@ -66,6 +67,7 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
+from stlgan.formula.edit import negation_normal_form
 from stlgan.nn.smooth import DEFAULT_BETA, binary_softmax_max, minimum_beta_h, sliding_windows
 
 __all__ = ["CompiledFormula", "compile_formula"]
@@ -281,7 +283,7 @@ class CompiledFormula(nn.Module):
         )
 
         builder = _Builder({name: i for i, name in enumerate(names)})
-        self._root = builder.build(formula)
+        self._root = builder.build(negation_normal_form(formula))
         rows = sorted(builder.rows.items(), key=lambda item: item[1])
         coefficients = torch.tensor([list(a) for (a, _), _ in rows], dtype=dtype).reshape(
             len(rows), len(names)

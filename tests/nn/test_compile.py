@@ -132,7 +132,7 @@ def test_constant_formulas_are_infinite_and_constants_are_absorbed(rng):
     )
 
 
-def test_negation_needs_no_normal_form(rng):
+def test_negation_compiles_like_its_normal_form(rng):
     # SSmin(x) = −SSM(−x) exactly, so ¬ over G/&/predicates equals its negation normal form.
     x = torch.tensor(rng.normal(size=(6, 8, 2)))
     pairs = [

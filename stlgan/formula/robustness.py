@@ -309,10 +309,8 @@ class _Evaluator:
                 return _reduce(np.maximum, [self.values(o, lo, hi) for o in operands])
             case Implies(left=left, right=right):
                 return np.maximum(np.negative(self.values(left, lo, hi)), self.values(right, lo, hi))
-            case Always(child=child, interval=interval):
-                return self._window(np.minimum, _INF, child, interval, lo, hi)
-            case Eventually(child=child, interval=interval):
-                return self._window(np.maximum, -_INF, child, interval, lo, hi)
+            case Always() | Eventually():
+                return self._temporal(node, lo, hi)
             case Until(left=left, right=right, interval=interval):
                 return self._until(left, right, interval, lo, hi)
             case _:
@@ -348,42 +346,68 @@ class _Evaluator:
             return total
         return np.subtract(node.bound, total, out=total)
 
+    def _temporal(self, node: Always | Eventually, lo: int, hi: int) -> np.ndarray:
+        """``G``/``F``: min/max of the child over ``[t+a, min(t+b, T)]`` for ``t = lo..hi``.
+
+        A chain of ``G``/``F`` over a one-signal predicate ``g(y) = c·y − b`` is windowed on the raw
+        signal and mapped once at the end: ``g`` is monotone (rounding included) and min/max
+        commute with monotone maps — ``G (c·y > b) = g(min y)`` for ``c > 0``, ``g(max y)`` for
+        ``c < 0`` — which saves a full pass and a copy per level.
+        """
+        source = _monotone_source(node)
+        if source is None:
+            combine, identity = (np.minimum, _INF) if isinstance(node, Always) else (np.maximum, -_INF)
+            child_lo, child_hi = self._child_range(node, lo, hi)
+            values = self.values(node.child, child_lo, child_hi) if child_lo <= child_hi else None
+            return self._window(node, combine, identity, values, lo, hi)
+        predicate, increasing = source
+        raw = self._raw(node, lo, hi, increasing)
+        coef = predicate.terms[0][0]
+        return self._compare(predicate, raw * coef if coef != 1.0 else raw)
+
+    def _raw(self, node: Formula, lo: int, hi: int, increasing: bool) -> np.ndarray:
+        """A ``G``/``F`` chain evaluated on the raw signal of its predicate (see :meth:`_temporal`).
+
+        Returns a fresh array, except for the predicate itself (a view of the series).
+        """
+        if isinstance(node, Predicate):
+            return self._column(node.terms[0][1], lo, hi)
+        assert isinstance(node, Always | Eventually)  # guaranteed by _monotone_source
+        takes_min = isinstance(node, Always) == increasing  # a decreasing g swaps min and max
+        combine, identity = (np.minimum, _INF) if takes_min else (np.maximum, -_INF)
+        child_range = self._child_range(node, lo, hi)
+        values = self._raw(node.child, *child_range, increasing) if child_range[0] <= child_range[1] else None
+        return self._window(node, combine, identity, values, lo, hi)
+
+    def _child_range(self, node: Always | Eventually, lo: int, hi: int) -> tuple[int, int]:
+        """The steps ``[lo+a, min(hi+b, T)]`` of the child that ``node`` needs on ``lo..hi``."""
+        start, end = _bounds(node.interval, lo, self.last)
+        return lo + start, min(hi + end, self.last)
+
     def _window(
         self,
+        node: Always | Eventually,
         combine: np.ufunc,
         identity: float,
-        child: Formula,
-        interval: Interval | None,
+        values: np.ndarray | None,
         lo: int,
         hi: int,
     ) -> np.ndarray:
-        """``G``/``F``: combine (min/max) of the child over ``[t+a, min(t+b, T)]`` for ``t = lo..hi``."""
-        start, end = _bounds(interval, lo, self.last)
+        """``combine`` of ``values`` (the child on :meth:`_child_range`) over each step's window.
+
+        Returns ``[hi − lo + 1, B]``, NaN at steps whose window starts past the end.
+        """
+        start, end = _bounds(node.interval, lo, self.last)
         steps = hi - lo + 1
         defined = min(hi, self.last - start) - lo + 1  # steps whose window has samples
-        if defined <= 0:
+        if defined <= 0 or values is None:
             return np.full((steps, self.batch), np.nan)
-        child_lo, child_hi = lo + start, min(hi + end, self.last)
-        # A one-signal predicate is a monotone map g of its signal (rounding included), and
-        # min/max commute with monotone maps: G (c·y > b) = g(min y) for c > 0, g(max y) for c < 0.
-        # Windowing the raw signal first and mapping the few results saves a pass and a copy.
-        monotone = child if isinstance(child, Predicate) and len(child.terms) == 1 else None
-        if monotone is not None:
-            coef, name = monotone.terms[0]
-            values = self._column(name, child_lo, child_hi)
-            if (coef >= 0) != monotone.is_greater:  # g decreasing: min of g = g of max
-                combine, identity = _DUAL[combine], -identity
-        else:
-            values = self.values(child, child_lo, child_hi)
         if defined == 1:  # one window: all of `values`
             result = combine.reduce(values, axis=0, keepdims=True)
-        elif interval is None:  # suffix min/max: the window of every step reaches the end
+        elif node.interval is None:  # suffix min/max: the window of every step reaches the end
             result = combine.accumulate(values[::-1], axis=0)[::-1][:defined]
         else:
             result = _sliding(combine, identity, values, end - start + 1, defined)
-        if monotone is not None:
-            coef = monotone.terms[0][0]
-            result = self._compare(monotone, result * coef if coef != 1.0 else result)
         return _pad_undefined(result, steps)
 
     def _until(
@@ -413,6 +437,16 @@ class _Evaluator:
         if start > 0:
             np.minimum(result, _sliding(np.minimum, _INF, lefts_all, start, defined), out=result)
         return _pad_undefined(result, steps)
+
+
+def _monotone_source(node: Formula) -> tuple[Predicate, bool] | None:
+    """For a chain of ``G``/``F`` ending in a one-signal predicate: the predicate and whether its map
+    ``g`` (signal → robustness) is increasing; None for anything else."""
+    while isinstance(node, Always | Eventually):
+        node = node.child
+    if isinstance(node, Predicate) and len(node.terms) == 1:
+        return node, (node.terms[0][0] >= 0) == node.is_greater
+    return None
 
 
 def _pad_undefined(values: np.ndarray, steps: int) -> np.ndarray:
@@ -448,10 +482,13 @@ def _sliding(combine: np.ufunc, identity: float, values: np.ndarray, width: int,
         values = values[:needed]
     if width == 1:
         return np.array(values[:count])
-    block = 1
-    level = values
-    while block * 2 <= width:  # level[i] = combine over values[i .. i+2*block−1]
-        level = combine(level[:-block], level[block:])
+    # level[i] = combine over values[i .. i+block−1]; built in one buffer, shrinking from the end.
+    length = needed - 1
+    level = combine(values[:length], values[1 : length + 1])
+    block = 2
+    while block * 2 <= width:
+        length -= block
+        combine(level[:length], level[block : block + length], out=level[:length])
         block *= 2
     return combine(level[:count], level[width - block : width - block + count])
 

@@ -73,8 +73,15 @@ class TLINetConfig:
             to the soundness bound ``n ≤ 1 + βh·e^{1+βh}`` for windows of ``horizon + 1`` samples).
         normalize: scale features by a robust per-feature offset/scale learned from the training
             data (thresholds are mapped back to real units when decoding).
+        straight_through: train with the decoded structure in the forward pass — binarised p and
+            κ, hard windows — and the soft relaxation's gradients in the backward pass (straight-
+            through estimator). The network's output then has the sign of the decoded formula's
+            robustness (only the sparse softmax stays smooth), so the accuracy being optimised is
+            the formula's. ``false``: the reference's fully soft forward pass.
         dtype: ``float64`` (default) or ``float32``; every parameter and buffer uses it.
         lr, epochs, batch_size: Adam learning rate, epochs, mini-batch size.
+        type_lr_scale: the learned operator types κ use ``type_lr_scale · lr`` (a type flips a
+            whole operator; at the full rate it oscillates).
         margin_weight: β1, the weight of the margin reward ``−β1·ε``.
         bimodal_weight: β2, the weight of the bimodal regulariser ``Σ θ(1−θ)`` on κ's and p's.
         l2_weight: weight of the l2 penalty on the Boolean activations p.
@@ -92,8 +99,10 @@ class TLINetConfig:
     beta: float = 2.5
     h: float = 1.0
     normalize: bool = True
+    straight_through: bool = True
     dtype: str = "float64"
     lr: float = 0.1
+    type_lr_scale: float = 0.1
     epochs: int = 200
     batch_size: int = 64
     margin_weight: float = 1e-3
@@ -160,7 +169,7 @@ class TLINetConfig:
             need(_is_int(layer.width) and layer.width >= 1, f"boolean[{i}].width must be ≥ 1")
         need(self.boolean[-1].width == 1, "the last Boolean layer must have width 1")
         need(self.dtype in DTYPES, f"dtype must be one of {DTYPES}, got {self.dtype!r}")
-        for name in ("beta", "h", "lr"):
+        for name in ("beta", "h", "lr", "type_lr_scale"):
             need(_is_num(getattr(self, name)) and getattr(self, name) > 0, f"{name} must be > 0")
         for name in ("margin_weight", "bimodal_weight", "l2_weight"):
             need(_is_num(getattr(self, name)) and getattr(self, name) >= 0, f"{name} must be ≥ 0")
@@ -168,6 +177,7 @@ class TLINetConfig:
             need(_is_int(getattr(self, name)) and getattr(self, name) >= 1, f"{name} must be an integer ≥ 1")
         need(_is_num(self.val_split) and 0 <= self.val_split < 1, "val_split must be in [0, 1)")
         need(isinstance(self.normalize, bool), "normalize must be true or false")
+        need(isinstance(self.straight_through, bool), "straight_through must be true or false")
 
     def to_dict(self) -> dict[str, Any]:
         """A plain, JSON/YAML-serialisable dict (inverse of :meth:`from_dict`)."""

@@ -176,6 +176,7 @@ class TemporalLayer(nn.Module):
         hard: bool,
         beta: float,
         h: float,
+        straight_through: bool = False,
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """Apply the temporal modules.
 
@@ -185,12 +186,16 @@ class TemporalLayer(nn.Module):
             sliding: evaluate at every start time (inner operator) instead of only at t = 0.
             hard: exact min/max over the hard window, decoded type.
             beta, h: sparse-softmax temperature and scale.
+            straight_through: soft mode with the decoded window and type in the forward pass and
+                the gradients of the soft window and of the κ-mix in the backward pass.
 
         Returns:
             ``(values, validity)``: ``[B, P, L]`` and ``[P, L]`` when sliding, else ``[B, P]`` and
             ``[P]``.
         """
         w = self.windows(hard=hard)  # [P, L]
+        if straight_through and not hard:
+            w = _straight_through(w >= 0.5, w)
         length = r.shape[-1]
         if sliding:
             x = sliding_windows(r, length, 0.0)  # [B, P, L, K]: row i = r[i : i+K], zero-padded
@@ -207,9 +212,11 @@ class TemporalLayer(nn.Module):
             )
             return out, inside.any(-1).to(r.dtype)
         kappa = self.kappa[:, None] if sliding else self.kappa
-        out = kappa * sparse_softmax_max(x, weights, beta, h) + (1 - kappa) * sparse_softmax_min(
-            x, weights, beta, h
-        )
+        top = sparse_softmax_max(x, weights, beta, h)
+        bottom = sparse_softmax_min(x, weights, beta, h)
+        out = kappa * top + (1 - kappa) * bottom
+        if straight_through:
+            out = _straight_through(torch.where(kappa > 0.5, top, bottom), out)
         return out, weights.sum(-1).clamp(max=1.0)
 
     @torch.no_grad()
@@ -252,10 +259,19 @@ class BooleanLayer(nn.Module):
         """``[m]`` bool: the decoded type (True = ∨, κ > 0.5)."""
         return self.kappa > 0.5
 
-    def forward(self, r: torch.Tensor, *, hard: bool, mask: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self,
+        r: torch.Tensor,
+        *,
+        hard: bool,
+        mask: torch.Tensor | None = None,
+        straight_through: bool = False,
+    ) -> torch.Tensor:
         """Inputs ``[B, n]`` → outputs ``[B, m]``.
 
-        Soft: averaged max/min, vectorised over the modules (one sort per sample). Hard: exact
+        Soft: averaged max/min, vectorised over the modules (one sort per sample); with
+        ``straight_through`` the forward value uses the binarised p and κ (exact max/min over the
+        selection, 0 when it is empty, as AM gives) and the gradient is that of the soft mix. Hard: exact
         max/min over the selected inputs (``mask``, default ``p ≥ 0.5``); an empty ∨ is −∞ (false)
         and an empty ∧ is +∞ (true), so a parent that selects it behaves as if it were absent.
         """
@@ -265,15 +281,29 @@ class BooleanLayer(nn.Module):
             top = torch.where(sel, x, torch.full_like(x, -math.inf)).amax(-1)
             bottom = torch.where(sel, x, torch.full_like(x, math.inf)).amin(-1)
             return torch.where(self.disjunction_mask(), top, bottom)
-        return self.kappa * averaged_max(x, self.p) + (1 - self.kappa) * averaged_min(x, self.p)
+        top, bottom = averaged_max(x, self.p), averaged_min(x, self.p)
+        out = self.kappa * top + (1 - self.kappa) * bottom
+        if not straight_through:
+            return out
+        chosen = self.hard_mask().to(x.dtype)
+        exact = torch.where(self.disjunction_mask(), averaged_max(x, chosen), averaged_min(x, chosen))
+        return _straight_through(exact, out)
 
     @torch.no_grad()
     def project_(self, generator: torch.Generator | None = None) -> None:
-        """Clamp p and κ to [0, 1]; revive all-zero rows of p with fresh U[0, 1) values, in place."""
+        """Clamp p and κ to [0, 1]; revive dead rows of p, in place.
+
+        A row is dead when it selects nothing (every ``p < 0.5``): its decoded module is empty and,
+        with the straight-through forward pass, its output is a constant 0 that no gradient can
+        fix. It is refilled with fresh U[0, 1) values whose largest is raised to 0.75, so the
+        module restarts with at least one operand (the reference revives only all-zero rows).
+        """
         self.p.data.clamp_(0.0, 1.0)
-        dead = (self.p <= 0).all(dim=1)
+        dead = (self.p < 0.5).all(dim=1)
         if bool(dead.any()):
             fresh = torch.rand(self.p.shape, generator=generator, dtype=self.p.dtype).to(self.p.device)
+            top = fresh.argmax(dim=1, keepdim=True)
+            fresh.scatter_(1, top, 0.75)
             self.p.data.copy_(torch.where(dead[:, None], fresh, self.p))
         if self.learned_type:
             self.kappa.data.clamp_(0.0, 1.0)
@@ -380,8 +410,11 @@ class TLINet(nn.Module):
         r = self.predicates(self.check_signals(signals), hard=hard)  # [B, P, L]
         valid = torch.ones(r.shape[1:], dtype=r.dtype, device=r.device)
         last = len(self.temporal) - 1
+        ste = self.config.straight_through
         for i, layer in enumerate(self.temporal):
-            r, valid = layer(r, valid, sliding=i < last, hard=hard, beta=self.beta, h=self.h)
+            r, valid = layer(
+                r, valid, sliding=i < last, hard=hard, beta=self.beta, h=self.h, straight_through=ste
+            )
         return r
 
     def combine(
@@ -390,7 +423,8 @@ class TLINet(nn.Module):
         """The Boolean layers: ``[B, P] → [B]``; ``masks`` overrides the hard selections per layer."""
         r = branches
         for i, layer in enumerate(self.boolean):
-            r = layer(r, hard=hard, mask=None if masks is None else masks[i])
+            mask = None if masks is None else masks[i]
+            r = layer(r, hard=hard, mask=mask, straight_through=self.config.straight_through)
         return r[:, 0]
 
     def forward(
@@ -434,6 +468,11 @@ class TLINet(nn.Module):
     def activation_groups(self) -> list[torch.Tensor]:
         """The Boolean activations ``p`` of every layer (the l2 regulariser's groups)."""
         return [layer.p for layer in self.boolean]
+
+
+def _straight_through(forward_value: torch.Tensor, surrogate: torch.Tensor) -> torch.Tensor:
+    """``forward_value`` in the forward pass, the gradient of ``surrogate`` in the backward pass."""
+    return forward_value.to(surrogate.dtype) + (surrogate - surrogate.detach())
 
 
 def _alternating_signs(coords: list[int]) -> list[float]:

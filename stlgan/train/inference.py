@@ -236,8 +236,7 @@ def train_inference(
     model.to(device)
     model.decode_masks = None  # the parameters will change; any earlier pruning is stale
 
-    trainable = [p for p in net.parameters() if p.requires_grad]
-    optimiser = torch.optim.Adam(trainable, lr=lr)
+    optimiser = torch.optim.Adam(_parameter_groups(net, lr), lr=lr)
     n_train = x_train.shape[0]
     best: tuple[tuple[int, float], int, dict[str, torch.Tensor]] | None = None
     last_metrics: dict[str, float] = {}
@@ -300,6 +299,21 @@ def train_inference(
     )
     model.meta = {**model.meta, "metrics": metrics}
     return model, metrics
+
+
+def _parameter_groups(net: TLINet, lr: float) -> list[dict[str, Any]]:
+    """Adam groups: the operator types κ learn at ``type_lr_scale · lr``, everything else at lr.
+
+    A learned type flips the whole operator (∧ ↔ ∨, G ↔ F); at the full rate it oscillates between
+    the two readings as positives and negatives take turns to violate the margin.
+    """
+    types = [layer.kappa for layer in [*net.temporal, *net.boolean] if layer.learned_type]
+    ids = {id(t) for t in types}
+    rest = [p for p in net.parameters() if p.requires_grad and id(p) not in ids]
+    groups: list[dict[str, Any]] = [{"params": rest, "lr": lr}]
+    if types:
+        groups.append({"params": types, "lr": lr * net.config.type_lr_scale})
+    return groups
 
 
 def evaluate_formula(

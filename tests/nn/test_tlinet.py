@@ -199,16 +199,23 @@ def test_coordinate_gains_are_signs_and_linear_directions_unit_vectors():
 
 
 # ------------------------------------------------------------------------------------------ network
-def test_gradients_reach_every_learned_parameter(rng):
+@pytest.mark.parametrize("straight_through", [True, False])
+def test_gradients_reach_every_learned_parameter(rng, straight_through):
     net = _net(
         temporal=[TemporalLayerConfig(), TemporalLayerConfig()],
         boolean=[BooleanLayerConfig(2), BooleanLayerConfig(1)],
+        straight_through=straight_through,
     )
     x = torch.as_tensor(rng.normal(size=(16, 11, 2)))
     net.fit_data(x, torch.Generator().manual_seed(0))
     labels = torch.as_tensor(np.where(rng.random(16) < 0.5, 1.0, -1.0))
+    inner, outer = net.temporal
     with torch.no_grad():
         net.epsilon.fill_(10.0)  # every trace violates the margin: ε gets a gradient
+        # Windows whose ramps lie inside the readable range (else their gradient is rightly 0).
+        inner.t1.fill_(1.3), inner.t2.fill_(2.6), outer.t1.fill_(2.4), outer.t2.fill_(5.5)
+        for layer in net.boolean:
+            layer.p.uniform_(0.3, 0.9)
     loss, metrics = inference_loss(net, net(x), labels)
     loss.backward()
     for name, parameter in net.named_parameters():

@@ -1,0 +1,112 @@
+"""Training the inference model: a small planted formula, checkpoints, seeds, warm start, bad data."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from stlgan.errors import SchemaError, StlganError
+from stlgan.formula import parse
+from stlgan.formula.robustness import robustness
+from stlgan.nn.config import default_config
+from stlgan.nn.inference_model import InferenceModel
+from stlgan.train.inference import train_inference
+
+NAMES = ("x", "y")
+PLANTED = parse("G[0,8] (x < 1)")
+
+
+def planted_data(rng: np.random.Generator, n: int = 100) -> tuple[np.ndarray, np.ndarray]:
+    """Positives keep x below 1 throughout; each negative exceeds it at one random step."""
+    pos = rng.uniform(-2.0, 0.8, size=(n, 9, 2))
+    neg = rng.uniform(-2.0, 0.8, size=(n, 9, 2))
+    neg[np.arange(n), rng.integers(0, 9, n), 0] = rng.uniform(1.2, 3.0, n)
+    return pos, neg
+
+
+def test_learns_a_planted_formula(rng):
+    pos, neg = planted_data(rng)
+    seen = []
+    model, metrics = train_inference(
+        default_config(2, 8, epochs=25, eval_every=5, batch_size=16),
+        pos,
+        neg,
+        NAMES,
+        seed=0,
+        progress=lambda epoch, epochs, m: seen.append((epoch, epochs, m)),
+    )
+    assert metrics["train_mcr"] <= 0.05 and metrics["val_mcr"] <= 0.1, (metrics, str(model.decode()))
+    assert set(metrics) >= {"train_mcr", "val_mcr", "margin", "epochs", "best_epoch"}
+    assert [s[0] for s in seen] == list(range(1, 26)) and seen[-1][1] == 25
+    assert "decoded_train_mcr" in seen[-1][2]
+    # The reported MCR is the decoded formula's, by the exact monitor.
+    fresh_pos, fresh_neg = planted_data(np.random.default_rng(7), 200)
+    formula = model.decode()
+    agree = np.concatenate(
+        [robustness(formula, fresh_pos, NAMES) > 0, robustness(formula, fresh_neg, NAMES) <= 0]
+    )
+    assert agree.mean() >= 0.9, str(formula)
+    assert robustness(PLANTED, fresh_pos, NAMES).min() > 0  # the data really is planted
+
+
+def test_same_seed_same_model_and_different_seed_different_start(rng):
+    pos, neg = planted_data(rng, 40)
+    config = default_config(2, 8, epochs=3)
+    a, ma = train_inference(config, pos, neg, NAMES, seed=3)
+    b, mb = train_inference(config, pos, neg, NAMES, seed=3)
+    c, _ = train_inference(config, pos, neg, NAMES, seed=4)
+    assert ma == mb
+    for key, value in a.tlinet.state_dict().items():
+        assert torch.equal(value, b.tlinet.state_dict()[key]), key
+    assert not torch.equal(a.tlinet.predicates.b, c.tlinet.predicates.b)
+
+
+def test_warm_start_continues_from_the_given_model(rng):
+    pos, neg = planted_data(rng, 40)
+    model, _ = train_inference(default_config(2, 8, epochs=4), pos, neg, NAMES, seed=0)
+    offset = model.tlinet.predicates.offset.clone()
+    same, metrics = train_inference(model, pos, neg, NAMES, epochs=0, seed=1, round_thresholds=False)
+    assert same is model and metrics["epochs"] == 0
+    assert torch.equal(model.tlinet.predicates.offset, offset)  # normalisation kept, not refitted
+    with pytest.raises(StlganError, match="reads features"):
+        train_inference(model, pos, neg, ("a", "b"), epochs=1)
+
+
+def test_checkpoint_with_the_best_decoded_accuracy_is_kept(rng):
+    pos, neg = planted_data(rng, 60)
+    model, metrics = train_inference(default_config(2, 8, epochs=12, eval_every=3), pos, neg, NAMES, seed=2)
+    assert metrics["best_epoch"] in (3, 6, 9, 12)
+    x = torch.as_tensor(np.concatenate([pos, neg]))
+    labels = np.r_[np.ones(60), -np.ones(60)]
+    exact = robustness(model.decode(), x.numpy(), NAMES)
+    np.testing.assert_allclose(model(x, hard=True).detach().numpy(), exact, atol=1e-9)
+    assert np.mean(np.where(exact > 0, 1, -1) != labels) <= 0.5
+
+
+def test_rules_are_trained_with_and_reported_in_the_formula(rng):
+    pos, neg = planted_data(rng, 40)
+    rule = parse("G[0,8] (y < 5)")
+    model, _ = train_inference(default_config(2, 8, epochs=2), pos, neg, NAMES, rules=[rule], seed=0)
+    assert isinstance(model, InferenceModel) and model.rule_formulas == (rule,)
+    assert rule in model.decode().children() or model.decode() == rule
+
+
+def test_only_positives_is_a_clear_error(rng):
+    pos, _ = planted_data(rng, 10)
+    with pytest.raises(StlganError, match="needs negative trajectories"):
+        train_inference(None, pos, np.zeros((0, 9, 2)), NAMES, epochs=1)
+
+
+@pytest.mark.parametrize(
+    ("pos", "neg", "message"),
+    [
+        (np.zeros((4, 9)), np.zeros((4, 9, 2)), r"shape \[N, T\+1, D\]"),
+        (np.full((4, 9, 2), np.nan), np.zeros((4, 9, 2)), "NaN"),
+        (np.zeros((4, 9, 2)), np.zeros((4, 7, 2)), "negatives"),
+        (np.zeros((4, 9, 3)), np.zeros((4, 9, 3)), "feature names"),
+    ],
+)
+def test_bad_arrays_are_refused_with_one_message(pos, neg, message):
+    with pytest.raises((SchemaError, StlganError), match=message):
+        train_inference(None, pos, neg, NAMES, epochs=1)

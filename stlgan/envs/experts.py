@@ -167,7 +167,7 @@ def _optimise(system, formula, objective, x_ag0, env_traj, initial_controls, set
     span = torch.as_tensor(system.control_high - system.control_low, dtype=torch.float64)
     x0 = torch.as_tensor(x_ag0, dtype=torch.float64)
     env = torch.as_tensor(env_traj, dtype=torch.float64)
-    z_init = _logit((torch.as_tensor(np.asarray(initial_controls), dtype=torch.float64) - low) / span)
+    z_init = _logit((torch.tensor(np.array(initial_controls), dtype=torch.float64) - low) / span)
 
     best_z = z_init.clone()
     best_r = np.full(batch, -np.inf)

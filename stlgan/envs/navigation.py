@@ -100,6 +100,8 @@ class NavigationSystem(System):
         )
         self.control_low = np.array([0.0, -2.0])
         self.control_high = np.array([1.5, 2.0])
+        #: settings of the optimisation expert (:class:`stlgan.envs.experts.ExpertSettings`; None = defaults)
+        self.expert_settings = None
 
     def params(self) -> dict[str, Any]:
         return {
@@ -184,7 +186,8 @@ class NavigationSystem(System):
         n = check_count(n)
         x0 = self.sample_initial_agent(n, rng)
         env = self.sample_environment(n, rng)
-        result = optimise_controls(self, x0, env, seed=int(rng.integers(2**31)), progress=progress)
+        seed = int(rng.integers(2**31))
+        result = optimise_controls(self, x0, env, settings=self.expert_settings, seed=seed, progress=progress)
         if not result.success.all():
             failed = int((~result.success).sum())
             raise StlganError(f"the {self.name} expert failed on {failed} of {n} episodes")

@@ -131,6 +131,7 @@ def test_optimiser_repairs_bad_starting_controls(rng):
 
 def test_expert_is_reproducible():
     system = get_system("navigation")
+    system.expert_settings = ExpertSettings(steps=30, restarts=1, restart_steps=30)
     a = system.expert(4, np.random.default_rng(7))
     b = system.expert(4, np.random.default_rng(7))
     assert a == b

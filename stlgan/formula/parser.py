@@ -249,6 +249,10 @@ class _ToAst(Transformer):
                 else:
                     coefficients[name] = coef if factor > 0 else -coef
         bound = right_constant - left_constant if left_constant else right_constant
+        if not all(map(math.isfinite, (bound, *coefficients.values()))):
+            raise self._error(
+                op_token, "the predicate's numbers add up to more than a float can hold", "smaller numbers"
+            )
         if not coefficients:
             return TRUE if _compare(0.0, op, bound) else FALSE
         return Predicate(tuple((coef, name) for name, coef in coefficients.items()), op, bound)  # type: ignore[arg-type]

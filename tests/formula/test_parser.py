@@ -220,6 +220,7 @@ MALFORMED = [
     ("[0,2] (x > 1)", 1, 1, "found '[' at the start; expected a formula"),
     ("x > 1 U[0,2]", 1, 13, "found the end of the formula after ']'; expected a formula"),
     ("x > 1e400", 1, 5, "the number 1e400 is too large"),
+    ("1e308*x + 1e308*x > 1", 1, 19, "add up to more than a float can hold"),
     ("x > 1\n  & (y < 2\n  | z)", 3, 6, "expected a comparison"),
     ("G[0,5]] (x > 1)", 1, 7, "found ']'"),
     ("x > 1 ; y < 2", 1, 7, "unknown character ';'"),

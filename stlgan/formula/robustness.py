@@ -243,12 +243,13 @@ def _plan(
 
 
 def _raise_if_past_end(node: Formula, start: int, hi: int, last: int) -> None:
-    if hi + start > last:
-        raise EvaluationError(
-            f"{_label(node)}: the window [t+{start}, ...] of this operator is needed up to step t={hi}, "
-            f"where it starts at step {hi + start}, past the end of the signal ({last + 1} samples, "
-            f"steps 0..{last}); use longer traces or a window that starts earlier"
-        )
+    if hi + start <= last:
+        return
+    where = "at step 0" if hi == 0 else f"the formula needs its value up to step {hi}, where"
+    raise EvaluationError(
+        f"{_label(node)}: {where} its window starts at step {hi + start}, past the end of the signal "
+        f"({last + 1} samples, steps 0..{last}); use longer traces or a window that starts earlier"
+    )
 
 
 def _bounds(interval: Interval | None, lo: int, last: int) -> tuple[int, int]:

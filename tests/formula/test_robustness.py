@@ -278,9 +278,12 @@ def test_window_starting_past_the_end_is_an_error_naming_the_operator() -> None:
     with pytest.raises(EvaluationError) as info:
         robustness(Always(pred("x", ">", 0.0), Interval(3, 5)), trace, NAMES)
     message = str(info.value)
-    assert "[3,5]" in message and "3 samples" in message and "steps 0..2" in message
+    assert message.startswith("G[3,5] (x > 0): at step 0 its window starts at step 3, past the end")
+    assert "(3 samples, steps 0..2)" in message
     nested = Eventually(Always(pred("x", ">", 0.0), Interval(2, 2)), Interval(0, 1))  # G needed at step 1
-    with pytest.raises(EvaluationError, match="up to step t=1"):
+    with pytest.raises(
+        EvaluationError, match="needs its value up to step 1, where its window starts at step 3"
+    ):
         satisfied(nested, trace, NAMES)
     with pytest.raises(EvaluationError):
         robustness(Until(TRUE, pred("x", ">", 0.0), Interval(4, 4)), trace, NAMES, trace=True)

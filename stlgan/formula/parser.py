@@ -136,7 +136,7 @@ def read_formula_text(path: str | Path) -> tuple[str, str]:
         except UnicodeDecodeError as exc:
             raise StlganError(f"standard input is not UTF-8 text (byte {exc.start})") from None
     try:
-        return Path(path).read_text(encoding="utf-8"), str(path)
+        return Path(path).read_text(encoding="utf-8-sig"), str(path)  # a BOM is not part of the text
     except FileNotFoundError:
         raise StlganError(f"formula file not found: {path}") from None
     except IsADirectoryError:

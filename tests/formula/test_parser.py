@@ -184,6 +184,12 @@ def test_parse_file_errors(tmp_path):
     assert (info.value.line, info.value.column) == (2, 7)
 
 
+def test_parse_file_ignores_a_byte_order_mark(tmp_path):
+    path = tmp_path / "bom.stl"
+    path.write_bytes("\ufeffG (x > 1)\n".encode())
+    assert parse_file(path) == Always(X)
+
+
 def test_parse_file_reads_stdin(monkeypatch):
     import io
 

@@ -1,4 +1,4 @@
-"""Formula → text in five styles, with the fewest parentheses the precedence needs.
+"""Formula → text in five styles, parenthesised only where precedence, nesting or readability need it.
 
 Styles:
 

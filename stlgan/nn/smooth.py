@@ -44,6 +44,17 @@ def _check_floating(x: torch.Tensor, name: str = "x") -> None:
         raise TypeError(f"{name} must be a floating-point tensor, got {kind}")
 
 
+def _normaliser(top: torch.Tensor) -> torch.Tensor:
+    """``|top|``, with 0 replaced by 1 (the reference rule) and tiny magnitudes raised to √tiny.
+
+    The floor (about 1e-19 in float32, 1e-154 in float64) keeps ``1/m`` and its gradient
+    ``1/m²`` finite; magnitudes that small are below the precision of any robustness value.
+    """
+    scale = top.abs()
+    floor = math.sqrt(torch.finfo(top.dtype).tiny)
+    return torch.where(scale > 0, scale.clamp_min(floor), torch.ones_like(scale))
+
+
 def sparse_bound(beta_h: float) -> float:
     """The longest window on which SSM with binary weights is sign-exact: ``1 + βh·e^{1+βh}``.
 
@@ -133,8 +144,7 @@ def sparse_softmax_max(
     # The in-window normaliser (the deviation from the reference): top in-window entry → z = ±h.
     u_top = torch.where(inside, u, torch.full_like(u, -math.inf)).amax(-1, keepdim=True)
     u_top = torch.where(nonempty, u_top, torch.zeros_like(u_top))
-    scale = u_top.abs()
-    scale = torch.where(scale > 0, scale, torch.ones_like(scale))
+    scale = _normaliser(u_top)
     logits = beta_t * h_t * (u - u_top) / scale  # ≤ 0 inside the window
     logits = torch.where(inside, logits, torch.zeros_like(logits))  # finite; weight is 0 anyway
     q = w_hat * torch.exp(logits)
@@ -171,8 +181,7 @@ def binary_softmax_max(
         top = x.amax(dim, keepdim=True)
     else:
         top = x.masked_fill(~mask, -math.inf).amax(dim, keepdim=True)
-    scale = top.abs()
-    coefficient = beta_h / torch.where(scale > 0, scale, torch.ones_like(scale))
+    coefficient = beta_h / _normaliser(top)
     logits = (x - top) * coefficient
     if mask is not None:
         logits = logits.masked_fill(~mask, -math.inf)

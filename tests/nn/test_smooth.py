@@ -111,6 +111,16 @@ def test_empty_window_returns_zero_without_nan():
     assert torch.equal(x.grad, torch.zeros_like(x))
 
 
+def test_tiny_values_keep_finite_gradients():
+    for dtype in (torch.float32, torch.float64):
+        tiny = torch.finfo(dtype).tiny
+        x = torch.tensor([[tiny * 4, -tiny, -1.0], [0.0, -2.0, -3.0]], dtype=dtype, requires_grad=True)
+        for out in (sparse_softmax_max(x, 1.0), binary_softmax_max(x)):
+            (grad,) = torch.autograd.grad(out.sum(), x)
+            assert torch.isfinite(out).all() and torch.isfinite(grad).all()
+            assert out[0].item() > 0 and out[1].item() < 0
+
+
 def test_ssm_sign_is_exact_within_the_bound(rng):
     # β = 2.5, h = 1: windows of up to 83 binary entries, values of mixed sign and scale.
     for n in (2, 5, 20, 60, 83):

@@ -48,6 +48,7 @@ class ExpertSettings:
         restart_steps: Adam steps of each extra round.
         restart_noise: std of the noise added to ``z`` at a restart.
         check_every: steps between exact-robustness checks (best controls kept).
+        batch_size: episodes optimised together in the first round.
     """
 
     steps: int = 120
@@ -60,6 +61,7 @@ class ExpertSettings:
     restart_steps: int = 150
     restart_noise: float = 0.5
     check_every: int = 10
+    batch_size: int = 250
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -121,13 +123,11 @@ def optimise_controls(
         objective: ``features [B, T+1, D] -> [B]`` smooth robustness; the compiled true formula if None.
         settings: optimiser settings (defaults: :class:`ExpertSettings`).
         seed: seeds the restart noise.
-        progress: ``progress(done, total)`` after each round (done = episodes at the target).
+        progress: ``progress(done, total)`` as episodes finish their first round.
 
     Returns:
         An :class:`ExpertResult`; ``success`` tells which episodes satisfy the formula.
     """
-    from stlgan.formula.robustness import robustness
-
     settings = settings or ExpertSettings()
     formula = system.true_formula
     if formula is None:
@@ -141,95 +141,96 @@ def optimise_controls(
         if heuristic is not None:
             initial_controls = heuristic(x_ag0, env_traj)
         else:
-            initial_controls = np.broadcast_to(
-                (system.control_low + system.control_high) / 2,
-                (x_ag0.shape[0], system.horizon, system.n_controls),
-            )
+            centre = (system.control_low + system.control_high) / 2
+            initial_controls = np.broadcast_to(centre, (x_ag0.shape[0], system.horizon, system.n_controls))
     with _single_thread():
-        return _optimise(
-            system,
-            formula,
-            objective,
-            x_ag0,
-            env_traj,
-            initial_controls,
-            settings,
-            seed,
-            progress,
-            robustness,
-        )
-
-
-def _optimise(system, formula, objective, x_ag0, env_traj, initial_controls, settings, seed, progress, exact):
-    batch = x_ag0.shape[0]
-    generator = torch.Generator().manual_seed(seed)
-    low = torch.as_tensor(system.control_low, dtype=torch.float64)
-    span = torch.as_tensor(system.control_high - system.control_low, dtype=torch.float64)
-    x0 = torch.as_tensor(x_ag0, dtype=torch.float64)
-    env = torch.as_tensor(env_traj, dtype=torch.float64)
-    z_init = _logit((torch.tensor(np.array(initial_controls), dtype=torch.float64) - low) / span)
-
-    best_z = z_init.clone()
-    best_r = np.full(batch, -np.inf)
-
-    def exact_robustness(z: torch.Tensor, rows: torch.Tensor) -> np.ndarray:
-        with torch.no_grad():
-            traj = simulate(system, x0[rows], low + span * torch.sigmoid(z))
-            feats = system.features(traj, env[rows]).numpy()
-        return exact(formula, feats, system.feature_names)
-
-    def run(rows: torch.Tensor, z_start: torch.Tensor, steps: int) -> None:
-        z = z_start.clone().requires_grad_(True)
-        optimiser = torch.optim.Adam([z], lr=settings.lr)
-        for step in range(steps + 1):
-            if step % settings.check_every == 0 or step == steps:
-                r = exact_robustness(z.detach(), rows)
-                # keep the best; anything above the margin is equally good, and ties go to the later
-                # (smoother) controls
-                capped = np.minimum(r, settings.margin)
-                better = capped >= np.minimum(best_r[rows.numpy()], settings.margin)
-                idx = rows[torch.as_tensor(better)]
-                best_z[idx] = z.detach()[torch.as_tensor(better)]
-                best_r[idx.numpy()] = r[better]
-            if step == steps:
+        optimiser = _ControlOptimiser(system, formula, objective, x_ag0, env_traj, initial_controls, settings)
+        batch = x_ag0.shape[0]
+        # first round in chunks (bounded memory, a moving progress bar); Adam's per-parameter
+        # normalisation makes each episode's steps independent of the chunk it is in
+        for first in range(0, batch, settings.batch_size):
+            rows = torch.arange(first, min(first + settings.batch_size, batch))
+            optimiser.run(rows, optimiser.best_z[rows], settings.steps)
+            if progress is not None:
+                progress(int(rows[-1]) + 1, batch)
+        generator = torch.Generator().manual_seed(seed)
+        for _ in range(settings.restarts):
+            todo = np.flatnonzero(optimiser.best_r < settings.target)
+            if todo.size == 0:
                 break
-            u = low + span * torch.sigmoid(z)
-            feats = system.features(simulate(system, x0[rows], u), env[rows])
-            smooth = objective(feats)
-            jerk = (((u[:, 1:] - u[:, :-1]) / span) ** 2).sum(-1).mean()
-            effort = ((u / span) ** 2).sum(-1).mean()
-            loss = -torch.clamp(smooth, max=settings.margin).mean() + settings.smoothness * jerk
-            loss = loss + settings.effort * effort
-            optimiser.zero_grad()
+            rows = torch.as_tensor(todo)
+            start = optimiser.best_z[rows]
+            noise = torch.randn(start.shape, generator=generator, dtype=torch.float64)
+            optimiser.run(rows, start + settings.restart_noise * noise, settings.restart_steps)
+        return optimiser.result({**settings.as_dict(), "seed": seed})
+
+
+class _ControlOptimiser:
+    """Holds the batch, the best controls found per episode and the Adam loop."""
+
+    def __init__(self, system, formula, objective, x_ag0, env_traj, initial_controls, settings) -> None:
+        self.system, self.formula, self.objective, self.settings = system, formula, objective, settings
+        self.low = torch.as_tensor(system.control_low, dtype=torch.float64)
+        self.span = torch.as_tensor(system.control_high - system.control_low, dtype=torch.float64)
+        self.x0 = torch.as_tensor(x_ag0, dtype=torch.float64)
+        self.env = torch.as_tensor(env_traj, dtype=torch.float64)
+        start = torch.tensor(np.array(initial_controls), dtype=torch.float64)
+        self.best_z = _logit((start - self.low) / self.span)
+        self.best_r = np.full(self.x0.shape[0], -np.inf)
+
+    def controls(self, z: torch.Tensor) -> torch.Tensor:
+        return self.low + self.span * torch.sigmoid(z)
+
+    def features(self, z: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        return self.system.features(simulate(self.system, self.x0[rows], self.controls(z)), self.env[rows])
+
+    def keep_best(self, z: torch.Tensor, rows: torch.Tensor) -> None:
+        """Record ``z`` for the episodes where it is at least as good as the best so far.
+
+        Robustness above the margin counts as equally good, and ties go to the later (smoother)
+        controls.
+        """
+        from stlgan.formula.robustness import robustness
+
+        with torch.no_grad():
+            r = robustness(self.formula, self.features(z, rows).numpy(), self.system.feature_names)
+        margin = self.settings.margin
+        better = np.minimum(r, margin) >= np.minimum(self.best_r[rows.numpy()], margin)
+        self.best_z[rows[torch.as_tensor(better)]] = z[torch.as_tensor(better)]
+        self.best_r[rows.numpy()[better]] = r[better]
+
+    def run(self, rows: torch.Tensor, z_start: torch.Tensor, steps: int) -> None:
+        """``steps`` Adam steps on the episodes ``rows`` from ``z_start``, keeping the best controls."""
+        settings = self.settings
+        z = z_start.clone().requires_grad_(True)
+        adam = torch.optim.Adam([z], lr=settings.lr)
+        for step in range(steps):
+            if step % settings.check_every == 0:
+                self.keep_best(z.detach(), rows)
+            u = self.controls(z)
+            smooth = self.objective(self.features(z, rows))
+            jerk = (((u[:, 1:] - u[:, :-1]) / self.span) ** 2).sum(-1).mean()
+            effort = ((u / self.span) ** 2).sum(-1).mean()
+            loss = -torch.clamp(smooth, max=settings.margin).mean()
+            loss = loss + settings.smoothness * jerk + settings.effort * effort
+            adam.zero_grad()
             loss.backward()
-            optimiser.step()
+            adam.step()
+        self.keep_best(z.detach(), rows)
 
-    all_rows = torch.arange(batch)
-    run(all_rows, z_init, settings.steps)
-    if progress is not None:
-        progress(int((best_r >= settings.target).sum()), batch)
-    for _ in range(settings.restarts):
-        todo = np.flatnonzero(best_r < settings.target)
-        if todo.size == 0:
-            break
-        rows = torch.as_tensor(todo)
-        noise = settings.restart_noise * torch.randn(
-            best_z[rows].shape, generator=generator, dtype=torch.float64
+    def result(self, settings: dict[str, Any]) -> ExpertResult:
+        from stlgan.formula.robustness import robustness, satisfied
+
+        every = torch.arange(self.x0.shape[0])
+        with torch.no_grad():
+            controls = self.controls(self.best_z)
+            states = simulate(self.system, self.x0, controls)
+            feats = self.features(self.best_z, every).numpy()
+        names = self.system.feature_names
+        return ExpertResult(
+            states=states.numpy(),
+            controls=controls.numpy(),
+            robustness=robustness(self.formula, feats, names),
+            success=satisfied(self.formula, feats, names),
+            settings=settings,
         )
-        run(rows, best_z[rows] + noise, settings.restart_steps)
-        if progress is not None:
-            progress(int((best_r >= settings.target).sum()), batch)
-
-    with torch.no_grad():
-        controls = low + span * torch.sigmoid(best_z)
-        states = simulate(system, x0, controls)
-    from stlgan.formula.robustness import satisfied
-
-    feats = system.features(states, env).detach().numpy()
-    return ExpertResult(
-        states=states.numpy(),
-        controls=controls.numpy(),
-        robustness=exact(formula, feats, system.feature_names),
-        success=satisfied(formula, feats, system.feature_names),
-        settings={**settings.as_dict(), "seed": seed},
-    )

@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from stlgan.errors import EvaluationError
 from stlgan.formula.ast import Const, Formula, Predicate
+from stlgan.formula.parser import parse
 from stlgan.formula.printer import to_string
 from stlgan.formula.robustness import robustness
 from tests.strategies import SIGNALS, formulas
@@ -84,3 +85,26 @@ def test_agrees_with_rtamt_at_t0(formula: Formula, length: int, seed: int) -> No
         assert ours == theirs
     else:
         assert ours == pytest.approx(theirs, abs=1e-9, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "F[2,9] (x > 0)",  # window cut at the end (5 samples)
+        "G[1,20] (x - 0.5*y <= 1)",
+        "G (x > -1) & F (y > 1)",  # unbounded: to the end
+        "(x > 0) U[1,9] (y > 1)",  # until window cut at the end
+        "(x > 0) U (y > 1)",
+        "!(x > 0) U[0,0] (z < 0)",  # until over [0,0]: the right operand at t only
+        "true & G[0,2] (z >= 0)",
+        "false | (x > 0 -> F[0,4] (y > 0))",
+        "G[0,2] F[1,2] (x > 0)",  # the inner window reaches exactly the last step
+    ],
+)
+def test_rtamt_quirks_explicitly(text: str) -> None:
+    formula = parse(text)
+    trace = np.array(
+        [[1.0, -2.0, 0.5], [-1.0, 3.0, 0.0], [2.0, 0.5, -1.0], [0.0, 2.0, 1.0], [1.5, -1.0, 2.0]]
+    )
+    ours = robustness(formula, trace[None], SIGNALS)[0]
+    assert ours == pytest.approx(rtamt_robustness(formula, trace), abs=1e-9)

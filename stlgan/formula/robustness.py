@@ -77,6 +77,7 @@ def robustness(
     Args:
         formula: the formula (any node of :mod:`stlgan.formula.ast`).
         signals: ``[B, T+1, D]`` real array (converted to float64); column ``d`` is ``names[d]``.
+            Rank 3 only: pass ``signals[None]`` for a single trace.
         names: the D feature names; predicates bind to columns by name.
         trace: return the robustness at every step instead of at ``t = 0`` only.
 
@@ -90,8 +91,7 @@ def robustness(
         SignalError: the formula names a signal that is not in ``names``.
         EvaluationError: the value at ``t = 0`` needs a window that starts past the end.
     """
-    values = _evaluate(formula, signals, names, trace=trace, boolean=False)
-    return values
+    return _evaluate(formula, signals, names, trace=trace, boolean=False)
 
 
 def satisfied(formula: Formula, signals: np.ndarray, names: Sequence[str]) -> np.ndarray:
@@ -111,8 +111,7 @@ def satisfied(formula: Formula, signals: np.ndarray, names: Sequence[str]) -> np
     Raises:
         The same errors as :func:`robustness`.
     """
-    values = _evaluate(formula, signals, names, trace=False, boolean=True)
-    return values > 0
+    return _evaluate(formula, signals, names, trace=False, boolean=True) > 0
 
 
 # --------------------------------------------------------------------------------------------

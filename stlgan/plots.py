@@ -146,8 +146,11 @@ def _navigation_figure(
                 label="policy",
             )
         ax.plot(*x_ag[row, 0, :2], "k^", ms=6)
-        ax.set_xlim(0.5, 7.0)
-        ax.set_ylim(-0.5, 4.5)
+        paths = [x_ag[row, :, :2]] + ([] if policy_states is None else [policy_states[row, :, :2]])
+        points = np.concatenate(paths)
+        # the workspace, grown to show paths that leave it
+        ax.set_xlim(min(0.5, points[:, 0].min() - 0.2), max(7.0, points[:, 0].max() + 0.2))
+        ax.set_ylim(min(-0.5, points[:, 1].min() - 0.2), max(4.5, points[:, 1].max() + 0.2))
         ax.set_aspect("equal")
         ax.set_title(f"episode {row}", fontsize=9)
         ax.set_xlabel("p_x")

@@ -14,13 +14,18 @@ import typer
 
 from stlgan.cli.app import app, fail
 
+_EDIT_STEPS = "stlgan.edit.steps"  # ctx.meta key: the edits in command-line order
 
-class _TwoValueReplace(typer.core.TyperCommand):
-    """``edit``'s command class: ``--replace`` takes two values per occurrence (``OLD NEW``).
 
-    Typer cannot declare a repeatable option of pairs (``list[tuple[str, str]]``), so the option
-    is declared as a repeatable string and turned here into one taking two values per occurrence,
-    whose parsed pairs are passed through unchanged (typer's coercion would join each pair).
+class _EditCommand(typer.core.TyperCommand):
+    """``edit``'s command class: ``--replace OLD NEW`` takes two values, and edits keep their order.
+
+    Typer cannot declare a repeatable option of pairs (``list[tuple[str, str]]``), so ``--replace``
+    is declared as a repeatable string and given two values per occurrence here (the pairs pass
+    through typer's coercion unchanged). Typer also hands each repeatable option over as its own
+    list, which loses how ``--add``/``--replace``/``--remove``/``--simplify`` interleave; click's
+    option parser records every occurrence in order, so the arguments are parsed once more with it
+    and the ordered steps are left in ``ctx.meta`` for the command.
     """
 
     def __init__(self, *args, **kwargs):
@@ -29,6 +34,18 @@ class _TwoValueReplace(typer.core.TyperCommand):
             if param.name == "replace":
                 param.nargs = 2
                 param.process_value = _pairs  # type: ignore[method-assign]
+
+    def parse_args(self, ctx, args):
+        opts, _, order = self.make_parser(ctx).parse_args(args=list(args))
+        values = {name: iter(opts.get(name) or ()) for name in ("add", "replace", "remove")}
+        steps: list[tuple[str, object]] = []
+        for param in order:
+            if param.name in values:
+                steps.append((param.name, next(values[param.name])))
+            elif param.name == "simplify":
+                steps.append(("simplify", None))
+        ctx.meta[_EDIT_STEPS] = steps
+        return super().parse_args(ctx, args)
 
 
 def _pairs(ctx, value) -> list[tuple[str, str]]:
@@ -96,8 +113,9 @@ def _first_difference(actual: str, expected: str) -> str:
     return "the file must end with one newline (run `stlgan fmt` to rewrite it)"
 
 
-@app.command("edit", cls=_TwoValueReplace)
+@app.command("edit", cls=_EditCommand)
 def edit_command(
+    ctx: typer.Context,
     file: FileArgument,
     add: Annotated[
         list[str] | None,
@@ -128,10 +146,9 @@ def edit_command(
 ) -> None:
     """Edit a formula: add conjuncts, replace or remove subformulas, simplify.
 
-    The edits apply in this order whatever the order on the command line: every --add, then every
-    --replace, then every --remove (each group in the order given), then --simplify. Output goes
-    to stdout unless -o or --in-place; files are written atomically, and nothing is written when
-    any edit fails. The comment lines at the top of FILE are kept.
+    The edits apply one after the other in their command-line order (--simplify included, where
+    it stands). Output goes to stdout unless -o or --in-place; files are written atomically, and
+    nothing is written when any edit fails. The comment lines at the top of FILE are kept.
     """
     from stlgan.artifacts import atomic_write_text
     from stlgan.formula import edit
@@ -145,17 +162,18 @@ def edit_command(
 
     text, source = read_formula_text(file)
     formula = parse(text, source=source)
-    for new in add or ():
-        formula = edit.add_conjunct(formula, parse(new, source="--add"))
-    pairs: list[tuple[str, str]] = list(replace or ())  # type: ignore[arg-type]  # see _TwoValueReplace
-    for old, new in pairs:
-        formula = edit.replace(
-            formula, parse(old, source="--replace OLD"), parse(new, source="--replace NEW")
-        )
-    for sub in remove or ():
-        formula = edit.remove(formula, parse(sub, source="--remove"))
-    if simplify:
-        formula = edit.simplify(formula)
+    for kind, value in ctx.meta[_EDIT_STEPS]:  # command-line order, see _EditCommand
+        if kind == "add":
+            formula = edit.add_conjunct(formula, parse(str(value), source="--add"))
+        elif kind == "replace":
+            old, new = value  # type: ignore[misc]
+            formula = edit.replace(
+                formula, parse(old, source="--replace OLD"), parse(new, source="--replace NEW")
+            )
+        elif kind == "remove":
+            formula = edit.remove(formula, parse(str(value), source="--remove"))
+        else:
+            formula = edit.simplify(formula)
 
     result = file_text(formula, style.value, leading_comments(text))
     target = file if in_place else output

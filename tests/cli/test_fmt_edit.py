@@ -141,6 +141,16 @@ def test_edit_applies_add_replace_remove_simplify_to_stdout(cli, speed_file):
     assert speed_file.read_text() == SPEED  # stdout only: the file is untouched
 
 
+def test_edit_applies_the_edits_in_command_line_order(cli, tmp_path):
+    path = tmp_path / "two.stl"
+    path.write_text("x > 1 & y < 2\n")
+    remove_then_add = cli("edit", str(path), "--remove", "y < 2", "--add", "y < 2")
+    add_then_remove = cli("edit", str(path), "--add", "y < 2", "--remove", "y < 2")
+    assert (remove_then_add.stdout, add_then_remove.stdout) == ("(x > 1) & (y < 2)\n", "x > 1\n")
+    simplify_first = cli("edit", str(path), "--simplify", "--add", "true", "--replace", "x > 1", "x > 2")
+    assert simplify_first.stdout == "(x > 2) & (y < 2) & true\n"
+
+
 def test_edit_reads_stdin_and_writes_styles(cli):
     result = cli("edit", "-", "--add", "y < 2", "--style", "unicode", stdin="G (x > 1)")
     assert result.exit_code == 0

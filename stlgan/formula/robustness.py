@@ -176,15 +176,10 @@ def _report_non_finite(
 
 
 def _label(node: Formula) -> str:
-    """A short name of a temporal node for error messages: ``G[3,5] (x > 0)`` when printable."""
-    try:
-        from stlgan.formula.printer import to_string
+    """The subformula as written (ascii), for error messages: ``G[3,5] (x > 0)``."""
+    from stlgan.formula.printer import to_string  # imported on the error path only
 
-        return to_string(node, "ascii")
-    except Exception:  # the printer is optional here: fall back to the operator and interval
-        symbol = {Always: "G", Eventually: "F", Until: "U"}.get(type(node), type(node).__name__)
-        interval = getattr(node, "interval", None)
-        return symbol + (f"[{interval.start},{interval.end}]" if interval else "")
+    return to_string(node, "ascii")
 
 
 def _plan(

@@ -237,14 +237,14 @@ class DrivingSystem(System):
         n = kind.shape[0]
         never = np.full(n, self.horizon + 1)
         b = EgoBehaviour(
-            cruise=rng.uniform(4.2, 5.4, n),
+            cruise=rng.uniform(4.2, 5.4, (n,)),
             reacts=np.zeros(n, dtype=bool),
-            delay=rng.integers(1, 5, n),
+            delay=rng.integers(1, 5, (n,)),
             trigger=never.copy(),
             manoeuvre=np.full(n, CRUISE),
-            stop_at=CROSSWALK - rng.uniform(2.0, 5.0, n),
-            slow_to=rng.uniform(0.2, 0.8, n),
-            hold=rng.integers(6, 12, n),
+            stop_at=CROSSWALK - rng.uniform(2.0, 5.0, (n,)),
+            slow_to=rng.uniform(0.2, 0.8, (n,)),
+            hold=rng.integers(6, 12, (n,)),
         )
         for code, name in enumerate(BEHAVIOURS):
             rows = kind == code

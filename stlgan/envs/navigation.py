@@ -239,8 +239,8 @@ class NavigationSystem(System):
         g1, g2 = goal_order(x0, env)
         obstacle = env[:, 0, 4:6]
         # a spot to wander to instead of the second goal: 1.5–2.5 away from it, inside the strip
-        angle = rng.uniform(0, 2 * math.pi, batch)
-        radius = rng.uniform(1.5, 2.5, batch)
+        angle = rng.uniform(0, 2 * math.pi, (batch,))
+        radius = rng.uniform(1.5, 2.5, (batch,))
         elsewhere = g2 + radius[:, None] * np.stack((np.cos(angle), np.sin(angle)), axis=-1)
         elsewhere[:, 1] = np.clip(elsewhere[:, 1], 0.3, 3.7)
         plans = {

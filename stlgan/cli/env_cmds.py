@@ -7,16 +7,15 @@ starts). Heavy imports (torch, matplotlib) happen inside the functions.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from stlgan.cli.app import app, fail
+from stlgan.cli.train_cmds import _progress  # the CLI's one rich progress bar (quiet in pipes)
 
 #: Default sizes of ``stlgan generate`` (the paper's data sets).
 DEFAULT_SIZES = {
@@ -26,27 +25,6 @@ DEFAULT_SIZES = {
     "mujoco-pendulum": 1000,
     "mujoco-reacher": 1000,
 }
-
-
-@contextlib.contextmanager
-def _progress(description: str) -> Iterator[Any]:
-    """A rich progress bar on a terminal's stderr (quiet otherwise); yields ``update(done, total)``."""
-    if not sys.stderr.isatty():
-        yield lambda done, total: None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        task = bar.add_task(description, total=None)
-        yield lambda done, total: bar.update(task, completed=done, total=total)
 
 
 @app.command("generate")

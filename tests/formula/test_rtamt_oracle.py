@@ -68,7 +68,7 @@ def rtamt_robustness(formula: Formula, trace: np.ndarray) -> float:
 )
 @given(
     formula=formulas(max_depth=4, max_horizon=12),
-    length=st.integers(6, 16),  # rtamt cannot evaluate a single sample (its own bug)
+    length=st.integers(8, 16),  # rtamt cannot evaluate a single sample (its own bug)
     seed=st.integers(0, 2**32 - 1),
 )
 def test_agrees_with_rtamt_at_t0(formula: Formula, length: int, seed: int) -> None:

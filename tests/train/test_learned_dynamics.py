@@ -1,0 +1,56 @@
+"""The adversarial loop through learned dynamics, refitted on real-simulator rollouts (needs the extra)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from stlgan.envs.mujoco import PendulumSystem
+from stlgan.errors import StlganError
+from stlgan.train.learned_dynamics import run_with_learned_dynamics
+
+
+def test_systems_with_known_dynamics_are_refused(tmp_path):
+    from stlgan.envs import get_system
+
+    with pytest.raises(StlganError, match="known dynamics"):
+        run_with_learned_dynamics(get_system("navigation"), None, tmp_path / "run")
+
+
+def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("stable_baselines3")
+    from stlgan.nn.dynamics import load_dynamics
+    from stlgan.train import ppo_expert
+    from stlgan.train.adversarial import AdversarialConfig
+
+    tiny = ppo_expert.ExpertSettings(
+        timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,)
+    )
+    monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, "mujoco-pendulum", tiny)
+    system = PendulumSystem(cache_dir=str(tmp_path / "cache"))
+    demos = system.expert(10, np.random.default_rng(0))
+    config = AdversarialConfig(
+        iterations=1,
+        inference={"epochs": 2, "eval_every": 1, "val_split": 0.5},
+        policy={
+            "steps": 2,
+            "batch_size": 4,
+            "hidden_size": 8,
+            "num_layers": 1,
+            "eval_every": 0,
+            "eval_size": 4,
+        },
+    )
+    run = tmp_path / "run"
+    result = run_with_learned_dynamics(
+        system, demos, run, config=config, seed=0, rounds=2, real_rollouts=3, dynamics_epochs=1
+    )
+    assert result["iterations"] == 2
+    fits = json.loads((run / "dynamics.json").read_text())["fits"]
+    assert [f["round"] for f in fits] == [0, 1]
+    assert 0 < fits[1]["real_transitions"] <= 3 * 50 and fits[1]["transitions"] > fits[0]["transitions"]
+    model, meta = load_dynamics(run / "dynamics.pt")
+    assert meta["system"] == "mujoco-pendulum" and model.n_states == 4

@@ -35,11 +35,13 @@ class TemporalLayerConfig:
 
     Attributes:
         type: ``learned`` (κ ∈ [0,1] mixes ``κ·F + (1−κ)·G``, decoded F if κ > 0.5), ``F`` or ``G``.
-        tau: slope width of the soft trapezoid window (time steps).
+        tau: slope width of the soft trapezoid window (time steps). The default 2 (the reference
+            uses 1) gives every window edge two ramp samples, hence gradients from twice as many
+            traces; it made planted-formula recovery markedly more reliable.
     """
 
     type: str = "learned"
-    tau: float = 1.0
+    tau: float = 2.0
 
 
 @dataclass

@@ -169,12 +169,15 @@ def greedy_prune(
     masks: Sequence[torch.Tensor] | None = None,
     *,
     extra: torch.Tensor | None = None,
+    allow_improvement: bool = True,
 ) -> list[torch.Tensor]:
-    """Drop operands that do not change the training misclassification count.
+    """Drop operands whose removal does not increase the training misclassification count.
 
     Tries the active operands of the top Boolean layer first, then the layers below, each once, in
     order; a removal is kept when the number of misclassified traces (exact, hard mode) stays the
-    same. The temporal branches are computed once; only the Boolean layers are re-evaluated.
+    same — or drops, with ``allow_improvement`` (then the count to beat is updated), so the pruned
+    formula is never worse on the data than the unpruned one. The temporal branches are computed
+    once; only the Boolean layers are re-evaluated.
 
     Args:
         net: the network.
@@ -183,6 +186,8 @@ def greedy_prune(
         masks: the starting selections (default ``p ≥ 0.5``).
         extra: ``[N]`` exact robustness of frozen rules conjoined with the network (their min is
             what is classified), or None.
+        allow_improvement: also keep removals that lower the count (False: only those that leave
+            it exactly unchanged).
 
     Returns:
         The pruned selections, one ``[m, n]`` bool tensor per Boolean layer.
@@ -200,6 +205,9 @@ def greedy_prune(
     for layer in reversed(range(len(current))):
         for j, i in current[layer].nonzero().tolist():
             current[layer][j, i] = False
-            if errors() != baseline:
+            count = errors()
+            if count < baseline and allow_improvement:
+                baseline = count
+            elif count != baseline:
                 current[layer][j, i] = True
     return current

@@ -168,9 +168,13 @@ class InferenceModel(nn.Module):
         Raises:
             ArtifactError: missing, corrupt, foreign or hostile file, or inconsistent contents.
         """
+        import warnings
+
         from stlgan.artifacts import load_bundle
 
-        state, meta = load_bundle(path, BUNDLE_KIND)
+        with warnings.catch_warnings():  # torch warns about foreign pickles; the error says it all
+            warnings.simplefilter("ignore")
+            state, meta = load_bundle(path, BUNDLE_KIND)
         try:
             config = TLINetConfig.from_dict(meta["config"], where="stored config")
             names = meta["feature_names"]

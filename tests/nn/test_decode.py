@@ -26,6 +26,7 @@ STRUCTURES = [
 
 
 def _random_network(seed: int, kind: str, temporal: list[str], widths: list[int]):
+    """A network with arbitrary (projected) parameters and a batch of traces to run it on."""
     gen = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
     horizon = int(rng.integers(2, 22))
@@ -64,16 +65,20 @@ def test_hard_network_equals_exact_robustness_of_the_decoded_formula(structure, 
     np.testing.assert_allclose(hard[finite], exact[finite], rtol=0, atol=1e-6, err_msg=str(formula))
 
 
+@pytest.mark.parametrize("allow_improvement", [False, True])
 @pytest.mark.parametrize("seed", range(6))
-def test_pruned_formula_keeps_the_training_mcr(seed):
+def test_pruned_formula_keeps_the_training_mcr(seed, allow_improvement):
     net, signals = _random_network(seed, "coordinate", ["learned"], [2, 1])
     labels = torch.as_tensor(np.where(np.random.default_rng(seed).random(len(signals)) < 0.5, 1, -1))
     before = decode_tlinet(net, NAMES)
-    masks = greedy_prune(net, signals, labels)
+    masks = greedy_prune(net, signals, labels, allow_improvement=allow_improvement)
     after = decode_tlinet(net, NAMES, masks)
     r_before = torch.as_tensor(robustness(before, signals.numpy(), NAMES))
     r_after = torch.as_tensor(robustness(after, signals.numpy(), NAMES))
-    assert misclassified(r_before, labels) == misclassified(r_after, labels)
+    if allow_improvement:
+        assert misclassified(r_after, labels) <= misclassified(r_before, labels)
+    else:
+        assert misclassified(r_before, labels) == misclassified(r_after, labels)
     assert sum(int(m.sum()) for m in masks) <= sum(int(m.sum()) for m in net.hard_masks())
     np.testing.assert_allclose(net(signals, hard=True, masks=masks).detach().numpy(), r_after.numpy())
 
@@ -89,8 +94,9 @@ def _set_network(net: TLINet, windows, kappas, p_rows, b_kappa):
 
 
 def test_a_network_set_to_a_known_formula_decodes_to_it():
-    # predicates: x > θ, x < θ, y > θ, y < θ (default coordinate layout, signs +, −, +, −)
-    net = TLINet(default_config(2, 10))
+    # predicates: x > θ, x < θ, y > θ, y < θ (default coordinate layout, signs +, −, +, −);
+    # τ = 1, so integer bounds are the decoded interval exactly
+    net = TLINet(default_config(2, 10, temporal=[TemporalLayerConfig(tau=1.0)]))
     with torch.no_grad():
         net.predicates.b.copy_(torch.tensor([1.0, -2.0, 0.5, -0.25], dtype=torch.float64))
     _set_network(net, [(0, 5), (1, 2), (2, 8), (3, 9)], [0.0, 0.0, 1.0, 1.0], [[1.0, 0.0, 0.0, 1.0]], [0.0])
@@ -120,7 +126,7 @@ def test_thresholds_come_back_in_real_units():
 
 
 def test_nested_outer_window_is_cut_where_the_inner_operator_is_defined():
-    temporal = [TemporalLayerConfig("F"), TemporalLayerConfig("G")]
+    temporal = [TemporalLayerConfig("F", tau=1.0), TemporalLayerConfig("G", tau=1.0)]
     config = TLINetConfig(n_features=1, horizon=10, temporal=temporal)
     net = TLINet(config)
     with torch.no_grad():
@@ -154,3 +160,30 @@ def test_conjoin_and_disjoin_flatten_and_absorb():
     assert conjoin([a, FALSE]) == FALSE and conjoin([]) == TRUE
     assert disjoin([a, Or((b, a)), FALSE]) == Or((a, b))
     assert disjoin([a, TRUE]) == TRUE and disjoin([]) == FALSE
+
+
+def test_greedy_prune_drops_a_redundant_conjunct(rng):
+    config = TLINetConfig(
+        n_features=1,
+        horizon=4,
+        coords=[0, 0, 0],
+        temporal=[TemporalLayerConfig("G", tau=1.0)],
+        boolean=[BooleanLayerConfig(1, "and")],
+    )
+    net = TLINet(config)  # predicates x > θ0, x < θ1, x > θ2
+    with torch.no_grad():
+        net.predicates.b.copy_(torch.tensor([1.0, 0.0, 0.0], dtype=torch.float64))
+        net.temporal[0].t1.fill_(0.0)
+        net.temporal[0].t2.fill_(4.0)
+        net.boolean[0].p.copy_(torch.tensor([[1.0, 0.0, 1.0]], dtype=torch.float64))
+    assert decode_tlinet(net, ("x",)) == And(
+        (
+            Always(Predicate(((1.0, "x"),), ">", 1.0), Interval(0, 4)),
+            Always(Predicate(((1.0, "x"),), ">", 0.0), Interval(0, 4)),
+        )
+    )
+    signals = torch.as_tensor(rng.uniform(-1.0, 3.0, size=(200, 5, 1)))
+    labels = torch.where(signals[..., 0].amin(1) > 1.0, 1, -1)
+    masks = greedy_prune(net, signals, labels)
+    assert masks[0].tolist() == [[True, False, False]]
+    assert decode_tlinet(net, ("x",), masks) == Always(Predicate(((1.0, "x"),), ">", 1.0), Interval(0, 4))

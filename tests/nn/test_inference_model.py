@@ -12,10 +12,11 @@ from stlgan.errors import ArtifactError
 from stlgan.formula import parse
 from stlgan.formula.robustness import robustness
 from stlgan.nn.compile import compile_formula
-from stlgan.nn.config import default_config
+from stlgan.nn.config import TemporalLayerConfig, default_config
 from stlgan.nn.inference_model import InferenceModel
 
 NAMES = ("x", "y")
+TAU1 = [TemporalLayerConfig(tau=1.0)]  # integer window bounds decode to themselves
 FRAGMENT = "G[0,5] (x > 1) & F[3,9] (y < 0.25)"
 
 
@@ -40,13 +41,13 @@ def signals(rng) -> torch.Tensor:
 
 
 def test_decoding_a_network_set_to_a_fragment_formula_gives_it_back():
-    model = InferenceModel(default_config(2, 10), NAMES)
+    model = InferenceModel(default_config(2, 10, temporal=TAU1), NAMES)
     _represent_fragment(model)
     assert model.decode() == parse(FRAGMENT)
 
 
 def test_compiled_fragment_formula_agrees_with_the_network_that_represents_it(signals):
-    model = InferenceModel(default_config(2, 10), NAMES)
+    model = InferenceModel(default_config(2, 10, temporal=TAU1), NAMES)
     _represent_fragment(model)
     compiled = compile_formula(parse(FRAGMENT), NAMES)
     torch.testing.assert_close(model(signals, hard=True), compiled(signals, hard=True))
@@ -60,7 +61,7 @@ def test_compiled_fragment_formula_agrees_with_the_network_that_represents_it(si
 
 def test_rules_are_frozen_and_conjoined(signals):
     rule = parse("G[0,10] (y < 3)")
-    model = InferenceModel(default_config(2, 10), NAMES, [rule])
+    model = InferenceModel(default_config(2, 10, temporal=TAU1), NAMES, [rule])
     _represent_fragment(model)
     assert all(not p.requires_grad for p in model.rules.parameters())
     assert model.decode() == parse(f"{FRAGMENT} & G[0,10] (y < 3)")
@@ -110,7 +111,7 @@ def test_corrupt_and_foreign_files_are_refused(tmp_path):
     with pytest.raises(ArtifactError, match="stlgan.policy"):
         InferenceModel.load(foreign)
     mismatched = tmp_path / "mismatch.pt"
-    model = InferenceModel(default_config(2, 10), NAMES)
+    model = InferenceModel(default_config(2, 10, temporal=TAU1), NAMES)
     model.save(mismatched)
     from stlgan.artifacts import load_bundle
 

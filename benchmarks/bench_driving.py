@@ -1,0 +1,138 @@
+"""Driving results (paper §5.3): the learned formula with the speed-limit rule, then tightened to 4.
+
+    python benchmarks/bench_driving.py --seed 0 --out scratch/bench_drive
+
+1. Generate the paper-sized mixed data set (800 episodes, a quarter each of {positive, negative} ×
+   {pedestrian, none}).
+2. Run the adversarial loop with the rule ``G[0,57]((v_eg<=10) & (v_eg>-1))`` conjoined to TLINet
+   (two Boolean layers, as the paper).
+3. Evaluate the best policy on fresh episodes with the exact monitor: the share that stops fully
+   before the crosswalk when a pedestrian crosses (``F(v_eg<0.01) & G(p_eg<40)``), the share that
+   does not stop otherwise (``G(v_eg>1)``), and the share that keeps the speed limit.
+4. Edit the learned formula as a person would (``replace v_eg<=10 → v_eg<=4``), fine-tune the policy
+   on the edited formula (no expert data) and measure the same shares, the limit now being 4.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+
+RULE = "G[0,57] ((v_eg <= 10) & (v_eg > -1))"
+STOP = "F[0,57] (v_eg < 0.01) & G[0,57] (p_eg < 40)"
+GO = "G[0,57] (v_eg > 1)"
+
+
+def shares(system, policy, limit: float, n: int, seed: int) -> dict:
+    from stlgan.formula import parse
+    from stlgan.formula.robustness import satisfied
+    from stlgan.train.rollout import rollout, sample_starts
+
+    starts = sample_starts(system, n, np.random.default_rng(seed))
+    with torch.no_grad():
+        feats = rollout(system, policy, starts.x_ag0, starts.env_traj)[2].double().numpy()
+    names = tuple(system.feature_names)
+    masks = system.situations(starts.env_traj)
+    ped, none = masks["pedestrian"], masks["none"]
+    stop = satisfied(parse(STOP), feats, names)
+    go = satisfied(parse(GO), feats, names)
+    keeps = satisfied(parse(f"G[0,57] ((v_eg <= {limit}) & (v_eg > -1))"), feats, names)
+    rules = satisfied(system.true_formula, feats, names)
+    return {
+        "n": n,
+        "n_pedestrian": int(ped.sum()),
+        "stops_for_pedestrian": float(stop[ped].mean()),
+        "drives_on_without_pedestrian": float(go[none].mean()),
+        "keeps_speed_limit": float(keeps.mean()),
+        "limit": limit,
+        "expert_rules": float(rules.mean()),
+        "max_speed": float(feats[..., 1].max()),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="scratch/bench_drive")
+    parser.add_argument("--config", default="examples/configs/adversarial_driving.yaml")
+    parser.add_argument("--demos", type=int, default=800)
+    parser.add_argument("--iterations", type=int, default=0)
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--finetune-steps", type=int, default=200)
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+
+    from stlgan.data import save_demonstrations
+    from stlgan.envs import get_system
+    from stlgan.formula import parse, to_string
+    from stlgan.formula.edit import replace
+    from stlgan.nn.inference_model import InferenceModel
+    from stlgan.nn.policy import load_policy
+    from stlgan.train.adversarial import AdversarialConfig, run_adversarial
+    from stlgan.train.finetune import finetune_policy
+    from stlgan.train.policy import PolicyConfig, build_objective
+
+    out = Path(args.out) / f"seed_{args.seed}"
+    out.mkdir(parents=True, exist_ok=True)
+    system = get_system("driving")
+    cfg = AdversarialConfig.from_dict(yaml.safe_load(Path(args.config).read_text()) or {})
+    if args.iterations:
+        cfg.iterations = args.iterations
+    if RULE not in cfg.rules:
+        cfg.rules = [*cfg.rules, RULE]
+    times = {}
+    t = time.perf_counter()
+    demos = system.dataset(args.demos, np.random.default_rng(2000 + args.seed))
+    save_demonstrations(out / "demos.npz", demos)
+    times["generate"] = time.perf_counter() - t
+    t = time.perf_counter()
+    run = run_adversarial(
+        system, demos, out / "run", config=cfg, seed=args.seed, data_path=str(out / "demos.npz"),
+        resume=(out / "run" / "run.json").is_file(),
+        progress=lambda e: e["phase"] == "done" and print(json.dumps(e["record"]), flush=True),
+    )  # fmt: skip
+    times["adversarial"] = time.perf_counter() - t
+    policy, _ = load_policy(out / "run" / "best" / "policy.pt")
+    model = InferenceModel.load(out / "run" / "best" / "model.pt")
+    learned = model.decode()
+    result = {
+        "seed": args.seed,
+        "config": cfg.to_dict(),
+        "iterations": run["metrics"],
+        "best_iteration": run["best_iteration"],
+        "formula": to_string(learned),
+        "formula_unicode": to_string(learned, "unicode"),
+        "limit_10": shares(system, policy, 10.0, args.episodes, 10_000 + args.seed),
+    }
+    edited = replace(learned, parse("v_eg <= 10"), parse("v_eg <= 4"))
+    result["edited_formula"] = to_string(edited)
+    t = time.perf_counter()
+    objective = build_objective(system, formulas=[edited])
+    tuned, metrics = finetune_policy(
+        system, policy, objective,
+        config=PolicyConfig(**{**cfg.policy_config().to_dict(), "steps": args.finetune_steps}),
+        seed=args.seed,
+    )  # fmt: skip
+    times["finetune"] = time.perf_counter() - t
+    result["limit_4"] = shares(system, tuned, 4.0, args.episodes, 10_000 + args.seed)
+    result["seconds"] = {k: round(v, 1) for k, v in times.items()}
+    result["seconds_per_iteration"] = round(times["adversarial"] / max(1, len(run["metrics"])), 1)
+    (out.parent / f"seed_{args.seed}.json").write_text(json.dumps(result, indent=1, sort_keys=True))
+    print(
+        json.dumps(
+            {k: result[k] for k in ("formula", "edited_formula", "limit_10", "limit_4", "seconds")}, indent=1
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()

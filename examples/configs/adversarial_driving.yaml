@@ -1,0 +1,13 @@
+# The adversarial loop on the self-driving scenario (paper §5.3), with the speed-limit rule conjoined.
+# `stlgan adversarial demos.npz --env driving -c examples/configs/adversarial_driving.yaml -o runs/drive`
+iterations: 4
+boolean_layers: 2          # (… ∧ …) ∨ (… ∧ …): one conjunction per situation
+rules:
+  - "G[0,57] ((v_eg <= 10) & (v_eg > -1))"
+inference:
+  epochs: 100
+policy:
+  steps: 200
+  batch_size: 64
+  objective: hinge
+  margin: 0.1

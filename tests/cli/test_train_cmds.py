@@ -1,0 +1,166 @@
+"""CLI: train-policy, adversarial (kill + resume), finetune, evaluate, train-bc, and their bad inputs.
+
+Most commands run in-process through the real entry point (:func:`stlgan.cli.app.main`, the same
+error boundary as the console script) to spare a torch import per call; the kill-and-resume test
+runs real subprocesses because it must kill one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from stlgan.cli.app import main
+from stlgan.data import save_demonstrations
+from stlgan.envs import get_system
+
+torch.set_num_threads(1)
+
+TINY_POLICY = {
+    "steps": 3,
+    "batch_size": 8,
+    "hidden_size": 8,
+    "num_layers": 1,
+    "eval_every": 0,
+    "eval_size": 8,
+}
+TINY_RUN = {"inference": {"epochs": 3, "batch_size": 16}, "policy": TINY_POLICY}
+
+
+def run(capsys, *args: str) -> tuple[int, str, str]:
+    """``stlgan ARGS`` in-process: (exit code, stdout, stderr)."""
+    capsys.readouterr()
+    try:
+        main(list(args))
+        code = 0
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    """A demonstrations file and tiny configs, shared by the tests."""
+    root = tmp_path_factory.mktemp("cli")
+    save_demonstrations(root / "nav.npz", get_system("navigation").expert(10, np.random.default_rng(5)))
+    (root / "policy.yaml").write_text(yaml.safe_dump(TINY_POLICY))
+    (root / "bc.yaml").write_text(yaml.safe_dump({"epochs": 2, "hidden_size": 8, "num_layers": 1}))
+    return root
+
+
+def test_train_policy_then_evaluate_with_json(capsys, workdir, tmp_path):
+    out = tmp_path / "p.pt"
+    policy_cfg = str(workdir / "policy.yaml")
+    code, stdout, err = run(
+        capsys, "train-policy", "--env", "driving", "--add", "G[0,57] (v_eg <= 10)", "-c", policy_cfg,
+        "-o", str(out), "--seed", "1", "--json",
+    )  # fmt: skip
+    assert code == 0, err
+    assert json.loads(stdout)["objective"] == "G[0,57] (v_eg <= 10)" and out.is_file()
+    code, stdout, err = run(capsys, "evaluate", str(out), "--env", "driving", "-n", "30", "--json")
+    assert code == 0, err
+    report = json.loads(stdout)
+    assert report["n"] == 30 and 0.0 <= report["success_rate"] <= 1.0
+    assert {"robustness_mean", "robustness_std"} <= set(report)
+    assert set(report["situations"]) == {"pedestrian", "none"}
+    code, stdout, _ = run(capsys, "evaluate", str(out), "--env", "driving", "-n", "10")
+    assert code == 0 and "pedestrian" in stdout and "success" in stdout
+
+
+def test_bad_inputs_exit_2_with_one_clear_line(capsys, workdir, tmp_path):
+    code, _, err = run(capsys, "train-policy", "--env", "navigation", "--add", "G[0,5] (v_eg <= 4)",
+                       "-o", str(tmp_path / "x.pt"))  # fmt: skip
+    assert code == 2 and "v_eg" in err and "Traceback" not in err
+    assert not (tmp_path / "x.pt").exists()
+    code, _, err = run(capsys, "train-policy", "--env", "navigation")
+    assert code == 2 and "objective" in err
+    not_a_run = tmp_path / "empty"
+    not_a_run.mkdir()
+    for command in ("evaluate", "finetune"):
+        code, _, err = run(capsys, command, str(not_a_run), "--env", "navigation")
+        assert code == 2 and "not a run folder" in err, err
+    bad_config = tmp_path / "bad.yaml"
+    bad_config.write_text("stepz: 3\n")
+    code, _, err = run(
+        capsys, "train-policy", "--env", "navigation", "--add", "F[0,5] (p_x > 2)", "-c", str(bad_config)
+    )
+    assert code == 2 and "stepz" in err
+    code, _, err = run(
+        capsys, "adversarial", str(tmp_path / "missing.npz"), "--env", "navigation", "-o", str(tmp_path / "r")
+    )
+    assert code == 2 and "missing.npz" in err
+
+
+def test_train_bc_and_a_policy_for_another_system_is_refused(capsys, workdir, tmp_path):
+    out = tmp_path / "bc.pt"
+    demos = str(workdir / "nav.npz")
+    code, stdout, err = run(capsys, "train-bc", demos, "--env", "navigation", "-o", str(out),
+                            "-c", str(workdir / "bc.yaml"), "--json")  # fmt: skip
+    assert code == 0, err
+    assert "train_mse" in json.loads(stdout)
+    code, _, err = run(capsys, "evaluate", str(out), "--env", "driving", "-n", "5")
+    assert code == 2 and "a policy for the navigation system" in err
+    code, _, err = run(capsys, "evaluate", str(out), "--env", "navigation-ood", "-n", "5", "--json")
+    assert code == 0, err  # the same states and controls: a navigation policy runs in the OOD layout
+
+
+def test_adversarial_killed_mid_run_resumes_then_its_folder_serves_as_model_and_policy(
+    cli, capsys, workdir, tmp_path
+):
+    run_dir = tmp_path / "run"
+    config = tmp_path / "three.yaml"
+    config.write_text(yaml.safe_dump({"iterations": 3, **TINY_RUN}))
+    args = [sys.executable, "-m", "stlgan", "adversarial", str(workdir / "nav.npz"), "--env", "navigation"]
+    process = subprocess.Popen([*args, "-c", str(config), "-o", str(run_dir), "--seed", "2"],
+                               env={**os.environ, "STLGAN_DEBUG": "0"},
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    metrics = run_dir / "metrics.jsonl"
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and process.poll() is None:
+        if metrics.is_file() and metrics.read_text().count("\n") >= 1:
+            break
+        time.sleep(0.02)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    assert 1 <= metrics.read_text().count("\n") <= 3
+    code, _, err = run(
+        capsys, "adversarial", str(workdir / "nav.npz"), "--env", "navigation", "-o", str(run_dir)
+    )
+    assert code == 2 and "--resume" in err
+    resumed = cli(
+        "adversarial",
+        str(workdir / "nav.npz"),
+        "--env",
+        "navigation",
+        "-o",
+        str(run_dir),
+        "--resume",
+        "--json",
+    )
+    assert resumed.exit_code == 0, resumed.stderr
+    report = json.loads(resumed.stdout)
+    assert [r["iteration"] for r in report["metrics"]] == [0, 1, 2]
+    assert (run_dir / "best" / "policy.pt").is_file() and (run_dir / "iter_002" / "model.pt").is_file()
+    # The run folder works wherever a model or a policy is taken.
+    tuned = tmp_path / "tuned"
+    policy_cfg = str(workdir / "policy.yaml")
+    code, stdout, err = run(capsys, "finetune", str(run_dir), "--env", "navigation-ood", "-c", policy_cfg,
+                            "-o", str(tuned), "--json")  # fmt: skip
+    assert code == 0, err
+    assert (tuned / "policy.pt").is_file() and (tuned / "formula.stl").is_file()
+    code, _, err = run(capsys, "evaluate", str(tuned), "--env", "navigation-ood", "-n", "5")
+    assert code == 0, err
+    code, _, err = run(capsys, "train-policy", "--env", "navigation", "--model", str(run_dir),
+                       "-c", policy_cfg,
+                       "-o", str(tmp_path / "again.pt"))  # fmt: skip
+    assert code == 0, err

@@ -1,0 +1,62 @@
+"""Evaluation: success rate and robustness statistics, per situation, and the DTW score."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from stlgan.envs import get_system
+from stlgan.errors import StlganError
+from stlgan.evaluate import dtw_score, evaluate_features, evaluate_policy, paired_dtw
+from stlgan.formula import parse
+from stlgan.nn.policy import LSTMPolicy
+from stlgan.train.rollout import policy_input_size
+
+torch.set_num_threads(1)
+
+
+def reference_dtw(a: np.ndarray, b: np.ndarray) -> float:
+    """Textbook DTW: sqrt of the cheapest warping path's summed squared distances."""
+    cost = ((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)
+    acc = np.full((len(a) + 1, len(b) + 1), np.inf)
+    acc[0, 0] = 0.0
+    for i in range(1, len(a) + 1):
+        for j in range(1, len(b) + 1):
+            acc[i, j] = cost[i - 1, j - 1] + min(acc[i - 1, j], acc[i, j - 1], acc[i - 1, j - 1])
+    return float(np.sqrt(acc[-1, -1]))
+
+
+def test_paired_dtw_matches_the_textbook_recursion(rng):
+    a, b = rng.normal(size=(4, 7, 3)), rng.normal(size=(4, 9, 3))
+    expected = [reference_dtw(x, y) for x, y in zip(a, b, strict=True)]
+    assert paired_dtw(a, b) == pytest.approx(expected, rel=1e-9)
+    assert dtw_score(a, a) == 0.0
+    assert dtw_score(a, b) == pytest.approx(-sum(expected))
+
+
+def test_evaluate_features_summarises_overall_and_per_situation(rng):
+    system = get_system("driving")
+    env = system.sample_environment(40, rng)
+    features = np.zeros((40, system.horizon + 1, system.n_features))
+    features[:20, :, 1] = 5.0  # v_eg = 5 for the first half, 0 for the rest
+    result = evaluate_features(system, parse("G[0,57] (v_eg > 1)"), features, env)
+    assert result["n"] == 40 and result["success_rate"] == 0.5
+    assert result["robustness_mean"] == pytest.approx(1.5) and result["robustness_std"] == pytest.approx(2.5)
+    situations = result["situations"]
+    assert set(situations) == {"pedestrian", "none"}
+    assert situations["pedestrian"]["n"] + situations["none"]["n"] == 40
+
+
+def test_evaluate_policy_is_seeded_and_uses_the_ground_truth_by_default():
+    system = get_system("navigation")
+    torch.manual_seed(0)
+    policy = LSTMPolicy(
+        policy_input_size(system), system.control_low, system.control_high, hidden_size=8, num_layers=1
+    )
+    a = evaluate_policy(system, policy, n=20, seed=4)
+    b = evaluate_policy(system, policy, n=20, seed=4)
+    assert a == b and a["n"] == 20
+    assert a["formula"].startswith("G[0,24] (p_y < 4)")
+    with pytest.raises(StlganError, match="at least 1"):
+        evaluate_policy(system, policy, n=0)

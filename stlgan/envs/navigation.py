@@ -12,7 +12,7 @@ The robot starts uniformly on ``[1.5, 2.5]² × [−0.01, 0.01]`` (facing +x). W
 - every goal's x-centre is 1.25 from the obstacle's, so goal and obstacle discs never overlap and
   each goal centre has clearance 0.75 from the obstacle (a robust target);
 - with ``dt = 0.5`` and ``v ≤ 1.5`` the robot covers 0.75 per step: the farthest first goal is
-  ≤ 3.8 − 0.5 away (≈ 5 steps, 8 allowed) and the second ≤ 3.3 − 0.5 from the first plus a detour
+  ≤ 3.8 − 0.5 away (≈ 5 steps, 8 allowed) and the second ≤ 3.9 − 0.5 from the first plus a detour
   round the obstacle (16 steps allowed), so every episode is feasible with room to spare;
 - in both layouts goal A is always the closer one from every start (``d_A² ≤ d_x² + 4`` while
   ``d_B² ≥ d_x² + 7``), so ``g1`` is A and ``g2`` is B; :meth:`NavigationSystem.features` still picks

@@ -33,6 +33,14 @@ def test_generate_navigation_experts_and_negatives(cli, tmp_path):
     assert demos.env == "navigation" and list(demos.labels) == [1, 1, 1, -1, -1]
     assert demos.actions.shape == (5, 24, 2) and demos.states.shape == (5, 25, 9)
     assert demos.meta["seed"] == 4
+    # the same bytes when generated in this process (other thread settings, other start-up)
+    from stlgan.data import save_demonstrations
+    from stlgan.envs import get_system
+    from stlgan.envs.generate import generate_demonstrations
+
+    again = tmp_path / "again.npz"
+    save_demonstrations(again, generate_demonstrations(get_system("navigation"), 3, negatives=2, seed=4))
+    assert again.read_bytes() == out.read_bytes()
 
 
 def test_unknown_env_lists_the_known_ones(cli, tmp_path):

@@ -252,7 +252,7 @@ class DrivingSystem(System):
                 b.reacts[rows] = True
                 b.manoeuvre[rows] = np.where(pedestrian[rows], STOP, CRUISE)
             elif name == "drives-through":
-                pass
+                pass  # cruises on whatever the other vehicle does
             elif name == "hesitates":
                 # reacts to the braking (or to nothing, at a random moment) but only slows down
                 b.reacts[rows] = pedestrian[rows]
@@ -307,7 +307,7 @@ class DrivingSystem(System):
 
     # ---------------------------------------------------------------- demonstrations
     def expert(self, n: int, rng: np.random.Generator, progress: ProgressCallback | None = None):
-        """``n`` expert episodes, alternating pedestrian / none (first half / second half)."""
+        """``n`` expert episodes: the first half with a pedestrian, the rest without."""
         n = check_count(n)
         pedestrian = np.arange(n) < (n + 1) // 2
         kinds = np.full(n, BEHAVIOURS.index("expert"))

@@ -77,7 +77,7 @@ def read_metrics(run_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
     source = Path(run_dir) / METRICS_FILE
     if not source.is_file():
         return []
-    records = []
+    records: list[dict[str, Any]] = []
     for number, line in enumerate(source.read_text(encoding="utf-8").splitlines(), start=1):
         if not line.strip():
             continue

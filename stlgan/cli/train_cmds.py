@@ -1,5 +1,560 @@
-"""Commands: train-policy, adversarial, finetune, evaluate, train-bc and demo."""
+"""Commands: train-policy, adversarial, finetune, evaluate, train-bc and demo.
+
+Each command parses its options, makes one library call and renders the result; heavy imports
+(torch and the trainers) happen inside the functions so ``stlgan fmt`` and friends start fast.
+"""
 
 from __future__ import annotations
 
-from stlgan.cli.app import app  # noqa: F401
+import contextlib
+import json
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from stlgan.cli.app import app, fail
+from stlgan.errors import ArtifactError, ConfigError
+
+EnvOpt = Annotated[str, typer.Option("--env", help="System name (see `stlgan envs`).")]
+SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed (same seed → same result on the CPU).")]
+JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as one JSON object on stdout.")]
+DeviceOpt = Annotated[str, typer.Option("--device", help="cpu (default) or cuda.")]
+FormulaOpt = Annotated[
+    list[Path] | None, typer.Option("--formula", help="Formula file to satisfy (repeatable; conjoined).")
+]
+AddOpt = Annotated[
+    list[str] | None, typer.Option("--add", help="Formula text conjoined on the spot (repeatable).")
+]
+ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", help="YAML config file.")]
+
+
+# ---------------------------------------------------------------------------------------- helpers
+@contextlib.contextmanager
+def _progress(description: str) -> Iterator[Any]:
+    """A rich progress bar on a terminal's stderr; a no-op updater otherwise.
+
+    Yields ``update(done, total, text="")``.
+    """
+    if not sys.stderr.isatty():
+        yield lambda done, total, text="": None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[info]}"),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(description, total=None, info="")
+
+        def update(done: int, total: int, text: str = "") -> None:
+            bar.update(task, completed=done, total=total, info=text)
+
+        yield update
+
+
+def _note(message: str) -> None:
+    print(message, file=sys.stderr)
+
+
+def _check_device(device: str) -> str:
+    import torch
+
+    if device not in ("cpu", "cuda"):
+        raise ConfigError(f"--device must be cpu or cuda, got {device!r}")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("--device cuda: no CUDA device is available here")
+    return device
+
+
+def _system(name: str) -> Any:
+    from stlgan.envs import get_system
+
+    return get_system(name)
+
+
+def _formulas(paths: list[Path] | None, adds: list[str] | None) -> list[Any]:
+    from stlgan.formula import parse, parse_file
+
+    result = [parse_file(str(p)) for p in paths or []]
+    result += [parse(text, source="--add") for text in adds or []]
+    return result
+
+
+def _load_policy_for(path: Path, system: Any) -> tuple[Any, dict[str, Any], Path]:
+    """A policy file (or a run folder's best policy) that fits ``system``'s states and controls."""
+    from stlgan.nn.policy import load_policy
+    from stlgan.runs import resolve_policy_path
+
+    resolved = resolve_policy_path(path)
+    policy, meta = load_policy(resolved)
+    states = meta.get("state_names")
+    if (
+        states is not None
+        and tuple(states) != tuple(system.state_names)
+        or policy.n_controls != len(system.control_low)
+    ):
+        raise ArtifactError(
+            f"{resolved}: a policy for the {meta.get('system', 'unknown')} system (states {states}), "
+            f"not usable with {system.name} (states {list(system.state_names)})"
+        )
+    return policy, meta, resolved
+
+
+def _load_model(path: Path) -> Any:
+    from stlgan.nn.inference_model import InferenceModel
+    from stlgan.runs import resolve_model_path
+
+    return InferenceModel.load(resolve_model_path(path))
+
+
+def _policy_meta(system: Any, **extra: Any) -> dict[str, Any]:
+    return {
+        "system": system.name,
+        "state_names": list(system.state_names),
+        "control_names": list(system.control_names),
+        **extra,
+    }
+
+
+def _policy_config(path: Path | None) -> Any:
+    """PolicyConfig from a YAML file of its keys (or of an adversarial config's ``policy:`` section)."""
+    from stlgan.train.policy import PolicyConfig
+
+    if path is None:
+        return PolicyConfig()
+    data = _read_yaml(path)
+    if set(data) == {"policy"}:
+        data = data["policy"]
+    return PolicyConfig.from_dict(data, where=str(path))
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config ({exc.strerror or exc})") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of settings, got {type(data).__name__}")
+    return data
+
+
+def _print_json(obj: Any) -> None:
+    print(json.dumps(obj, sort_keys=True))
+
+
+def _policy_progress(update: Any) -> Any:
+    return lambda done, total, m: update(done, total, f"robustness {m.get('robustness', float('nan')):+.3f}")
+
+
+def _objective_text(models: list[Any], formulas: list[Any]) -> str:
+    from stlgan.formula import to_string
+
+    parts = [to_string(m.decode()) for m in models] + [to_string(f) for f in formulas]
+    return " & ".join(f"({p})" for p in parts) if len(parts) > 1 else parts[0]
+
+
+# ----------------------------------------------------------------------------------- train-policy
+@app.command("train-policy")
+def train_policy_cmd(
+    env: EnvOpt,
+    model: Annotated[
+        list[Path] | None, typer.Option("--model", help="Inference model file or run folder (repeatable).")
+    ] = None,
+    formula: FormulaOpt = None,
+    add: AddOpt = None,
+    config: ConfigOpt = None,
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="Demonstrations to sample environments from (default: the system's)."),
+    ] = None,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Policy file to write.")] = Path("policy.pt"),
+    seed: SeedOpt = 0,
+    device: DeviceOpt = "cpu",
+    as_json: JsonOpt = False,
+) -> None:
+    """Train a policy that maximises the robustness of models and formulas (conjoined)."""
+    from stlgan.nn.policy import save_policy
+    from stlgan.train.policy import build_objective, train_policy
+
+    system = _system(env)
+    device = _check_device(device)
+    models = [_load_model(p) for p in model or []]
+    formulas = _formulas(formula, add)
+    if not models and not formulas:
+        raise fail("give at least one objective: --model MODEL, --formula FILE or --add FORMULA")
+    objective = build_objective(system, models=models, formulas=formulas)
+    cfg = _policy_config(config)
+    env_pool = states = None
+    if data is not None:
+        from stlgan.data import load_demonstrations
+        from stlgan.train.rollout import split_states
+
+        demos = load_demonstrations(data)
+        ag, env_pool = split_states(system, demos)
+        states = __import__("numpy").concatenate([ag, env_pool], axis=-1)
+    with _progress("training policy") as update:
+        policy, metrics = train_policy(
+            system,
+            objective,
+            config=cfg,
+            seed=seed,
+            env_pool=env_pool,
+            normalisation_states=states,
+            progress=_policy_progress(update),
+            device=device,
+        )
+    text = _objective_text(models, formulas)
+    save_policy(output, policy, _policy_meta(system, objective=text, seed=seed, metrics=metrics))
+    if as_json:
+        _print_json({"policy": str(output), "objective": text, **metrics})
+    else:
+        _note(
+            f"wrote {output}: satisfaction {metrics['satisfaction']:.1%}, "
+            f"robustness {metrics['robustness_mean']:+.3f}"
+        )
+
+
+# ------------------------------------------------------------------------------------ adversarial
+@app.command("adversarial")
+def adversarial_cmd(
+    demos_path: Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")],
+    env: EnvOpt,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Run folder to write.")],
+    config: ConfigOpt = None,
+    iterations: Annotated[int | None, typer.Option("--iterations", help="Number of iterations.")] = None,
+    add: AddOpt = None,
+    seed: SeedOpt = 0,
+    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in the folder.")] = False,
+    device: DeviceOpt = "cpu",
+    as_json: JsonOpt = False,
+) -> None:
+    """The generative adversarial loop: infer a formula, train a policy, repeat (best kept)."""
+    from stlgan.data import load_demonstrations
+    from stlgan.train.adversarial import AdversarialConfig, load_adversarial_config
+
+    system = _system(env)
+    device = _check_device(device)
+    demos = load_demonstrations(demos_path)
+    cfg = load_adversarial_config(config) if config is not None else (None if resume else AdversarialConfig())
+    if add:
+        if cfg is None:
+            raise fail("--add on --resume: the run's rules are fixed; start a new run to add rules")
+        _formulas(None, add)  # fail early on a bad formula
+        cfg.rules = [*cfg.rules, *add]
+    if cfg is not None and iterations is not None:
+        cfg.iterations = iterations
+    result = _run_loop(system, demos, output, cfg, seed, resume, iterations, str(demos_path), device)
+    if as_json:
+        _print_json({k: v for k, v in result.items()})
+    else:
+        best = result["best"]
+        _note(
+            f"run folder {output}: {result['iterations']} iterations, "
+            f"best iteration {result['best_iteration']}"
+        )
+        if best is not None:
+            print(best["formula"])
+
+
+def _run_loop(system, demos, output, cfg, seed, resume, iterations, data_path, device) -> dict[str, Any]:
+    from stlgan.train.adversarial import run_adversarial
+
+    with _progress("adversarial") as update:
+
+        def on_event(event: dict[str, Any]) -> None:
+            phase = event["phase"]
+            label = f"iteration {event['iteration'] + 1}/{event['iterations']}: {phase}"
+            update(event.get("done", 0), event.get("total", 1), label)
+            if phase == "done" and not sys.stderr.isatty():
+                r = event["record"]
+                _note(
+                    f"iteration {r['iteration']}: dtw score {r['dtw_score']:.1f}"
+                    + (f", success {r['success_rate']:.1%}" if "success_rate" in r else "")
+                    + (f", mcr {r['train_mcr']:.3f}" if r.get("train_mcr") is not None else "")
+                    + f" ({r['seconds']:.0f} s)"
+                )
+
+        return run_adversarial(
+            system,
+            demos,
+            output,
+            config=cfg,
+            seed=seed,
+            resume=resume,
+            iterations=iterations,
+            data_path=data_path,
+            progress=on_event,
+            device=device,
+        )
+
+
+# --------------------------------------------------------------------------------------- finetune
+@app.command("finetune")
+def finetune_cmd(
+    source: Annotated[Path, typer.Argument(metavar="RUN_DIR|POLICY", help="Run folder or policy file.")],
+    env: EnvOpt,
+    formula: FormulaOpt = None,
+    add: AddOpt = None,
+    model: Annotated[
+        list[Path] | None, typer.Option("--model", help="Inference model (default: the run folder's best).")
+    ] = None,
+    config: ConfigOpt = None,
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Output folder (or a .pt policy file).")
+    ] = Path("finetuned"),
+    seed: SeedOpt = 0,
+    device: DeviceOpt = "cpu",
+    as_json: JsonOpt = False,
+) -> None:
+    """Continue training a policy on the learned (or edited) formula in another system variant."""
+    from stlgan import runs
+    from stlgan.artifacts import atomic_write_text
+    from stlgan.nn.policy import save_policy
+    from stlgan.train.finetune import finetune_policy
+    from stlgan.train.policy import build_objective
+
+    system = _system(env)
+    device = _check_device(device)
+    policy, meta, resolved = _load_policy_for(source, system)
+    formulas = _formulas(formula, add)
+    model_paths = list(model or [])
+    if not model_paths and not formula and source.is_dir():
+        # The learned formula of the run: its best inference model (edited formulas replace it).
+        model_paths = [runs.resolve_model_path(source)]
+    if not model_paths and not formulas:
+        raise fail("give the objective: --formula FILE or --add FORMULA (or a run folder with a model)")
+    models = [_load_model(p) for p in model_paths]
+    objective = build_objective(system, models=models, formulas=formulas)
+    with _progress("fine-tuning policy") as update:
+        tuned, metrics = finetune_policy(
+            system,
+            policy,
+            objective,
+            config=_policy_config(config),
+            seed=seed,
+            progress=_policy_progress(update),
+            device=device,
+        )
+    text = _objective_text(models, formulas)
+    tuned_meta = _policy_meta(
+        system, objective=text, seed=seed, metrics=metrics, finetuned_from=str(resolved)
+    )
+    if output.suffix == ".pt":
+        save_policy(output, tuned, tuned_meta)
+        written = output
+    else:
+        if output.exists() and not output.is_dir():
+            raise fail(f"{output}: exists and is not a folder")
+        written = output / "policy.pt"
+        save_policy(written, tuned, tuned_meta)
+        atomic_write_text(output / "formula.stl", text + "\n")
+        for i, m in enumerate(models):
+            m.save(output / ("model.pt" if i == 0 else f"model_{i}.pt"), {"system": system.name})
+        runs.write_run(
+            output,
+            {
+                "kind": "finetune",
+                "env": system.name,
+                "seed": seed,
+                "source": str(resolved),
+                "objective": text,
+                "metrics": metrics,
+            },
+        )
+    if as_json:
+        _print_json({"policy": str(written), "objective": text, **metrics})
+    else:
+        _note(
+            f"wrote {written}: satisfaction {metrics['satisfaction']:.1%}, "
+            f"robustness {metrics['robustness_mean']:+.3f}"
+        )
+
+
+# --------------------------------------------------------------------------------------- evaluate
+@app.command("evaluate")
+def evaluate_cmd(
+    policy_path: Annotated[Path, typer.Argument(metavar="POLICY", help="Policy file or run folder.")],
+    env: EnvOpt,
+    formula: Annotated[
+        Path | None,
+        typer.Option("--formula", help="Formula to judge by (default: the system's ground truth)."),
+    ] = None,
+    n: Annotated[int, typer.Option("-n", help="Number of episodes.")] = 1000,
+    seed: SeedOpt = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """Roll a policy out on fresh episodes: success rate and robustness against a formula."""
+    from stlgan.evaluate import evaluate_policy
+
+    system = _system(env)
+    policy, _, _ = _load_policy_for(policy_path, system)
+    judged = _formulas([formula], None)[0] if formula is not None else None
+    if judged is not None:
+        from stlgan.nn.compile import compile_formula
+
+        compile_formula(judged, tuple(system.feature_names))  # unknown signals: a clear error
+    result = evaluate_policy(system, policy, judged, n=n, seed=seed)
+    if as_json:
+        _print_json(result)
+        return
+    print(f"formula: {result['formula']}")
+    print(_summary_line("all", result))
+    for name, summary in result.get("situations", {}).items():
+        print(_summary_line(name, summary))
+
+
+def _summary_line(name: str, s: dict[str, Any]) -> str:
+    return (
+        f"{name:>10}: success {s['success_rate']:.1%}  robustness {s['robustness_mean']:+.3f} "
+        f"± {s['robustness_std']:.3f}  (n = {s['n']})"
+    )
+
+
+# --------------------------------------------------------------------------------------- train-bc
+@app.command("train-bc")
+def train_bc_cmd(
+    demos_path: Annotated[
+        Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz) with actions.")
+    ],
+    env: EnvOpt,
+    output: Annotated[Path, typer.Option("-o", "--output", help="Policy file to write.")] = Path("bc.pt"),
+    config: ConfigOpt = None,
+    seed: SeedOpt = 0,
+    device: DeviceOpt = "cpu",
+    as_json: JsonOpt = False,
+) -> None:
+    """Behavioural cloning baseline: the same LSTM, supervised on the demonstrations' actions."""
+    from stlgan.data import load_demonstrations
+    from stlgan.nn.policy import save_policy
+    from stlgan.train.bc import BCConfig, train_bc
+
+    system = _system(env)
+    device = _check_device(device)
+    demos = load_demonstrations(demos_path)
+    cfg = BCConfig.from_dict(_read_yaml(config), where=str(config)) if config is not None else BCConfig()
+    with _progress("behavioural cloning") as update:
+        policy, metrics = train_bc(
+            system,
+            demos,
+            config=cfg,
+            seed=seed,
+            device=device,
+            progress=lambda done, total, m: update(done, total, f"mse {m['train_mse']:.4f}"),
+        )
+    save_policy(output, policy, _policy_meta(system, kind="bc", seed=seed, metrics=metrics))
+    if as_json:
+        _print_json({"policy": str(output), **metrics})
+    else:
+        _note(
+            f"wrote {output}: train mse {metrics['train_mse']:.4f}, validation mse {metrics['val_mse']:.4f}"
+        )
+
+
+# ------------------------------------------------------------------------------------------- demo
+#: The demo's quick settings (≤ 10 minutes on 2 cores) and the paper's settings (``--full``).
+DEMO_QUICK: dict[str, Any] = {
+    "demos": 300,
+    "config": {
+        "iterations": 4,
+        "inference": {"epochs": 60},
+        "policy": {"steps": 150, "batch_size": 64},
+    },
+}
+DEMO_FULL: dict[str, Any] = {
+    "demos": 1000,
+    "config": {"iterations": 8, "policy": {"steps": 300, "batch_size": 128}},
+}
+
+
+@app.command("demo")
+def demo_cmd(
+    output: Annotated[
+        Path, typer.Option("-o", "--output", help="Folder for the data, run and figure.")
+    ] = Path("stlgan-demo"),
+    full: Annotated[bool, typer.Option("--full", help="The paper's settings (much longer).")] = False,
+    seed: SeedOpt = 0,
+    as_json: JsonOpt = False,
+) -> None:
+    """Navigation end to end: expert data → adversarial training → learned formula, success rates, figure."""
+    import time
+
+    import numpy as np
+    import torch
+
+    from stlgan.data import save_demonstrations
+    from stlgan.evaluate import evaluate_features, evaluate_policy
+    from stlgan.formula import to_string
+    from stlgan.nn.policy import load_policy
+    from stlgan.runs import resolve_policy_path
+    from stlgan.train.adversarial import AdversarialConfig
+    from stlgan.train.rollout import rollout, split_states
+
+    settings = DEMO_FULL if full else DEMO_QUICK
+    run_dir = output / "run"
+    if run_dir.exists() and any(run_dir.iterdir()):
+        raise fail(f"{run_dir}: already exists and is not empty; pick another -o folder")
+    started = time.perf_counter()
+    system = _system("navigation")
+    n_demos = int(settings["demos"])
+    _note(f"[1/4] generating {n_demos} expert demonstrations of navigation")
+    with _progress("expert demonstrations") as update:
+        demos = system.expert(n_demos, np.random.default_rng(seed), progress=lambda d, t: update(d, t))
+    demos_path = output / "demos.npz"
+    save_demonstrations(demos_path, demos)
+    cfg = AdversarialConfig.from_dict(json.loads(json.dumps(settings["config"])))
+    _note(f"[2/4] adversarial training, {cfg.iterations} iterations → {run_dir}")
+    result = _run_loop(system, demos, run_dir, cfg, seed, False, None, str(demos_path), "cpu")
+    _note("[3/4] evaluating the learned policy and the expert on fresh episodes")
+    policy, _ = load_policy(resolve_policy_path(run_dir))
+    ours = evaluate_policy(system, policy, n=500, seed=seed + 1)
+    expert_demos = system.expert(200, np.random.default_rng(seed + 2))
+    expert = evaluate_features(
+        system, system.true_formula, np.asarray(expert_demos.features, dtype=np.float64)
+    )
+    from stlgan.formula import parse_file
+
+    learned = parse_file(str(run_dir / "best" / "formula.stl"))
+    _note("[4/4] drawing the figure")
+    x_ag, x_env = split_states(system, demos)
+    with torch.no_grad():
+        policy_states = rollout(system, policy, x_ag[:, 0], x_env)[0].double().numpy()
+    figure = output / "navigation.png"
+    from stlgan.plots import plot_demonstrations
+
+    plot_demonstrations(demos, system, figure, policy_states=policy_states, title="expert vs learned policy")
+    seconds = time.perf_counter() - started
+    summary = {
+        "formula": to_string(learned),
+        "formula_unicode": to_string(learned, "unicode"),
+        "policy_success_rate": ours["success_rate"],
+        "expert_success_rate": expert["success_rate"],
+        "best_iteration": result["best_iteration"],
+        "run_dir": str(run_dir),
+        "figure": str(figure),
+        "seconds": round(seconds, 1),
+    }
+    if as_json:
+        _print_json(summary)
+        return
+    print(f"learned formula (iteration {result['best_iteration']}):")
+    print(f"  {summary['formula_unicode']}")
+    print(
+        f"success rate against the true formula: learned policy {ours['success_rate']:.1%} (500 episodes), "
+        f"expert {expert['success_rate']:.1%} (200 episodes)"
+    )
+    print(f"figure: {figure}   run folder: {run_dir}   ({seconds / 60:.1f} min)")

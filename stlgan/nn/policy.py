@@ -46,6 +46,11 @@ class LSTMPolicy(nn.Module):
         input_std: per-input standard deviation used to normalise the state (default 1).
     """
 
+    input_mean: torch.Tensor
+    input_std: torch.Tensor
+    low: torch.Tensor
+    high: torch.Tensor
+
     def __init__(
         self,
         n_inputs: int,

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from stlgan.artifacts import atomic_write_bytes, atomic_write_text
-from stlgan.errors import ArtifactError, ConfigError, SchemaError, StlganError
+from stlgan.errors import ArtifactError, ConfigError, SchemaError
 from stlgan.train.policy import PolicyConfig, build_objective, config_from_dict, train_policy
 from stlgan.train.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 
@@ -119,9 +119,10 @@ def derived_seed(seed: int, iteration: int, purpose: int) -> int:
     return int(np.random.SeedSequence([seed, iteration, purpose]).generate_state(1)[0] & 0x7FFFFFFF)
 
 
-def _save_npz(path: Path, **arrays: np.ndarray) -> None:
+def _save_features(path: Path, features: np.ndarray) -> None:
+    """Write rollout features ``[N, T+1, D]`` as an ``.npz`` atomically (no pickles)."""
     buffer = io.BytesIO()
-    np.savez(buffer, **arrays)
+    np.savez(buffer, features=features)
     atomic_write_bytes(path, buffer.getvalue())
 
 
@@ -257,8 +258,8 @@ def run_adversarial(
         rng0 = np.random.default_rng(derived_seed(seed, 0, 0))
         starts = sample_starts(system, config.random_negatives or n_pos, rng0, expert_env)
         pool.append(random_rollout(system, starts, rng0)[1])
-    for record in records:
-        pool.append(_load_npz(runs.iteration_dir(run_path, record["iteration"]) / "rollouts.npz", "features"))
+    for done in records:
+        pool.append(_load_npz(runs.iteration_dir(run_path, done["iteration"]) / "rollouts.npz", "features"))
 
     model = policy = None
     if records:
@@ -283,9 +284,7 @@ def run_adversarial(
             tuple(system.feature_names),
             rules=rules,
             seed=derived_seed(seed, k, 2),
-            progress=lambda done, tot, *_, _k=k: report(
-                iteration=_k, phase="inference", done=done, total=tot
-            ),
+            progress=_phase_reporter(report, k, "inference"),
         )
         formula = model.decode()
 
@@ -298,9 +297,7 @@ def run_adversarial(
             seed=derived_seed(seed, k, 3),
             env_pool=expert_env,
             normalisation_states=normalisation,
-            progress=lambda done, tot, m, _k=k: report(
-                iteration=_k, phase="policy", done=done, total=tot, **m
-            ),
+            progress=_phase_reporter(report, k, "policy"),
             device=device,
         )
 
@@ -312,9 +309,9 @@ def run_adversarial(
         record: dict[str, Any] = {
             "iteration": k,
             "formula": _ascii(formula),
-            "train_mcr": float(inf_metrics.get("train_mcr", float("nan"))),
-            "val_mcr": float(inf_metrics.get("val_mcr", float("nan"))),
-            "margin": float(inf_metrics.get("margin", float("nan"))),
+            "train_mcr": _number(inf_metrics.get("train_mcr")),
+            "val_mcr": _number(inf_metrics.get("val_mcr")),
+            "margin": _number(inf_metrics.get("margin")),
             "negatives": int(chosen.size),
             "pool": int(negatives.shape[0]),
             "policy_robustness": pol_metrics["robustness_mean"],
@@ -341,7 +338,7 @@ def run_adversarial(
         atomic_write_text(folder / "formula.stl", _ascii(formula) + "\n")
         model.save(folder / "model.pt", meta)
         save_policy(folder / "policy.pt", policy, meta)
-        _save_npz(folder / "rollouts.npz", features=new_negatives)
+        _save_features(folder / "rollouts.npz", new_negatives)
         record["seconds"] = round(time.perf_counter() - started, 3)
         runs.append_metrics(run_path, record)  # the completion marker: written last
         records.append(record)
@@ -357,6 +354,24 @@ def run_adversarial(
         "best": records[best] if best is not None else None,
         "metrics": records,
     }
+
+
+def _phase_reporter(report: Callable[..., None], iteration: int, phase: str) -> Callable[..., None]:
+    """A trainer's ``progress(done, total, metrics)`` turned into loop progress events."""
+
+    def callback(done: int, total: int, metrics: dict[str, Any] | None = None, *_: Any) -> None:
+        reserved = ("iteration", "iterations", "phase", "done", "total")
+        extra = {
+            k: v for k, v in (metrics or {}).items() if isinstance(v, (int, float)) and k not in reserved
+        }
+        report(iteration=iteration, phase=phase, done=done, total=total, **extra)
+
+    return callback
+
+
+def _number(value: Any) -> float | None:
+    """A metric as a float, or None when the trainer reports none (kept JSON-clean: no NaN)."""
+    return None if value is None or not np.isfinite(value) else float(value)
 
 
 def _ascii(formula: Any) -> str:
@@ -378,15 +393,12 @@ def _train_inference(
     """Train (or continue training) TLINet with frozen ``rules`` conjoined."""
     from stlgan.train.inference import train_inference
 
-    try:
-        return train_inference(
-            model_or_config,
-            positives,
-            negatives,
-            feature_names,
-            rules=rules,
-            seed=seed,
-            progress=progress,
-        )
-    except StlganError:
-        raise
+    return train_inference(
+        model_or_config,
+        positives,
+        negatives,
+        feature_names,
+        rules=rules,
+        seed=seed,
+        progress=progress,
+    )

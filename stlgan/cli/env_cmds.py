@@ -29,7 +29,7 @@ DEFAULT_SIZES = {
 
 @app.command("generate")
 def generate(
-    env: Annotated[str, typer.Argument(help="System name (see `stlgan envs`).")],
+    env: Annotated[str, typer.Argument(metavar="ENV", help="System name (see `stlgan envs`).")],
     output: Annotated[Path, typer.Option("-o", "--output", help="Demonstrations file to write (.npz).")],
     n: Annotated[
         int | None,
@@ -111,7 +111,12 @@ def plot(
     policy: Annotated[
         Path | None, typer.Option("--policy", help="Also draw this policy's rollouts from the same starts.")
     ] = None,
-    n: Annotated[int, typer.Option("-n", help="Episodes to draw (per situation for driving).")] = 4,
+    n: Annotated[
+        int,
+        typer.Option(
+            "-n", help="Positive episodes to draw (per situation for driving; all if none is positive)."
+        ),
+    ] = 4,
     title: Annotated[str | None, typer.Option("--title", help="Figure title.")] = None,
 ) -> None:
     """Draw demonstrations: navigation in the plane, driving positions over time."""

@@ -477,13 +477,16 @@ def _sliding(combine: np.ufunc, identity: float, values: np.ndarray, width: int,
         values = values[:needed]
     if width == 1:
         return np.array(values[:count])
-    # level[i] = combine over values[i .. i+block−1]; built in one buffer, shrinking from the end.
+    # level[i] = combine over values[i .. i+block−1]. Two buffers used in turn: writing a level
+    # over the one it is read from would make numpy copy the overlapping input first.
     length = needed - 1
     level = combine(values[:length], values[1 : length + 1])
+    spare = np.empty_like(level) if width >= 4 else level
     block = 2
     while block * 2 <= width:
         length -= block
-        combine(level[:length], level[block : block + length], out=level[:length])
+        combine(level[:length], level[block : block + length], out=spare[:length])
+        level, spare = spare, level
         block *= 2
     return combine(level[:count], level[width - block : width - block + count])
 

@@ -76,11 +76,17 @@ def to_stlcgpp(formula: Formula, names: tuple[str, ...]):
 
 
 def throughput(
-    evaluate: Callable[[torch.Tensor], torch.Tensor], traces: torch.Tensor, chunk: int, repeats: int
-):
-    """Best traces/s of forward + backward (gradient w.r.t. the signals), and the values."""
+    evaluate: Callable[[torch.Tensor], torch.Tensor], traces: torch.Tensor, chunks: list[int], repeats: int
+) -> tuple[float, float, int, torch.Tensor]:
+    """Forward + backward (gradient w.r.t. the signals) over all traces, at its best chunk size.
 
-    def one_pass() -> torch.Tensor:
+    Returns:
+        ``(wall traces/s, CPU traces/s, best chunk, values)``: the best of ``repeats`` timed passes
+        (after one warm-up pass) at each chunk size, and the best chunk size by wall time. CPU
+        time (this process only) is less sensitive to other load on a shared machine.
+    """
+
+    def one_pass(chunk: int) -> torch.Tensor:
         values = []
         for begin in range(0, len(traces), chunk):
             x = traces[begin : begin + chunk].clone().requires_grad_(True)
@@ -91,20 +97,27 @@ def throughput(
             values.append(out.detach())
         return torch.cat(values)
 
-    values = one_pass()  # warm-up
-    best = float("inf")
-    for _ in range(repeats):
-        begin = time.perf_counter()
-        one_pass()
-        best = min(best, time.perf_counter() - begin)
-    return len(traces) / best, values
+    best_wall, best_cpu, best_chunk = float("inf"), float("inf"), chunks[0]
+    values = one_pass(chunks[0])
+    for chunk in chunks:
+        one_pass(chunk)  # warm-up at this size
+        for _ in range(repeats):
+            wall, cpu = time.perf_counter(), time.process_time()
+            one_pass(chunk)
+            wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+            if wall < best_wall:
+                best_wall, best_chunk = wall, chunk
+            best_cpu = min(best_cpu, cpu)
+    return len(traces) / best_wall, len(traces) / best_cpu, best_chunk, values
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=10_000, help="number of traces")
     parser.add_argument("--length", type=int, default=58, help="samples per trace (T+1)")
-    parser.add_argument("--chunk", type=int, default=2_000, help="traces per forward/backward call")
+    parser.add_argument(
+        "--chunks", default="250,1000", help="traces per forward/backward call; each side gets its best"
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--beta", type=float, default=2.5, help="stlgan β (and stlcg++ temperature)")
@@ -132,38 +145,44 @@ def main() -> None:
         f"machine: {platform.machine()} {platform.processor() or ''}, torch {torch.__version__}, "
         f"{args.threads} thread(s), {args.dtype}; stlcg++ {stlcgpp_version or 'not installed'}"
     )
+    chunks = [int(c) for c in args.chunks.split(",")]
     print(
-        f"traces: N={args.n}, {args.length} samples x {len(FEATURES)} signals, chunk {args.chunk}, "
-        f"best of {args.repeats}"
+        f"traces: N={args.n}, {args.length} samples x {len(FEATURES)} signals; chunk sizes {chunks} "
+        f"(each side at its best), best of {args.repeats} passes"
     )
     print(
-        f"{'formula':32} {'stlgan tr/s':>12} {'stlcg++ tr/s':>13} {'speed-up':>9} "
-        f"{'hard equal':>10} {'sign ok stlgan':>15} {'sign ok stlcg++':>16}"
+        f"{'formula':28} {'stlgan tr/s':>11} {'stlcg++ tr/s':>12} {'speed-up':>8} {'CPU-time':>8} "
+        f"{'hard equal':>10} {'sign ok: stlgan':>15} {'stlcg++':>7}"
     )
     for label, formula in formulas.items():
         exact = robustness(formula, traces_np.astype(np.float64), FEATURES)
         decided = np.abs(exact) > 1e-6
         compiled = compile_formula(formula, FEATURES, beta=args.beta, dtype=dtype)
-        ours, ours_values = throughput(compiled, traces, args.chunk, args.repeats)
+        ours, ours_cpu, ours_chunk, ours_values = throughput(compiled, traces, chunks, args.repeats)
         ours_sign = np.mean(np.sign(ours_values.numpy()[decided]) == np.sign(exact[decided]))
-        hard_ours = compiled(traces, hard=True).numpy()
+        hard_ours = compiled(traces, hard=True).detach().numpy()
         if stlcgpp_version is None:
-            print(f"{label:32} {ours:12.0f} {'-':>13}")
+            print(f"{label:28} {ours:11.0f} {'-':>12}   (stlcg++ not installed)")
             continue
         phi = to_stlcgpp(formula, FEATURES)
 
         def smooth(x, phi=phi):
             return torch.func.vmap(lambda s: phi(s, approx_method="softmax", temperature=args.beta)[0])(x)
 
-        theirs, theirs_values = throughput(smooth, traces, args.chunk, args.repeats)
+        def hard(x, phi=phi):
+            return torch.func.vmap(lambda s: phi(s, approx_method="true")[0])(x)
+
+        theirs, theirs_cpu, theirs_chunk, theirs_values = throughput(smooth, traces, chunks, args.repeats)
         theirs_sign = np.mean(np.sign(theirs_values.numpy()[decided]) == np.sign(exact[decided]))
-        hard_theirs = torch.func.vmap(lambda s, phi=phi: phi(s, approx_method="true")[0])(traces).numpy()
+        with torch.no_grad():
+            hard_theirs = torch.cat([hard(traces[i : i + 1000]) for i in range(0, len(traces), 1000)]).numpy()
         tol = 1e-4 if dtype == torch.float32 else 1e-9
         equal = np.allclose(hard_ours, exact, atol=tol) and np.allclose(hard_theirs, exact, atol=tol)
         print(
-            f"{label:32} {ours:12.0f} {theirs:13.0f} {ours / theirs:8.1f}x {str(equal):>10} "
-            f"{ours_sign:15.4f} {theirs_sign:16.4f}"
+            f"{label:28} {ours:11.0f} {theirs:12.0f} {ours / theirs:7.1f}x {ours_cpu / theirs_cpu:7.1f}x "
+            f"{str(equal):>10} {ours_sign:15.4f} {theirs_sign:7.4f}"
         )
+        print(f"{'':28} {f'(chunk {ours_chunk})':>11} {f'(chunk {theirs_chunk})':>12}")
 
 
 def _dist_version(name: str) -> str | None:

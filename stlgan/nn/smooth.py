@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 
 import torch
+from torch.autograd.function import once_differentiable
 
 #: The reference TLINet temperature and scale (TLINET.md §3.2).
 DEFAULT_BETA = 2.5
@@ -157,15 +158,22 @@ def sparse_softmax_max(
 def binary_softmax_max(
     x: torch.Tensor, mask: torch.Tensor | None = None, beta_h: float = DEFAULT_BETA * DEFAULT_H, dim: int = -1
 ) -> torch.Tensor:
-    """:func:`sparse_softmax_max` for 0/1 weights, in fewer tensor operations (the compiler's path).
+    """:func:`sparse_softmax_max` for 0/1 weights, fused (the compiler's path).
 
     With binary weights ``ŵ`` is uniform on the window and cancels, so with ``M`` the in-window
     maximum (``|M|`` replaced by 1 if it is 0)::
 
-        SSM(x) = Σ_{i in window} softmax_i(βh · (x_i − M) / |M|) · x_i
+        SSM(x) = Σ_{i in window} p_i x_i,   p = softmax(βh · (x − M) / |M|)
 
-    which is the same function (values and gradients) as ``sparse_softmax_max(x, mask, β, h)``.
-    Same soundness bound; every row must have at least one in-window entry.
+    the same function as ``sparse_softmax_max(x, mask, β, h)``, with the same soundness bound.
+    Its gradient is written out (a custom autograd function: a few passes over ``x`` instead of one
+    per elementary operation)::
+
+        ∂SSM/∂x_j = p_j (1 + c (x_j − SSM)) − [j = argmax] · c·sign(M)/|M| · Var_p(x),   c = βh/|M|
+
+    (the second term is the dependence through the normaliser ``M``). It supports first-order
+    gradients (no double backward, no ``torch.func`` transforms). Every row must have at least one
+    in-window entry.
 
     Args:
         x: values, floating point.
@@ -177,16 +185,38 @@ def binary_softmax_max(
         ``x``'s shape with ``dim`` removed.
     """
     _check_floating(x)
-    if mask is None:
-        top = x.amax(dim, keepdim=True)
-    else:
-        top = x.masked_fill(~mask, -math.inf).amax(dim, keepdim=True)
-    coefficient = beta_h / _normaliser(top)
-    logits = (x - top) * coefficient
     if mask is not None:
-        logits = logits.masked_fill(~mask, -math.inf)
-    weights = torch.exp(logits)  # ≤ 1, and 1 at the top entry: the denominator is ≥ 1
-    return (weights * x).sum(dim) / weights.sum(dim)
+        mask = torch.broadcast_to(mask, x.shape).movedim(dim, -1)
+    x = x.movedim(dim, -1)
+    return _BinarySoftmaxMax.apply(x, mask, float(beta_h))
+
+
+class _BinarySoftmaxMax(torch.autograd.Function):
+    """Forward and hand-written backward of :func:`binary_softmax_max` over the last axis."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, mask: torch.Tensor | None, beta_h: float) -> torch.Tensor:  # type: ignore[override]
+        masked = x if mask is None else x.masked_fill(~mask, -math.inf)
+        top, index = masked.max(-1, keepdim=True)
+        scale = _normaliser(top)
+        c = beta_h / scale
+        weights = torch.sub(masked, top).mul_(c).exp_()  # ≤ 1, 1 at the top: the sum is ≥ 1
+        total = weights.sum(-1, keepdim=True)
+        out = torch.linalg.vecdot(weights, x).unsqueeze(-1).div_(total)
+        ctx.save_for_backward(x, weights, total, out, top, c, scale, index)
+        return out.squeeze(-1)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad: torch.Tensor):  # type: ignore[override]
+        x, weights, total, out, top, c, scale, index = ctx.saved_tensors
+        g = grad.unsqueeze(-1) / total  # dL/dSSM, with p = weights / total folded in
+        deviation = x - out  # x_i − SSM
+        spread = torch.linalg.vecdot(weights, deviation * deviation).unsqueeze(-1)  # total · Var_p(x)
+        through_top = (c * torch.sign(top) / scale) * spread
+        grad_x = deviation.mul_(c).add_(1).mul_(weights).mul_(g)  # g p (1 + c (x − SSM))
+        grad_x.scatter_add_(-1, index, -g * through_top)
+        return grad_x, None, None
 
 
 def sparse_softmax_min(

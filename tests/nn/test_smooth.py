@@ -191,6 +191,16 @@ def test_binary_softmax_max_is_ssm_with_binary_weights(rng):
     assert binary_softmax_max(x.detach().float(), mask, dim=-1).dtype == torch.float32
 
 
+def test_binary_softmax_max_gradcheck_along_any_axis():
+    gen = torch.Generator().manual_seed(4)
+    x = torch.randn(5, 3, dtype=torch.float64, generator=gen, requires_grad=True)
+    mask = torch.tensor([[True], [False], [True], [True], [False]])  # along dim 0, broadcast over columns
+    assert torch.autograd.gradcheck(lambda a: binary_softmax_max(a, mask, 2.0, dim=0), (x,))
+    assert torch.autograd.gradcheck(lambda a: binary_softmax_max(a, None, 0.7), (x,))
+    reference = sparse_softmax_max(x, mask.to(torch.float64), beta=2.0, dim=0)
+    torch.testing.assert_close(binary_softmax_max(x, mask, 2.0, dim=0), reference)
+
+
 # --- averaged max -------------------------------------------------------------------------------
 
 

@@ -221,6 +221,10 @@ def run_adversarial(
             f"the demonstrations' features are {list(demos.feature_names)}, the {system.name} system's "
             f"are {list(system.feature_names)}"
         )
+    if getattr(system, "fit_dynamics", None) is not None and system.dynamics is None:
+        # Unknown dynamics (the MuJoCo systems): learn them from the demonstrations first,
+        # deterministically from the seed, so a resumed run rolls out through the same model.
+        system.fit_dynamics(demos, seed=seed)
     expert_ag, expert_env = split_states(system, positives)
     expert_starts = Starts(expert_ag[:, 0], expert_env)
     pos_features = np.asarray(positives.features, dtype=np.float64)

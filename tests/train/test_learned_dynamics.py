@@ -54,3 +54,25 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
     assert 0 < fits[1]["real_transitions"] <= 3 * 50 and fits[1]["transitions"] > fits[0]["transitions"]
     model, meta = load_dynamics(run / "dynamics.pt")
     assert meta["system"] == "mujoco-pendulum" and model.n_states == 4
+
+
+def test_the_adversarial_loop_fits_unknown_dynamics_from_the_demonstrations_first(tmp_path, rng):
+    from stlgan.train.adversarial import run_adversarial
+
+    class Fitted(Exception):
+        pass
+
+    system = PendulumSystem()
+    calls = []
+
+    def fit(demos, *, seed):
+        calls.append((len(demos.labels), seed))
+        raise Fitted  # stop before the (slow) loop itself
+
+    system.fit_dynamics = fit
+    demos = system.make_demonstrations(
+        rng.normal(size=(3, 51, 4)) * 0.01, np.zeros((3, 51, 0)), np.zeros((3, 50, 1)), np.ones(3), {}
+    )
+    with pytest.raises(Fitted):
+        run_adversarial(system, demos, tmp_path / "run", seed=7)
+    assert calls == [(3, 7)]

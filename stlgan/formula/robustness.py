@@ -370,8 +370,8 @@ class _Evaluator:
         assert isinstance(node, Always | Eventually)  # guaranteed by _monotone_source
         takes_min = isinstance(node, Always) == increasing  # a decreasing g swaps min and max
         combine, identity = (np.minimum, _INF) if takes_min else (np.maximum, -_INF)
-        child_range = self._child_range(node, lo, hi)
-        values = self._raw(node.child, *child_range, increasing) if child_range[0] <= child_range[1] else None
+        child_lo, child_hi = self._child_range(node, lo, hi)
+        values = self._raw(node.child, child_lo, child_hi, increasing) if child_lo <= child_hi else None
         return self._window(node, combine, identity, values, lo, hi)
 
     def _child_range(self, node: Always | Eventually, lo: int, hi: int) -> tuple[int, int]:
@@ -451,9 +451,6 @@ def _pad_undefined(values: np.ndarray, steps: int) -> np.ndarray:
     out = np.full((steps, values.shape[1]), np.nan)
     out[: len(values)] = values
     return out
-
-
-_DUAL: dict[np.ufunc, np.ufunc] = {np.minimum: np.maximum, np.maximum: np.minimum}
 
 
 def _reduce(combine: np.ufunc, arrays: list[np.ndarray]) -> np.ndarray:

@@ -332,3 +332,30 @@ def test_package_re_export_is_callable_in_any_import_order() -> None:
     assert stlgan.formula.robustness(formula, trace, NAMES)[0] == 3.0
     assert stlgan.formula.robustness(formula, trace, NAMES, trace=True).shape == (1, 2)
     assert stlgan.formula.satisfied(formula, trace, NAMES)[0]
+
+
+@pytest.mark.parametrize(
+    "formula",
+    [
+        Always(
+            Eventually(Predicate(((-1.0, "x"),), ">", -2.0), Interval(0, 1)), Interval(0, 2)
+        ),  # g decreasing
+        Eventually(Always(pred("x", "<=", 2.0), Interval(1, 2)), Interval(0, 2)),
+        Always(Always(pred("x", ">=", 2.0, coef=0.5), Interval(0, 1)), Interval(1, 1)),
+        Eventually(Eventually(pred("x", "<", 2.0)), Interval(2, 3)),
+    ],
+)
+def test_temporal_chains_over_one_signal_match_the_reference_with_ties(formula: Formula) -> None:
+    # G/F chains over a one-signal predicate are windowed on the raw signal: check them on traces
+    # that hit the bound exactly, for robustness, traces and Boolean verdicts.
+    signals = np.array(
+        [
+            [[2.0, 0], [3.0, 0], [2.0, 0], [1.0, 0], [2.0, 0]],
+            [[4.0, 0], [2.0, 0], [4.0, 0], [4.0, 0], [4.0, 0]],
+        ]
+    )
+    for trace in signals:
+        want = [reference(formula, trace, t, NAMES) for t in range(5)]
+        got = robustness(formula, trace[None], NAMES, trace=True)[0]
+        np.testing.assert_array_equal(got, [math.nan if v is None else v for v in want])
+        assert satisfied(formula, trace[None], NAMES)[0] == reference(formula, trace, 0, NAMES, boolean=True)

@@ -414,6 +414,8 @@ def evaluate_cmd(
         return
     print(f"formula: {result['formula']}")
     print(_summary_line("all", result))
+    if "reward_mean" in result:  # simulator systems (MuJoCo): the environment's own reward
+        print(f"{'reward':>10}: {result['reward_mean']:.2f} ± {result['reward_std']:.2f} per episode")
     for name, summary in result.get("situations", {}).items():
         print(_summary_line(name, summary))
 

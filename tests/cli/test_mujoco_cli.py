@@ -56,3 +56,28 @@ def test_a_corrupt_cached_expert_is_refused_and_names_retrain(cli, cached_expert
 def test_cache_options_are_refused_for_other_systems(cli, tmp_path):
     result = cli("generate", "navigation", "-n", "2", "--retrain", "-o", str(tmp_path / "d.npz"))
     assert result.exit_code == 2 and "MuJoCo systems only" in result.stderr
+
+
+def test_evaluate_reports_the_environment_reward(cli, tmp_path):
+    pytest.importorskip("gymnasium")
+    from stlgan.envs.mujoco import PendulumSystem
+    from stlgan.nn.policy import LSTMPolicy, save_policy
+
+    system = PendulumSystem()
+    policy = LSTMPolicy(4, system.control_low, system.control_high, hidden_size=8, num_layers=1)
+    save_policy(tmp_path / "p.pt", policy, {"system": system.name, "state_names": list(system.state_names)})
+    (tmp_path / "f.stl").write_text("G[0,50] (theta < 0.2 & theta > -0.2)\n")
+    args = (
+        "evaluate",
+        str(tmp_path / "p.pt"),
+        "--env",
+        "mujoco-pendulum",
+        "--formula",
+        str(tmp_path / "f.stl"),
+    )
+    result = cli(*args, "-n", "3", "--json")
+    assert result.exit_code == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert 1.0 <= report["reward_mean"] <= 50.0 and report["reward_std"] >= 0.0 and report["n"] == 3
+    text = cli(*args, "-n", "2")
+    assert text.exit_code == 0 and "reward:" in text.stdout

@@ -80,6 +80,9 @@ class TLINetConfig:
             through estimator). The network's output then has the sign of the decoded formula's
             robustness (only the sparse softmax stays smooth), so the accuracy being optimised is
             the formula's. ``false``: the reference's fully soft forward pass.
+        init: ``search`` (default): each branch starts at the window, type and threshold that best
+            serves as a conjunct on the training data (:meth:`stlgan.nn.tlinet.TLINet.search_init`);
+            ``random``: random windows and data-quantile thresholds only.
         dtype: ``float64`` (default) or ``float32``; every parameter and buffer uses it.
         lr, epochs, batch_size: Adam learning rate, epochs, mini-batch size.
         type_lr_scale: the learned operator types κ use ``type_lr_scale · lr`` (a type flips a
@@ -102,6 +105,7 @@ class TLINetConfig:
     h: float = 1.0
     normalize: bool = True
     straight_through: bool = True
+    init: str = "search"
     dtype: str = "float64"
     lr: float = 0.1
     type_lr_scale: float = 0.1
@@ -175,11 +179,13 @@ class TLINetConfig:
             need(_is_num(getattr(self, name)) and getattr(self, name) > 0, f"{name} must be > 0")
         for name in ("margin_weight", "bimodal_weight", "l2_weight"):
             need(_is_num(getattr(self, name)) and getattr(self, name) >= 0, f"{name} must be ≥ 0")
-        for name in ("epochs", "batch_size", "eval_every"):
+        need(_is_int(self.epochs) and self.epochs >= 0, "epochs must be an integer ≥ 0")
+        for name in ("batch_size", "eval_every"):
             need(_is_int(getattr(self, name)) and getattr(self, name) >= 1, f"{name} must be an integer ≥ 1")
         need(_is_num(self.val_split) and 0 <= self.val_split < 1, "val_split must be in [0, 1)")
         need(isinstance(self.normalize, bool), "normalize must be true or false")
         need(isinstance(self.straight_through, bool), "straight_through must be true or false")
+        need(self.init in ("search", "random"), f"init must be search or random, got {self.init!r}")
 
     def to_dict(self) -> dict[str, Any]:
         """A plain, JSON/YAML-serialisable dict (inverse of :meth:`from_dict`)."""

@@ -346,10 +346,17 @@ class TLINet(nn.Module):
         def uniform(shape: Sequence[int] | torch.Size, low: float = 0.0, high: float = 1.0) -> torch.Tensor:
             return low + (high - low) * torch.rand(tuple(shape), generator=generator, dtype=self.dtype)
 
-        half = self.horizon / 2
+        horizon = float(self.horizon)
         for layer in self.temporal:
-            layer.t1.data.copy_(uniform(layer.t1.shape, 0.0, half))
-            layer.t2.data.copy_(uniform(layer.t2.shape, half, float(self.horizon)))
+            # Half the windows wide (t1 ∈ [0, T/4), t2 ∈ [3T/4, T]), half anywhere (two sorted
+            # uniform points): a window only moves through its edge samples, so an interval such
+            # as [0, 8] in T = 24 must be near its place from the start. (Reference: t1 ∈ [0, T/2),
+            # t2 ∈ [T/2, T], which never starts a short early or late window.)
+            n = layer.t1.shape[0]
+            wide = torch.rand(n, generator=generator, dtype=self.dtype) < 0.5
+            ends = torch.sort(uniform((n, 2), 0.0, horizon), dim=1).values
+            layer.t1.data.copy_(torch.where(wide, uniform((n,), 0.0, horizon / 4), ends[:, 0]))
+            layer.t2.data.copy_(torch.where(wide, uniform((n,), 0.75 * horizon, horizon), ends[:, 1]))
             if layer.learned_type:
                 layer.kappa.data.copy_(uniform(layer.kappa.shape))
         for layer in self.boolean:
@@ -367,13 +374,19 @@ class TLINet(nn.Module):
         self.project_(generator)
 
     @torch.no_grad()
-    def fit_data(self, features: torch.Tensor, generator: torch.Generator | None = None) -> None:
-        """Data-driven initialisation from training features ``[N, T+1, D]``.
+    def fit_data(
+        self,
+        features: torch.Tensor,
+        generator: torch.Generator | None = None,
+        labels: torch.Tensor | None = None,
+    ) -> None:
+        """Data-driven initialisation from training features ``[N, T+1, D]`` (and labels ``[N]``).
 
         Sets the normalisation (when ``config.normalize``: offset = per-feature median, scale =
         interquartile range / 1.349, a robust standard deviation; 1 where that is 0) and puts each
         predicate's threshold at a random quantile in [0.1, 0.9] of its feature (or of ``aᵀŷ``), so
-        that every predicate starts out splitting the data rather than being constant.
+        that every predicate starts out splitting the data rather than being constant. With labels
+        and ``config.init == "search"`` the branches are then placed by :meth:`search_init`.
         """
         features = features.to(self.dtype)
         flat = features.reshape(-1, features.shape[-1])
@@ -392,6 +405,78 @@ class TLINet(nn.Module):
         values = y[:, pred.coords] if pred.kind == "coordinate" else y @ pred.a.T  # [S, P]
         thresholds = torch.stack([torch.quantile(values[:, i], levels[i]) for i in range(pred.n_modules)])
         pred.b.data.copy_(thresholds * pred.a if pred.kind == "coordinate" else thresholds)
+        self.project_(generator)
+        if labels is not None and self.config.init == "search":
+            self.search_init(features, labels, generator)
+
+    @torch.no_grad()
+    def search_init(
+        self, features: torch.Tensor, labels: torch.Tensor, generator: torch.Generator | None = None
+    ) -> None:
+        """Place each branch (window, type, threshold) where it best serves as a conjunct.
+
+        Gradients move a window only through its edge samples and a type only as a whole, so a
+        random start often sits in a poor local optimum (``F[0,20] (d_g1 < 0.09)`` for
+        ``F[0,8] (d_g1 < 0.5)``). For a coordinate predicate on feature ``c`` with sign ``s``, a
+        candidate is a type (F/G, or the layer's fixed type) and a window ``[a, b]`` from a grid;
+        its value per trace is ``v = max`` (F) or ``min`` (G) of ``s·ŷ_c`` over the window, its
+        threshold the 2 % quantile of ``v`` over the positives (98 % of them satisfy it), and its
+        score the weighted share of negatives it rejects. Branches are assigned greedily, best
+        first, and the negatives a chosen branch rejects lose weight (×0.2), so later branches
+        look for what is still unexplained (a set cover). The first Boolean layer starts with the
+        useful branches selected (p = 0.7, others 0.3, jittered by ±0.2 when it has several rows, so
+        they can specialise) and leaning to ∧. Applies to coordinate
+        predicates under a single temporal layer; the training that follows refines everything.
+        """
+        pred = self.predicates
+        if pred.kind != "coordinate" or len(self.temporal) != 1:
+            return
+        layer = self.temporal[0]
+        horizon = self.horizon
+        y = pred.normalise(features.to(self.dtype))  # [N, L, D]
+        positive, negative = labels > 0, labels < 0
+        if int(positive.sum()) < 2 or int(negative.sum()) < 1:
+            return
+        grid = sorted({round(horizon * k / 8) for k in range(9)})
+        windows = [(a, b) for a in grid for b in grid if b > a] or [(0, horizon)]
+        kinds = {"learned": (True, False), "F": (True,), "G": (False,)}[layer.kind]
+        # v[n, c, candidate] for s = +1; for s = −1 use max/min of −ŷ = −(min/max of ŷ).
+        tops = torch.stack([y[:, a : b + 1].amax(1) for a, b in windows], -1)  # [N, D, W]
+        bottoms = torch.stack([y[:, a : b + 1].amin(1) for a, b in windows], -1)
+        weights = negative.to(self.dtype)
+        free = list(range(pred.n_modules))
+        useful = torch.zeros(pred.n_modules, dtype=torch.bool)
+        while free:
+            best = None
+            for i in free:
+                c, sign = int(pred.coords[i]), float(torch.sign(pred.a[i]))
+                for is_f in kinds:
+                    if sign > 0:
+                        v = tops[:, c] if is_f else bottoms[:, c]  # [N, W]
+                    else:
+                        v = -(bottoms[:, c] if is_f else tops[:, c])
+                    theta = torch.quantile(v[positive], 0.02, dim=0)  # [W]
+                    rejected = (v <= theta).to(self.dtype)  # [N, W]
+                    score = (weights[:, None] * rejected).sum(0) / weights.sum().clamp_min(1e-12)
+                    w = int(score.argmax())
+                    if best is None or float(score[w]) > best[0]:
+                        best = (float(score[w]), i, is_f, windows[w], float(theta[w]), rejected[:, w])
+            assert best is not None
+            score, i, is_f, (a, b), theta, rejected = best
+            free.remove(i)
+            useful[i] = score > 0.05
+            layer.t1.data[i] = float(a)
+            layer.t2.data[i] = float(b)
+            if layer.learned_type:
+                layer.kappa.data[i] = 0.8 if is_f else 0.2
+            pred.b.data[i] = theta  # s·ŷ > θ: with a = s, r = a·ŷ − b
+            weights = weights * torch.where(rejected > 0, 0.2, 1.0)
+        first = self.boolean[0]
+        base = torch.where(useful, 0.7, 0.3).to(self.dtype).expand_as(first.p)
+        jitter = 0.4 * torch.rand(first.p.shape, generator=generator, dtype=self.dtype) - 0.2
+        first.p.data.copy_(base + jitter * (first.p.shape[0] > 1))  # rows must differ to specialise
+        if first.learned_type:
+            first.kappa.data.fill_(0.3)
         self.project_(generator)
 
     # ------------------------------------------------------------------------------------ forward

@@ -232,7 +232,7 @@ def train_inference(
     x_train, y_train = stack(pos_train, neg_train)
     x_val, y_val = stack(pos_val, neg_val)
     if not warm:
-        net.fit_data(x_train.cpu(), generator)
+        net.fit_data(x_train.cpu(), generator, labels=y_train.cpu())
     model.to(device)
     model.decode_masks = None  # the parameters will change; any earlier pruning is stale
 

@@ -477,6 +477,8 @@ DEMO_QUICK: dict[str, Any] = {
         "policy": {"steps": 150, "batch_size": 64},
     },
 }
+#: Fresh episodes the demo evaluates the learned policy and the expert on.
+DEMO_EVAL_EPISODES = (500, 200)
 DEMO_FULL: dict[str, Any] = {
     "demos": 1000,
     "config": {"iterations": 8, "policy": {"steps": 300, "batch_size": 128}},
@@ -523,8 +525,9 @@ def demo_cmd(
     result = _run_loop(system, demos, run_dir, cfg, seed, False, None, str(demos_path), "cpu")
     _note("[3/4] evaluating the learned policy and the expert on fresh episodes")
     policy, _ = load_policy(resolve_policy_path(run_dir))
-    ours = evaluate_policy(system, policy, n=500, seed=seed + 1)
-    expert_demos = system.expert(200, np.random.default_rng(seed + 2))
+    n_ours, n_expert = DEMO_EVAL_EPISODES
+    ours = evaluate_policy(system, policy, n=n_ours, seed=seed + 1)
+    expert_demos = system.expert(n_expert, np.random.default_rng(seed + 2))
     expert = evaluate_features(
         system, system.true_formula, np.asarray(expert_demos.features, dtype=np.float64)
     )
@@ -556,7 +559,7 @@ def demo_cmd(
     print(f"learned formula (iteration {result['best_iteration']}):")
     print(f"  {summary['formula_unicode']}")
     print(
-        f"success rate against the true formula: learned policy {ours['success_rate']:.1%} (500 episodes), "
-        f"expert {expert['success_rate']:.1%} (200 episodes)"
+        f"success rate against the true formula: learned policy {ours['success_rate']:.1%} "
+        f"({n_ours} episodes), expert {expert['success_rate']:.1%} ({n_expert} episodes)"
     )
     print(f"figure: {figure}   run folder: {run_dir}   ({seconds / 60:.1f} min)")

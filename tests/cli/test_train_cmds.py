@@ -164,3 +164,18 @@ def test_adversarial_killed_mid_run_resumes_then_its_folder_serves_as_model_and_
                        "-c", policy_cfg,
                        "-o", str(tmp_path / "again.pt"))  # fmt: skip
     assert code == 0, err
+
+
+def test_demo_end_to_end_with_tiny_settings(capsys, monkeypatch, tmp_path):
+    from stlgan.cli import train_cmds
+
+    tiny = {"demos": 8, "config": {"iterations": 1, **TINY_RUN}}
+    monkeypatch.setattr(train_cmds, "DEMO_QUICK", tiny)
+    monkeypatch.setattr(train_cmds, "DEMO_EVAL_EPISODES", (20, 8))
+    code, stdout, err = run(capsys, "demo", "-o", str(tmp_path / "demo"), "--json")
+    assert code == 0, err
+    summary = json.loads(stdout)
+    assert 0.0 <= summary["policy_success_rate"] <= 1.0 and summary["expert_success_rate"] == 1.0
+    assert (tmp_path / "demo" / "navigation.png").stat().st_size > 0
+    assert (tmp_path / "demo" / "run" / "best" / "policy.pt").is_file()
+    assert "[2/4] adversarial training" in err

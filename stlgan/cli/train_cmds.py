@@ -404,10 +404,6 @@ def evaluate_cmd(
     system = _system(env)
     policy, _, _ = _load_policy_for(policy_path, system)
     judged = _formulas([formula], None)[0] if formula is not None else None
-    if judged is not None:
-        from stlgan.nn.compile import compile_formula
-
-        compile_formula(judged, tuple(system.feature_names))  # unknown signals: a clear error
     result = evaluate_policy(system, policy, judged, n=n, seed=seed)
     if as_json:
         _print_json(result)

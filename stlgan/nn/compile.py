@@ -513,7 +513,10 @@ class _Evaluator:
         if defined == 1:  # one window: the whole child range (already cut at the end)
             result = self.reduce(node.is_max, child, None, child.shape[-1]).unsqueeze(-1)
         else:
-            windows = sliding_windows(child, width, 0.0)[:, :defined]  # [B, defined, W]
+            if child.shape[-1] >= defined - 1 + width:  # every window is full: no padding needed
+                windows = child.unfold(-1, width, 1)[:, :defined]  # [B, defined, W]
+            else:
+                windows = sliding_windows(child, width, 0.0)[:, :defined]
             # In window: samples that exist (the window is cut at the end of the child's range).
             step = torch.arange(defined, device=child.device).unsqueeze(-1)
             inside = step + torch.arange(width, device=child.device) < child.shape[-1]

@@ -443,25 +443,33 @@ class TLINet(nn.Module):
         # v[n, c, candidate] for s = +1; for s = −1 use max/min of −ŷ = −(min/max of ŷ).
         tops = torch.stack([y[:, a : b + 1].amax(1) for a, b in windows], -1)  # [N, D, W]
         bottoms = torch.stack([y[:, a : b + 1].amin(1) for a, b in windows], -1)
+
+        def values(i: int, is_f: bool) -> torch.Tensor:
+            """``v [N, W]``: F → max, G → min of ``s·ŷ_c`` over each candidate window."""
+            c = int(pred.coords[i])
+            if float(pred.a[i]) > 0:
+                return tops[:, c] if is_f else bottoms[:, c]
+            return -(bottoms[:, c] if is_f else tops[:, c])
+
+        if self.boolean[0].p.shape[0] > 1:
+            self._search_disjuncts(values, kinds, windows, positive, negative, generator)
+            return
         weights = negative.to(self.dtype)
         free = list(range(pred.n_modules))
         useful = torch.zeros(pred.n_modules, dtype=torch.bool)
         while free:
             best = None
             for i in free:
-                c, sign = int(pred.coords[i]), float(torch.sign(pred.a[i]))
                 for is_f in kinds:
-                    if sign > 0:
-                        v = tops[:, c] if is_f else bottoms[:, c]  # [N, W]
-                    else:
-                        v = -(bottoms[:, c] if is_f else tops[:, c])
+                    v = values(i, is_f)  # [N, W]
                     theta = torch.quantile(v[positive], 0.02, dim=0)  # [W]
                     rejected = (v <= theta).to(self.dtype)  # [N, W]
                     score = (weights[:, None] * rejected).sum(0) / weights.sum().clamp_min(1e-12)
                     w = int(score.argmax())
                     if best is None or float(score[w]) > best[0]:
                         best = (float(score[w]), i, is_f, windows[w], float(theta[w]), rejected[:, w])
-            assert best is not None
+            if best is None:  # unreachable: `kinds` and `windows` are never empty
+                return
             score, i, is_f, (a, b), theta, rejected = best
             free.remove(i)
             useful[i] = score > 0.05
@@ -477,6 +485,70 @@ class TLINet(nn.Module):
         first.p.data.copy_(base + jitter * (first.p.shape[0] > 1))  # rows must differ to specialise
         if first.learned_type:
             first.kappa.data.fill_(0.3)
+        self.project_(generator)
+
+    @torch.no_grad()
+    def _search_disjuncts(self, values, kinds, windows, positive, negative, generator) -> None:
+        """:meth:`search_init` for a first Boolean layer of several modules (a DNF).
+
+        Sequential covering: module j is built as a conjunction over the positives that earlier
+        modules do not cover yet. Branches are added greedily by FOIL gain
+        ``p1·(log((p1+1)/(p1+n1+2)) − log((p0+1)/(p0+n0+2)))`` (p, n: positives and negatives still
+        accepted, before/after the candidate) over thresholds at the 5 %..95 % quantiles of ``v``,
+        until no candidate gains; the positives the conjunction accepts are then covered. The
+        modules start as ∧ (κ = 0.3) and the layer above as ∨ over them (κ = 0.7, p = 0.7).
+        """
+        pred, layer, first = self.predicates, self.temporal[0], self.boolean[0]
+        levels = torch.linspace(0.05, 0.95, 19, dtype=self.dtype)
+        free = list(range(pred.n_modules))
+        uncovered = positive.clone()
+        selected = torch.zeros(first.p.shape, dtype=torch.bool)
+        for j in range(first.p.shape[0]):
+            pos_alive, neg_alive = uncovered.clone(), negative.clone()
+            while free and int(neg_alive.sum()) > 0 and int(pos_alive.sum()) > 0:
+                p0, n0 = float(pos_alive.sum()), float(neg_alive.sum())
+                before = math.log((p0 + 1) / (p0 + n0 + 2))
+                best = None
+                for i in free:
+                    for is_f in kinds:
+                        v = values(i, is_f)  # [N, W]
+                        theta = torch.quantile(v, levels, dim=0)  # [Lv, W]
+                        keep = v[:, None, :] > theta[None]  # [N, Lv, W]
+                        p1 = (keep & pos_alive[:, None, None]).sum(0).to(self.dtype)
+                        n1 = (keep & neg_alive[:, None, None]).sum(0).to(self.dtype)
+                        gain = p1 * (torch.log((p1 + 1) / (p1 + n1 + 2)) - before)
+                        flat = int(gain.argmax())
+                        lv, w = divmod(flat, gain.shape[1])
+                        if best is None or float(gain[lv, w]) > best[0]:
+                            best = (
+                                float(gain[lv, w]),
+                                i,
+                                is_f,
+                                windows[w],
+                                float(theta[lv, w]),
+                                keep[:, lv, w],
+                            )
+                if best is None or best[0] <= 1.0:
+                    break
+                _, i, is_f, (a, b), theta, keep = best
+                free.remove(i)
+                selected[j, i] = True
+                layer.t1.data[i], layer.t2.data[i] = float(a), float(b)
+                if layer.learned_type:
+                    layer.kappa.data[i] = 0.8 if is_f else 0.2
+                pred.b.data[i] = theta
+                pos_alive, neg_alive = pos_alive & keep, neg_alive & keep
+            if bool(selected[j].any()):
+                uncovered &= ~pos_alive
+        jitter = 0.2 * torch.rand(first.p.shape, generator=generator, dtype=self.dtype) - 0.1
+        first.p.data.copy_(torch.where(selected, 0.7, 0.3).to(self.dtype) + jitter)
+        if first.learned_type:
+            first.kappa.data.fill_(0.3)
+        if len(self.boolean) > 1:
+            second = self.boolean[1]
+            second.p.data.fill_(0.7)
+            if second.learned_type:
+                second.kappa.data.fill_(0.7)
         self.project_(generator)
 
     # ------------------------------------------------------------------------------------ forward

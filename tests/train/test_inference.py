@@ -110,3 +110,27 @@ def test_only_positives_is_a_clear_error(rng):
 def test_bad_arrays_are_refused_with_one_message(pos, neg, message):
     with pytest.raises((SchemaError, StlganError), match=message):
         train_inference(None, pos, neg, NAMES, epochs=1)
+
+
+def test_search_initialisation_alone_places_the_planted_conjunct(rng):
+    pos, neg = planted_data(rng)
+    model, metrics = train_inference(default_config(2, 8, epochs=0), pos, neg, NAMES, seed=0)
+    assert metrics["train_mcr"] <= 0.05, str(model.decode())
+    random, random_metrics = train_inference(default_config(2, 8, epochs=0, init="random"), pos, neg, NAMES)
+    assert random_metrics["train_mcr"] > metrics["train_mcr"]
+
+
+def test_search_initialisation_finds_a_disjunction(rng):
+    """Positives: x stays above 1, or y drops below −1 at some point; negatives: neither."""
+    n = 120
+    pos_a = rng.uniform(1.2, 3.0, size=(n // 2, 9, 2))
+    pos_b = rng.uniform(-0.8, 0.8, size=(n // 2, 9, 2))
+    pos_b[np.arange(n // 2), rng.integers(0, 9, n // 2), 1] = rng.uniform(-3.0, -1.2, n // 2)
+    neg = rng.uniform(-0.8, 0.8, size=(n, 9, 2))
+    neg[: n // 2, :, 0] = rng.uniform(1.2, 3.0, size=(n // 2, 9))
+    neg[np.arange(n // 2), rng.integers(0, 9, n // 2), 0] = rng.uniform(-0.5, 0.5, n // 2)
+    pos = np.concatenate([pos_a, pos_b])
+    config = default_config(2, 8, boolean_layers=2, epochs=0, n_predicates=8)
+    model, metrics = train_inference(config, pos, neg, NAMES, seed=0)
+    assert metrics["train_mcr"] <= 0.05, str(model.decode())
+    assert "|" in str(model.decode())

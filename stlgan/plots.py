@@ -25,6 +25,7 @@ FORMATS = (".png", ".pdf", ".svg")
 EXPERT_COLOUR = "tab:green"
 POLICY_COLOUR = "tab:blue"
 OTHER_COLOUR = "tab:orange"
+NEGATIVE_COLOUR = "tab:purple"
 
 
 def _pyplot() -> Any:
@@ -48,13 +49,28 @@ def check_figure_path(path: str | os.PathLike[str]) -> Path:
     return target
 
 
+#: Which episodes ``select_episodes`` draws from.
+LABEL_CHOICES = ("positive", "negative", "all")
+
+
 def select_episodes(
-    demos: Any, n: int, situations: dict[str, np.ndarray] | None = None
+    demos: Any, n: int, situations: dict[str, np.ndarray] | None = None, which: str = "positive"
 ) -> dict[str, np.ndarray]:
-    """Row indices to plot: the first ``n`` positives (all episodes if none is positive) per situation."""
-    pool = np.flatnonzero(demos.labels == 1)
-    if pool.size == 0:
+    """Row indices to plot: the first ``n`` episodes of kind ``which`` per situation.
+
+    ``which`` is ``"positive"`` (falls back to every episode when there is no positive),
+    ``"negative"`` or ``"all"``.
+    """
+    if which not in LABEL_CHOICES:
+        raise StlganError(f"unknown episode kind {which!r}; expected one of {', '.join(LABEL_CHOICES)}")
+    if which == "all":
         pool = np.arange(demos.labels.shape[0])
+    else:
+        pool = np.flatnonzero(demos.labels == (1 if which == "positive" else -1))
+        if pool.size == 0 and which == "positive":
+            pool = np.arange(demos.labels.shape[0])
+        elif pool.size == 0:
+            raise StlganError("the demonstrations have no negative episodes to draw")
     if situations is None:
         return {"all": pool[:n]}
     return {name: pool[mask[pool]][:n] for name, mask in situations.items()}
@@ -134,8 +150,8 @@ def _navigation_figure(
         ax.annotate("obs", regions[4:6], ha="center", va="center", fontsize=9)
         ax.axhspan(-0.5, 0.0, color="grey", alpha=0.2)
         ax.axhspan(4.0, 4.5, color="grey", alpha=0.2)
-        label = "expert" if demos.labels[row] == 1 else "negative"
-        ax.plot(x_ag[row, :, 0], x_ag[row, :, 1], "o-", ms=2.5, color=EXPERT_COLOUR, label=label)
+        label, colour = ("expert", EXPERT_COLOUR) if demos.labels[row] == 1 else ("negative", NEGATIVE_COLOUR)
+        ax.plot(x_ag[row, :, 0], x_ag[row, :, 1], "o-", ms=2.5, color=colour, label=label)
         if policy_states is not None:
             ax.plot(
                 policy_states[row, :, 0],
@@ -167,13 +183,18 @@ def _driving_figure(
     fig, axes = plt.subplots(len(rows), 1, figsize=(7.0, 3.0 * len(rows)), squeeze=False, sharex=True)
     time = np.arange(system.horizon + 1) * system.dt
     for ax, (situation, index) in zip(axes[:, 0], rows.items(), strict=True):
+        labelled: set[str] = set()  # one legend entry per kind of curve
         for k, row in enumerate(index):
             first = k == 0
             ax.plot(
                 time, demos.states[row, :, 2], color=OTHER_COLOUR, label="other vehicle" if first else None
             )
-            label = "ego (expert)" if demos.labels[row] == 1 else "ego (negative)"
-            ax.plot(time, demos.states[row, :, 0], color=EXPERT_COLOUR, label=label if first else None)
+            positive = demos.labels[row] == 1
+            label, colour = (
+                ("ego (expert)", EXPERT_COLOUR) if positive else ("ego (negative)", NEGATIVE_COLOUR)
+            )
+            ax.plot(time, demos.states[row, :, 0], color=colour, label=None if label in labelled else label)
+            labelled.add(label)
             if policy_states is not None:
                 ax.plot(
                     time,

@@ -113,10 +113,11 @@ def plot(
     ] = None,
     n: Annotated[
         int,
-        typer.Option(
-            "-n", help="Positive episodes to draw (per situation for driving; all if none is positive)."
-        ),
+        typer.Option("-n", help="Episodes to draw (per situation for driving)."),
     ] = 4,
+    which: Annotated[
+        str, typer.Option("--episodes", help="Which episodes: positive (default), negative or all.")
+    ] = "positive",
     title: Annotated[str | None, typer.Option("--title", help="Figure title.")] = None,
 ) -> None:
     """Draw demonstrations: navigation in the plane, driving positions over time."""
@@ -134,7 +135,7 @@ def plot(
     if system is None and policy is not None:
         raise fail(f"{demos_path}: the file names no system, so a policy cannot be rolled out in it")
     situations = system.situations(system.env_from_demos(demos)) if system is not None else None
-    rows = select_episodes(demos, n, situations)
+    rows = select_episodes(demos, n, situations, which)
     policy_states = None
     if policy is not None:
         policy_states = _policy_rollouts(system, policy, demos, rows)

@@ -127,6 +127,18 @@ def test_plot_writes_a_figure(cli, tmp_path, small_sets, name):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_plot_negatives(cli, tmp_path, small_sets):
+    out = tmp_path / "neg.svg"
+    result = cli("plot", str(small_sets["driving"]), "--episodes", "negative", "-o", str(out))
+    assert result.exit_code == 0, result.stderr
+    assert b"<svg" in out.read_bytes()[:500]
+    result = cli(
+        "plot", str(small_sets["navigation"]), "--episodes", "negative", "-o", str(tmp_path / "x.png")
+    )
+    assert result.exit_code == 2 and "no negative" in result.stderr
+    assert not (tmp_path / "x.png").exists()
+
+
 def test_plot_with_a_policy(cli, tmp_path, small_sets):
     from stlgan.envs import get_system
     from stlgan.nn.policy import LSTMPolicy, save_policy

@@ -78,4 +78,6 @@ def main(argv: list[str] | None = None) -> None:
     except BrokenPipeError:  # `stlgan fmt ... | head`
         sys.stderr.close()
         sys.exit(0)
+    if result == 130:  # typer turns Ctrl-C inside a command into a silent exit code 130
+        print("interrupted", file=sys.stderr)
     sys.exit(result if isinstance(result, int) else 0)

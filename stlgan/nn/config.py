@@ -169,10 +169,10 @@ class TLINetConfig:
             need(layer.type in TEMPORAL_TYPES, f"temporal[{i}].type must be one of {TEMPORAL_TYPES}")
             need(_is_num(layer.tau) and 0 < layer.tau <= 2, f"temporal[{i}].tau must be in (0, 2]")
         need(len(self.boolean) >= 1, "at least one Boolean layer is needed")
-        for i, layer in enumerate(self.boolean):
-            need(isinstance(layer, BooleanLayerConfig), f"boolean[{i}] must be a mapping")
-            need(layer.type in BOOLEAN_TYPES, f"boolean[{i}].type must be one of {BOOLEAN_TYPES}")
-            need(_is_int(layer.width) and layer.width >= 1, f"boolean[{i}].width must be ≥ 1")
+        for i, bool_layer in enumerate(self.boolean):
+            need(isinstance(bool_layer, BooleanLayerConfig), f"boolean[{i}] must be a mapping")
+            need(bool_layer.type in BOOLEAN_TYPES, f"boolean[{i}].type must be one of {BOOLEAN_TYPES}")
+            need(_is_int(bool_layer.width) and bool_layer.width >= 1, f"boolean[{i}].width must be ≥ 1")
         need(self.boolean[-1].width == 1, "the last Boolean layer must have width 1")
         need(self.dtype in DTYPES, f"dtype must be one of {DTYPES}, got {self.dtype!r}")
         for name in ("beta", "h", "lr", "type_lr_scale"):

@@ -50,7 +50,7 @@ def disjoin(operands: Sequence[Formula]) -> Formula:
 def _nary(cls: type, operands: Sequence[Formula], *, unit: Const, zero: Const) -> Formula:
     flat: list[Formula] = []
     for operand in operands:
-        parts = operand.operands if isinstance(operand, cls) else (operand,)
+        parts: tuple[Formula, ...] = operand.children() if isinstance(operand, cls) else (operand,)
         for part in parts:
             if part == zero:
                 return zero

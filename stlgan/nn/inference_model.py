@@ -68,7 +68,7 @@ class InferenceModel(nn.Module):
         self.tlinet = TLINet(config, generator=generator)
         compiled = [self._compile_rule(rule) for rule in rules]
         self.rules = nn.ModuleList(compiled)
-        self.rule_formulas: tuple[Formula, ...] = tuple(rule.formula for rule in compiled)
+        self.rule_formulas: tuple[Formula, ...] = tuple(rule.formula for rule in compiled)  # type: ignore[misc]
         for parameter in self.rules.parameters():
             parameter.requires_grad_(False)
         self.decode_masks: list[torch.Tensor] | None = None
@@ -78,7 +78,8 @@ class InferenceModel(nn.Module):
     def config(self) -> TLINetConfig:
         return self.tlinet.config
 
-    def _compile_rule(self, rule: Any) -> nn.Module:
+    def _compile_rule(self, rule: Any) -> Any:
+        compiled: Any
         if isinstance(rule, Formula):
             from stlgan.nn.compile import compile_formula
 

@@ -68,6 +68,10 @@ class PredicateLayer(nn.Module):
         offset, scale: buffers ``[D]``, the per-feature normalisation (0 and 1 when off).
     """
 
+    coords: torch.Tensor
+    offset: torch.Tensor
+    scale: torch.Tensor
+
     def __init__(self, config: TLINetConfig, dtype: torch.dtype):
         super().__init__()
         self.kind = config.predicate
@@ -141,6 +145,8 @@ class TemporalLayer(nn.Module):
         kappa: operator type ``[P]`` in [0, 1] (a parameter if learned, a buffer of 1 (F) / 0 (G)
             if fixed).
     """
+
+    kappa: torch.Tensor
 
     def __init__(self, n_modules: int, horizon: int, kind: str, tau: float, dtype: torch.dtype):
         super().__init__()
@@ -238,6 +244,8 @@ class BooleanLayer(nn.Module):
         kappa: type ``[m]`` in [0, 1] (parameter if learned; buffer 1 = ∨, 0 = ∧ if fixed).
     """
 
+    kappa: torch.Tensor
+
     def __init__(self, n_inputs: int, width: int, kind: str, dtype: torch.dtype):
         super().__init__()
         self.kind = kind
@@ -316,6 +324,9 @@ class TLINet(nn.Module):
     of the decoded formula. Also holds the learned margin ``epsilon`` of the loss.
     """
 
+    temporal: Sequence[TemporalLayer]  # nn.ModuleLists, typed by their items
+    boolean: Sequence[BooleanLayer]
+
     def __init__(self, config: TLINetConfig, *, generator: torch.Generator | None = None):
         super().__init__()
         config.validate()
@@ -324,11 +335,11 @@ class TLINet(nn.Module):
         self.horizon = config.horizon
         n = config.predicate_count
         self.predicates = PredicateLayer(config, self.dtype)
-        self.temporal = nn.ModuleList(
+        self.temporal = nn.ModuleList(  # type: ignore[assignment]
             TemporalLayer(n, config.horizon, layer.type, layer.tau, self.dtype) for layer in config.temporal
         )
         widths = [n] + [layer.width for layer in config.boolean]
-        self.boolean = nn.ModuleList(
+        self.boolean = nn.ModuleList(  # type: ignore[assignment]
             BooleanLayer(widths[i], layer.width, layer.type, self.dtype)
             for i, layer in enumerate(config.boolean)
         )
@@ -359,10 +370,10 @@ class TLINet(nn.Module):
             layer.t2.data.copy_(torch.where(wide, uniform((n,), 0.75 * horizon, horizon), ends[:, 1]))
             if layer.learned_type:
                 layer.kappa.data.copy_(uniform(layer.kappa.shape))
-        for layer in self.boolean:
-            layer.p.data.copy_(uniform(layer.p.shape))
-            if layer.learned_type:
-                layer.kappa.data.copy_(uniform(layer.kappa.shape))
+        for boolean in self.boolean:
+            boolean.p.data.copy_(uniform(boolean.p.shape))
+            if boolean.learned_type:
+                boolean.kappa.data.copy_(uniform(boolean.kappa.shape))
         pred = self.predicates
         if pred.kind == "coordinate":
             pred.a.data.copy_(torch.tensor(_alternating_signs(pred.coords.tolist()), dtype=self.dtype))
@@ -464,20 +475,20 @@ class TLINet(nn.Module):
                     v = values(i, is_f)  # [N, W]
                     theta = torch.quantile(v[positive], 0.02, dim=0)  # [W]
                     rejected = (v <= theta).to(self.dtype)  # [N, W]
-                    score = (weights[:, None] * rejected).sum(0) / weights.sum().clamp_min(1e-12)
-                    w = int(score.argmax())
-                    if best is None or float(score[w]) > best[0]:
-                        best = (float(score[w]), i, is_f, windows[w], float(theta[w]), rejected[:, w])
+                    scores = (weights[:, None] * rejected).sum(0) / weights.sum().clamp_min(1e-12)
+                    w = int(scores.argmax())
+                    if best is None or float(scores[w]) > best[0]:
+                        best = (float(scores[w]), i, is_f, windows[w], float(theta[w]), rejected[:, w])
             if best is None:  # unreachable: `kinds` and `windows` are never empty
                 return
-            score, i, is_f, (a, b), theta, rejected = best
+            score, i, is_f, (a, b), chosen_theta, rejected = best
             free.remove(i)
             useful[i] = score > 0.05
             layer.t1.data[i] = float(a)
             layer.t2.data[i] = float(b)
             if layer.learned_type:
                 layer.kappa.data[i] = 0.8 if is_f else 0.2
-            pred.b.data[i] = theta  # s·ŷ > θ: with a = s, r = a·ŷ − b
+            pred.b.data[i] = chosen_theta  # s·ŷ > θ: with a = s, r = a·ŷ − b
             weights = weights * torch.where(rejected > 0, 0.2, 1.0)
         first = self.boolean[0]
         base = torch.where(useful, 0.7, 0.3).to(self.dtype).expand_as(first.p)
@@ -530,13 +541,13 @@ class TLINet(nn.Module):
                             )
                 if best is None or best[0] <= 1.0:
                     break
-                _, i, is_f, (a, b), theta, keep = best
+                _, i, is_f, (a, b), chosen_theta, keep = best
                 free.remove(i)
                 selected[j, i] = True
                 layer.t1.data[i], layer.t2.data[i] = float(a), float(b)
                 if layer.learned_type:
                     layer.kappa.data[i] = 0.8 if is_f else 0.2
-                pred.b.data[i] = theta
+                pred.b.data[i] = chosen_theta
                 pos_alive, neg_alive = pos_alive & keep, neg_alive & keep
             if bool(selected[j].any()):
                 uncovered &= ~pos_alive
@@ -610,8 +621,8 @@ class TLINet(nn.Module):
             inner, outer = self.temporal
             room = float(self.horizon - 1) - outer.t1
             inner.t1.data.copy_(torch.minimum(inner.t1, room.clamp_min(0.0)))
-        for layer in self.boolean:
-            layer.project_(generator)
+        for boolean in self.boolean:
+            boolean.project_(generator)
         self.epsilon.data.clamp_(min=MIN_EPSILON)
 
     # ------------------------------------------------------------------------------- regularisers

@@ -189,8 +189,9 @@ def train_inference(
     if len(feature_names) != n_features:
         raise SchemaError(f"{len(feature_names)} feature names for {n_features} feature columns")
 
+    model: InferenceModel
     warm = isinstance(model_or_config, InferenceModel)
-    if warm:
+    if isinstance(model_or_config, InferenceModel):
         model = model_or_config
         if model.feature_names != tuple(feature_names):
             raise StlganError(
@@ -253,8 +254,7 @@ def train_inference(
         last_metrics["decoded_train_mcr"] = errors / max(n_train, 1)
         model.train()
 
-    if epochs == 0:
-        checkpoint(0)
+    checkpoint(0)  # the initialisation competes too: training never returns something worse
     for epoch in range(1, epochs + 1):
         model.train()
         order = torch.randperm(n_train, generator=generator).to(device)

@@ -76,7 +76,7 @@ def test_warm_start_continues_from_the_given_model(rng):
 def test_checkpoint_with_the_best_decoded_accuracy_is_kept(rng):
     pos, neg = planted_data(rng, 60)
     model, metrics = train_inference(default_config(2, 8, epochs=12, eval_every=3), pos, neg, NAMES, seed=2)
-    assert metrics["best_epoch"] in (3, 6, 9, 12)
+    assert metrics["best_epoch"] in (0, 3, 6, 9, 12)
     x = torch.as_tensor(np.concatenate([pos, neg]))
     labels = np.r_[np.ones(60), -np.ones(60)]
     exact = robustness(model.decode(), x.numpy(), NAMES)

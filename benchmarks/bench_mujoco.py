@@ -117,6 +117,11 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
         row["expert"] = {"reward_mean": float(rewards.mean()), "reward_std": float(rewards.std())}
         pooled["expert"] += rewards.tolist()
         out["seeds"][str(seed)] = row
+        out["table"] = {k: _stats(v) for k, v in pooled.items() if v}
+        if args.json_out:  # partial results survive an interrupted benchmark
+            Path(args.json_out).with_suffix(f".{name}.partial.json").write_text(
+                json.dumps(out, indent=2) + "\n"
+            )
         print(
             f"[{name} seed {seed}] " + json.dumps({k: v.get("reward_mean") for k, v in row.items()}),
             flush=True,

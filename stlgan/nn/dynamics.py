@@ -99,8 +99,17 @@ class DynamicsModel(nn.Module):
         hidden: sizes of the MLP's hidden layers (SiLU activations, smooth for gradients).
     """
 
+    state_mean: torch.Tensor
+    state_std: torch.Tensor
+    control_mean: torch.Tensor
+    control_std: torch.Tensor
+    delta_mean: torch.Tensor
+    delta_std: torch.Tensor
+
     def __init__(self, n_states: int, n_controls: int, hidden: Sequence[int] = (128, 128)) -> None:
         super().__init__()
+        #: Whether a fit has set the scaling (a warm start then keeps it).
+        self.fitted = False
         if n_states < 1 or n_controls < 1 or not hidden or min(hidden) < 1:
             raise ValueError("n_states, n_controls and every hidden size must be positive")
         self.n_states = int(n_states)
@@ -171,7 +180,7 @@ def fit_dynamics(
     """
     if len(data) < 2:
         raise SchemaError(f"fitting dynamics needs at least 2 transitions, got {len(data)}")
-    if renormalise or (renormalise is None and not bool(getattr(model, "_fitted", False))):
+    if renormalise or (renormalise is None and not model.fitted):
         model.set_normalisation(data)
     generator = torch.Generator().manual_seed(seed)
     x = torch.as_tensor(data.states, dtype=torch.float32)
@@ -201,7 +210,7 @@ def fit_dynamics(
             count += idx.numel()
         train_mse = total / max(count, 1)
     model.eval()
-    model._fitted = True  # type: ignore[attr-defined]
+    model.fitted = True
     with torch.no_grad():
         val_mse = (
             float(((model.net(inputs[val_idx]) - target[val_idx]) ** 2).mean()) if n_val else float("nan")
@@ -232,5 +241,5 @@ def load_dynamics(path: str | os.PathLike[str]) -> tuple[DynamicsModel, dict[str
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise ArtifactError(f"{path}: damaged dynamics model ({str(exc).splitlines()[0]})") from None
     model.eval()
-    model._fitted = True  # type: ignore[attr-defined]
+    model.fitted = True
     return model, meta

@@ -119,6 +119,7 @@ def train_gail(
     )
     reward_net = BasicRewardNet(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
     n_steps = int(settings.ppo.get("n_steps", 2048))
+    obs_dim = int(np.prod(venv.observation_space.shape or (1,)))
     with tempfile.TemporaryDirectory(prefix="stlgan-gail-") as log_dir:
         trainer = GAIL(
             demonstrations=transitions,
@@ -152,9 +153,9 @@ def train_gail(
     policy = PPOExpert(
         system.name,
         learner.policy.state_dict(),
-        np.zeros(venv.observation_space.shape[0]),
+        np.zeros(obs_dim),
         # Unit variance less SB3's epsilon and no clipping: the actor sees the raw observations.
-        np.full(venv.observation_space.shape[0], 1.0 - 1e-8),
+        np.full(obs_dim, 1.0 - 1e-8),
         settings.net_arch,
         {"algorithm": "GAIL (imitation)", "timesteps": total, "seed": seed},
         obs_clip=None,

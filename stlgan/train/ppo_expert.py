@@ -261,13 +261,14 @@ def train_expert(
         **settings.ppo,
     )
     model.learn(total_timesteps=total, callback=_Report())
+    obs_rms: Any = venv.obs_rms  # one RunningMeanStd for a Box observation
     if progress is not None:
         progress(total, total)
     expert = PPOExpert(
         system_name,
         model.policy.state_dict(),
-        venv.obs_rms.mean,
-        venv.obs_rms.var,
+        obs_rms.mean,
+        obs_rms.var,
         settings.net_arch,
         {"timesteps": total, "seed": seed, "train_seconds": round(time.perf_counter() - started, 1)},
     )

@@ -28,7 +28,7 @@ def test_fit_learns_a_linear_system_far_better_than_the_mean_change(rng):
     states, actions = _trajectories(rng)
     data = Transitions.from_trajectories(states, actions)
     model = DynamicsModel(2, 1, hidden=(32, 32))
-    metrics = fit_dynamics(model, data, epochs=60, batch_size=128, lr=3e-3, seed=0)
+    metrics = fit_dynamics(model, data, epochs=30, batch_size=256, lr=1e-2, seed=0)
     # MSE of the normalised change: 1.0 would be "no better than predicting the mean change".
     assert metrics["val_mse"] < 0.02
     x = torch.tensor([[0.5, -0.3]], dtype=torch.float32)

@@ -14,7 +14,6 @@ saved, loaded and evaluated exactly as the expert is.
 
 from __future__ import annotations
 
-import os
 import tempfile
 import time
 from typing import Any
@@ -83,6 +82,7 @@ def train_gail(
     from imitation.data import types
     from imitation.rewards.reward_nets import BasicRewardNet
     from imitation.util import logger as imit_logger
+    from imitation.util import networks
     from imitation.util.networks import RunningNorm
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -133,23 +133,21 @@ def train_gail(
             log_dir=log_dir,
             custom_logger=imit_logger.configure(log_dir, format_strs=[]),
         )
-        rounds_done = [0]
-
-        def report(_round: int) -> None:
-            rounds_done[0] += 1
+        # imitation's own ``train`` draws a tqdm bar on stderr; this is the same loop (generator
+        # round, then discriminator updates in training mode), reporting through ``progress``.
+        rounds = total // trainer.gen_train_timesteps
+        if rounds < 1:
+            raise StlganError(
+                f"GAIL needs at least {trainer.gen_train_timesteps} steps (one PPO rollout), got {total}"
+            )
+        for r in range(rounds):
+            trainer.train_gen(trainer.gen_train_timesteps)
+            for _ in range(trainer.n_disc_updates_per_round):
+                with networks.training(trainer.reward_train):
+                    trainer.train_disc()
+            trainer.logger.dump(trainer._global_step)
             if progress is not None:
-                progress(min(rounds_done[0] * trainer.gen_train_timesteps, total), total)
-
-        # imitation draws a tqdm bar per round on stderr; stlgan reports through ``progress``.
-        previous = os.environ.get("TQDM_DISABLE")
-        os.environ["TQDM_DISABLE"] = "1"
-        try:
-            trainer.train(total, callback=report)
-        finally:
-            if previous is None:
-                os.environ.pop("TQDM_DISABLE", None)
-            else:
-                os.environ["TQDM_DISABLE"] = previous
+                progress((r + 1) * trainer.gen_train_timesteps, total)
     policy = PPOExpert(
         system.name,
         learner.policy.state_dict(),
@@ -162,7 +160,7 @@ def train_gail(
     )
     venv.close()
     metrics = {
-        "timesteps": total,
+        "timesteps": rounds * n_steps,
         "seconds": round(time.perf_counter() - started, 1),
         "demonstrations": int(len(positives.labels)),
     }

@@ -424,46 +424,42 @@ class TLINet(nn.Module):
     def search_init(
         self, features: torch.Tensor, labels: torch.Tensor, generator: torch.Generator | None = None
     ) -> None:
-        """Place each branch (window, type, threshold) where it best serves as a conjunct.
+        """Place each branch (windows, types, threshold) where it best serves as a conjunct.
 
         Gradients move a window only through its edge samples and a type only as a whole, so a
         random start often sits in a poor local optimum (``F[0,20] (d_g1 < 0.09)`` for
         ``F[0,8] (d_g1 < 0.5)``). For a coordinate predicate on feature ``c`` with sign ``s``, a
-        candidate is a type (F/G, or the layer's fixed type) and a window ``[a, b]`` from a grid;
-        its value per trace is ``v = max`` (F) or ``min`` (G) of ``s·ŷ_c`` over the window, its
-        threshold the 2 % quantile of ``v`` over the positives (98 % of them satisfy it), and its
-        score the weighted share of negatives it rejects. Branches are assigned greedily, best
-        first, and the negatives a chosen branch rejects lose weight (×0.2), so later branches
-        look for what is still unexplained (a set cover). The first Boolean layer starts with the
-        useful branches selected (p = 0.7, others 0.3, jittered by ±0.2 when it has several rows, so
-        they can specialise) and leaning to ∧. Applies to coordinate
-        predicates under a single temporal layer; the training that follows refines everything.
+        candidate is a type (F/G, or the layer's fixed type) and a window ``[a, b]`` from a grid
+        per temporal level; its value per trace is the candidate's temporal operators applied to
+        ``s·ŷ_c`` with exact max/min (thresholding commutes with them, so the branch holds iff
+        that value exceeds θ), its threshold the 2 % quantile of the value over the positives (98 %
+        of them satisfy it), and its score the weighted share of negatives it rejects. Branches are
+        assigned greedily, best first, and the negatives a chosen branch rejects lose weight
+        (×0.2), so later branches look for what is still unexplained (a set cover). The first
+        Boolean layer starts with the useful branches selected (p = 0.7, others 0.3) and leaning to
+        ∧; with several modules in that layer, :meth:`_search_disjuncts` builds a DNF instead.
+        Coordinate predicates only; the training that follows refines everything.
         """
         pred = self.predicates
-        if pred.kind != "coordinate" or len(self.temporal) != 1:
+        if pred.kind != "coordinate":
             return
-        layer = self.temporal[0]
-        horizon = self.horizon
-        y = pred.normalise(features.to(self.dtype))  # [N, L, D]
         positive, negative = labels > 0, labels < 0
         if int(positive.sum()) < 2 or int(negative.sum()) < 1:
             return
-        grid = sorted({round(horizon * k / 8) for k in range(9)})
-        windows = [(a, b) for a in grid for b in grid if b > a] or [(0, horizon)]
-        kinds = {"learned": (True, False), "F": (True,), "G": (False,)}[layer.kind]
-        # v[n, c, candidate] for s = +1; for s = −1 use max/min of −ŷ = −(min/max of ŷ).
-        tops = torch.stack([y[:, a : b + 1].amax(1) for a, b in windows], -1)  # [N, D, W]
-        bottoms = torch.stack([y[:, a : b + 1].amin(1) for a, b in windows], -1)
+        y = pred.normalise(features.to(self.dtype))  # [N, L, D]
+        specs = self._candidate_specs()
+        cache: dict[tuple[int, bool], torch.Tensor] = {}
 
-        def values(i: int, is_f: bool) -> torch.Tensor:
-            """``v [N, W]``: F → max, G → min of ``s·ŷ_c`` over each candidate window."""
-            c = int(pred.coords[i])
-            if float(pred.a[i]) > 0:
-                return tops[:, c] if is_f else bottoms[:, c]
-            return -(bottoms[:, c] if is_f else tops[:, c])
+        def values(i: int) -> torch.Tensor:
+            """``v [N, K]``: every candidate's temporal operators applied to ``s·ŷ_c``."""
+            key = (int(pred.coords[i]), float(pred.a[i]) > 0)
+            if key not in cache:
+                x = y[..., key[0]] if key[1] else -y[..., key[0]]
+                cache[key] = _candidate_values(x, specs, self.horizon)
+            return cache[key]
 
         if self.boolean[0].p.shape[0] > 1:
-            self._search_disjuncts(values, kinds, windows, positive, negative, generator)
+            self._search_disjuncts(values, specs, positive, negative, generator)
             return
         weights = negative.to(self.dtype)
         free = list(range(pred.n_modules))
@@ -471,35 +467,62 @@ class TLINet(nn.Module):
         while free:
             best = None
             for i in free:
-                for is_f in kinds:
-                    v = values(i, is_f)  # [N, W]
-                    theta = torch.quantile(v[positive], 0.02, dim=0)  # [W]
-                    rejected = (v <= theta).to(self.dtype)  # [N, W]
-                    scores = (weights[:, None] * rejected).sum(0) / weights.sum().clamp_min(1e-12)
-                    w = int(scores.argmax())
-                    if best is None or float(scores[w]) > best[0]:
-                        best = (float(scores[w]), i, is_f, windows[w], float(theta[w]), rejected[:, w])
-            if best is None:  # unreachable: `kinds` and `windows` are never empty
+                v = values(i)  # [N, K]
+                theta = torch.quantile(v[positive], 0.02, dim=0)  # [K]
+                rejected = (v <= theta).to(self.dtype)  # [N, K]
+                scores = (weights[:, None] * rejected).sum(0) / weights.sum().clamp_min(1e-12)
+                k = int(scores.argmax())
+                if best is None or float(scores[k]) > best[0]:
+                    best = (float(scores[k]), i, specs[k], float(theta[k]), rejected[:, k])
+            if best is None:  # unreachable: there is always a candidate
                 return
-            score, i, is_f, (a, b), chosen_theta, rejected = best
+            score, i, spec, chosen_theta, rejected = best
             free.remove(i)
             useful[i] = score > 0.05
-            layer.t1.data[i] = float(a)
-            layer.t2.data[i] = float(b)
-            if layer.learned_type:
-                layer.kappa.data[i] = 0.8 if is_f else 0.2
-            pred.b.data[i] = chosen_theta  # s·ŷ > θ: with a = s, r = a·ŷ − b
+            self._apply_spec(i, spec, chosen_theta)
             weights = weights * torch.where(rejected > 0, 0.2, 1.0)
         first = self.boolean[0]
-        base = torch.where(useful, 0.7, 0.3).to(self.dtype).expand_as(first.p)
-        jitter = 0.4 * torch.rand(first.p.shape, generator=generator, dtype=self.dtype) - 0.2
-        first.p.data.copy_(base + jitter * (first.p.shape[0] > 1))  # rows must differ to specialise
+        first.p.data.copy_(torch.where(useful, 0.7, 0.3).to(self.dtype).expand_as(first.p))
         if first.learned_type:
             first.kappa.data.fill_(0.3)
         self.project_(generator)
 
+    def _candidate_specs(self) -> list[tuple[tuple[bool, int, int], ...]]:
+        """Candidate (is_F, start, end) per temporal level, innermost first, from a window grid.
+
+        Nested candidates respect the projection (``a_outer + a_inner ≤ T − 1``) and read the inner
+        operator only where it is defined (outer end ≤ ``T − a_inner``).
+        """
+        horizon = self.horizon
+        kinds = [
+            {"learned": (True, False), "F": (True,), "G": (False,)}[layer.kind] for layer in self.temporal
+        ]
+        steps = 8 if len(self.temporal) == 1 else 6
+        grid = sorted({round(horizon * k / steps) for k in range(steps + 1)})
+        windows = [(a, b) for a in grid for b in grid if b > a] or [(0, horizon)]
+        if len(self.temporal) == 1:
+            return [((f, a, b),) for f in kinds[0] for a, b in windows]
+        specs = []
+        for f1 in kinds[0]:
+            for a1, b1 in windows:
+                for f2 in kinds[1]:
+                    for a2, b2 in windows:
+                        end = min(b2, horizon - a1)
+                        if a1 + a2 <= horizon - 1 and end >= a2:
+                            specs.append(((f1, a1, b1), (f2, a2, end)))
+        return specs
+
+    def _apply_spec(self, i: int, spec: tuple[tuple[bool, int, int], ...], theta: float) -> None:
+        """Set branch ``i`` to a candidate: windows, types (κ 0.8 / 0.2 if learned), threshold."""
+        for layer, (is_f, a, b) in zip(self.temporal, spec, strict=True):
+            layer.t1.data[i] = float(a)
+            layer.t2.data[i] = float(b)
+            if layer.learned_type:
+                layer.kappa.data[i] = 0.8 if is_f else 0.2
+        self.predicates.b.data[i] = theta  # s·ŷ > θ: with a = s, r = a·ŷ − b
+
     @torch.no_grad()
-    def _search_disjuncts(self, values, kinds, windows, positive, negative, generator) -> None:
+    def _search_disjuncts(self, values, specs, positive, negative, generator) -> None:
         """:meth:`search_init` for a first Boolean layer of several modules (a DNF).
 
         Sequential covering: module j is built as a conjunction over the positives that earlier
@@ -509,7 +532,7 @@ class TLINet(nn.Module):
         until no candidate gains; the positives the conjunction accepts are then covered. The
         modules start as ∧ (κ = 0.3) and the layer above as ∨ over them (κ = 0.7, p = 0.7).
         """
-        pred, layer, first = self.predicates, self.temporal[0], self.boolean[0]
+        pred, first = self.predicates, self.boolean[0]
         levels = torch.linspace(0.05, 0.95, 19, dtype=self.dtype)
         free = list(range(pred.n_modules))
         uncovered = positive.clone()
@@ -521,36 +544,25 @@ class TLINet(nn.Module):
                 before = math.log((p0 + 1) / (p0 + n0 + 2))
                 best = None
                 for i in free:
-                    for is_f in kinds:
-                        v = values(i, is_f)  # [N, W]
-                        theta = torch.quantile(v, levels, dim=0)  # [Lv, W]
-                        keep = v[:, None, :] > theta[None]  # [N, Lv, W]
-                        p1 = (keep & pos_alive[:, None, None]).sum(0).to(self.dtype)
-                        n1 = (keep & neg_alive[:, None, None]).sum(0).to(self.dtype)
-                        gain = p1 * (torch.log((p1 + 1) / (p1 + n1 + 2)) - before)
-                        flat = int(gain.argmax())
-                        lv, w = divmod(flat, gain.shape[1])
-                        if best is None or float(gain[lv, w]) > best[0]:
-                            best = (
-                                float(gain[lv, w]),
-                                i,
-                                is_f,
-                                windows[w],
-                                float(theta[lv, w]),
-                                keep[:, lv, w],
-                            )
+                    v = values(i)  # [N, K]
+                    theta = torch.quantile(v, levels, dim=0)  # [Lv, K]
+                    keep = v[:, None, :] > theta[None]  # [N, Lv, K]
+                    p1 = (keep & pos_alive[:, None, None]).sum(0).to(self.dtype)
+                    n1 = (keep & neg_alive[:, None, None]).sum(0).to(self.dtype)
+                    gain = p1 * (torch.log((p1 + 1) / (p1 + n1 + 2)) - before)
+                    lv, k = divmod(int(gain.argmax()), gain.shape[1])
+                    if best is None or float(gain[lv, k]) > best[0]:
+                        best = (float(gain[lv, k]), i, specs[k], float(theta[lv, k]), keep[:, lv, k])
                 if best is None or best[0] <= 1.0:
                     break
-                _, i, is_f, (a, b), chosen_theta, keep = best
+                _, i, spec, chosen_theta, keep = best
                 free.remove(i)
                 selected[j, i] = True
-                layer.t1.data[i], layer.t2.data[i] = float(a), float(b)
-                if layer.learned_type:
-                    layer.kappa.data[i] = 0.8 if is_f else 0.2
-                pred.b.data[i] = chosen_theta
+                self._apply_spec(i, spec, chosen_theta)
                 pos_alive, neg_alive = pos_alive & keep, neg_alive & keep
             if bool(selected[j].any()):
                 uncovered &= ~pos_alive
+        # Rows must differ so that the modules can specialise.
         jitter = 0.2 * torch.rand(first.p.shape, generator=generator, dtype=self.dtype) - 0.1
         first.p.data.copy_(torch.where(selected, 0.7, 0.3).to(self.dtype) + jitter)
         if first.learned_type:
@@ -636,6 +648,27 @@ class TLINet(nn.Module):
     def activation_groups(self) -> list[torch.Tensor]:
         """The Boolean activations ``p`` of every layer (the l2 regulariser's groups)."""
         return [layer.p for layer in self.boolean]
+
+
+def _candidate_values(x: torch.Tensor, specs: Sequence[tuple[tuple[bool, int, int], ...]], horizon: int):
+    """Exact values ``[N, K]`` of the candidates' temporal operators at t = 0 on traces ``x [N, L]``."""
+    columns = []
+    inner_cache: dict[tuple[bool, int, int], torch.Tensor] = {}
+    for spec in specs:
+        if len(spec) == 1:
+            is_f, a, b = spec[0]
+            window = x[:, a : b + 1]
+            columns.append(window.amax(1) if is_f else window.amin(1))
+            continue
+        inner, (is_f, a, b) = spec
+        if inner not in inner_cache:  # the inner operator at every start time, cut at the end
+            f1, a1, b1 = inner
+            pad = torch.full((x.shape[0], b1), -math.inf if f1 else math.inf, dtype=x.dtype)
+            windows = torch.cat([x, pad], 1).unfold(1, b1 + 1, 1)[..., a1:]  # [N, L, b1 − a1 + 1]
+            inner_cache[inner] = windows.amax(-1) if f1 else windows.amin(-1)
+        trace = inner_cache[inner][:, a : b + 1]
+        columns.append(trace.amax(1) if is_f else trace.amin(1))
+    return torch.stack(columns, 1)
 
 
 def _straight_through(forward_value: torch.Tensor, surrogate: torch.Tensor) -> torch.Tensor:

@@ -502,7 +502,7 @@ class TLINet(nn.Module):
         windows = [(a, b) for a in grid for b in grid if b > a] or [(0, horizon)]
         if len(self.temporal) == 1:
             return [((f, a, b),) for f in kinds[0] for a, b in windows]
-        specs = []
+        specs: list[tuple[tuple[bool, int, int], ...]] = []
         for f1 in kinds[0]:
             for a1, b1 in windows:
                 for f2 in kinds[1]:

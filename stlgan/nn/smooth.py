@@ -212,9 +212,10 @@ class _BinarySoftmaxMax(torch.autograd.Function):
         x, weights, total, out, top, c, scale, index = ctx.saved_tensors
         g = grad.unsqueeze(-1) / total  # dL/dSSM, with p = weights / total folded in
         deviation = x - out  # x_i − SSM
-        spread = torch.linalg.vecdot(weights, deviation * deviation).unsqueeze(-1)  # total · Var_p(x)
+        weighted = deviation * weights  # e_i (x_i − SSM)
+        spread = torch.linalg.vecdot(weighted, deviation).unsqueeze(-1)  # total · Var_p(x)
         through_top = (c * torch.sign(top) / scale) * spread
-        grad_x = deviation.mul_(c).add_(1).mul_(weights).mul_(g)  # g p (1 + c (x − SSM))
+        grad_x = torch.addcmul(weights, weighted, c).mul_(g)  # g p (1 + c (x − SSM))
         grad_x.scatter_add_(-1, index, -g * through_top)
         return grad_x, None, None
 

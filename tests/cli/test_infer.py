@@ -61,7 +61,7 @@ def trained(demos_file, tmp_path_factory):
     config = folder / "net.yaml"
     config.write_text("batch_size: 16\neval_every: 5\n")
     model = folder / "model.pt"
-    result = run_cli("infer", demos_file, "-c", str(config), "-o", str(model), "--epochs", "25", "--json")
+    result = run_cli("infer", demos_file, "-c", str(config), "-o", str(model), "--epochs", "5", "--json")
     return result, model
 
 

@@ -2,8 +2,9 @@
 # -c examples/configs/adversarial_navigation.yaml -o runs/nav`
 iterations: 8
 boolean_layers: 1
-inference:            # TLINet config keys (see docs/inference.md); structure: predicates 2·n_f → temporal → ∧
+inference:            # TLINet config keys (see docs/inference.md) over the default structure
   epochs: 100
+  n_predicates: 20    # 4·n_f predicate → temporal branches (the paper's 2·n_f found fewer conjuncts)
   boolean: [{width: 1, type: and}]
 policy:               # LSTM 3 × 64 (paper appendix), hinge objective
   steps: 200

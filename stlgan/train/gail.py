@@ -22,7 +22,7 @@ import numpy as np
 
 from stlgan.envs.mujoco import episode_lengths, require_extra
 from stlgan.errors import SchemaError, StlganError
-from stlgan.train.ppo_expert import EXPERT_SETTINGS, PPOExpert, Progress, make_env
+from stlgan.train.ppo_expert import EXPERT_SETTINGS, PPOExpert, Progress, make_env, new_ppo
 
 #: Default GAIL training steps (generator environment steps) per system.
 GAIL_TIMESTEPS = {"mujoco-pendulum": 60_000, "mujoco-reacher": 300_000}
@@ -84,7 +84,6 @@ def train_gail(
     from imitation.util import logger as imit_logger
     from imitation.util import networks
     from imitation.util.networks import RunningNorm
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     if system.name not in EXPERT_SETTINGS:
@@ -107,16 +106,7 @@ def train_gail(
     torch.manual_seed(seed)
     started = time.perf_counter()
     venv = DummyVecEnv([lambda: make_env(system.name)])
-    venv.seed(seed)
-    learner = PPO(
-        "MlpPolicy",
-        venv,
-        seed=seed,
-        verbose=0,
-        device="cpu",
-        policy_kwargs={"net_arch": dict(pi=list(settings.net_arch), vf=list(settings.net_arch))},
-        **settings.ppo,
-    )
+    learner = new_ppo(system.name, venv, seed)
     reward_net = BasicRewardNet(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
     n_steps = int(settings.ppo.get("n_steps", 2048))
     obs_dim = int(np.prod(venv.observation_space.shape or (1,)))

@@ -208,6 +208,24 @@ class PPOExpert:
 
 
 # ---------------------------------------------------------------------- training
+def new_ppo(system_name: str, venv: Any, seed: int) -> Any:
+    """An untrained SB3 ``PPO`` on ``venv`` with the system's expert settings (seeds ``venv`` too)."""
+    require_extra("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    settings = EXPERT_SETTINGS[system_name]
+    venv.seed(seed)
+    return PPO(
+        "MlpPolicy",
+        venv,
+        seed=seed,
+        verbose=0,
+        device="cpu",
+        policy_kwargs={"net_arch": dict(pi=list(settings.net_arch), vf=list(settings.net_arch))},
+        **settings.ppo,
+    )
+
+
 def train_expert(
     system_name: str,
     *,
@@ -227,7 +245,6 @@ def train_expert(
         progress: called with ``(steps_done, timesteps)`` as training advances.
     """
     require_extra("stable_baselines3")
-    from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
@@ -250,16 +267,7 @@ def train_expert(
         norm_reward=True,
         gamma=settings.ppo.get("gamma", 0.99),
     )
-    venv.seed(seed)
-    model = PPO(
-        "MlpPolicy",
-        venv,
-        seed=seed,
-        verbose=0,
-        device="cpu",
-        policy_kwargs={"net_arch": dict(pi=list(settings.net_arch), vf=list(settings.net_arch))},
-        **settings.ppo,
-    )
+    model = new_ppo(system_name, venv, seed)
     model.learn(total_timesteps=total, callback=_Report())
     obs_rms: Any = venv.obs_rms  # one RunningMeanStd for a Box observation
     if progress is not None:

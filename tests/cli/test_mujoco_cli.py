@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from tests.mujoco_support import use_tiny_ppo
+
 
 @pytest.fixture
 def cached_expert(tmp_path, monkeypatch):
@@ -15,10 +17,7 @@ def cached_expert(tmp_path, monkeypatch):
     pytest.importorskip("stable_baselines3")
     from stlgan.train import ppo_expert
 
-    tiny = ppo_expert.ExpertSettings(
-        timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,)
-    )
-    monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, "mujoco-pendulum", tiny)
+    use_tiny_ppo(monkeypatch)
     cache = tmp_path / "cache"
     ppo_expert.store_expert(ppo_expert.train_expert("mujoco-pendulum", seed=0), cache)
     return cache

@@ -23,6 +23,7 @@ from stlgan.envs.mujoco import (
     require_extra,
 )
 from stlgan.errors import ArtifactError, StlganError
+from tests.mujoco_support import use_tiny_ppo
 
 
 @pytest.fixture
@@ -36,14 +37,7 @@ def extra():
 @pytest.fixture
 def tiny_settings(monkeypatch):
     """A PPO expert trained in ~100 steps: enough to exercise the cache, not to balance anything."""
-    from stlgan.train import ppo_expert
-
-    tiny = ppo_expert.ExpertSettings(
-        timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,)
-    )
-    monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, "mujoco-pendulum", tiny)
-    monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, "mujoco-reacher", tiny)
-    return tiny
+    use_tiny_ppo(monkeypatch)
 
 
 # ---------------------------------------------------------------------- without the extra

@@ -10,6 +10,7 @@ import pytest
 from stlgan.envs.mujoco import PendulumSystem, ReacherSystem
 from stlgan.errors import SchemaError, StlganError
 from stlgan.train.gail import demonstration_transitions, train_gail
+from tests.mujoco_support import use_tiny_ppo
 
 
 def _pendulum_demos(rng, lengths):
@@ -64,10 +65,7 @@ def test_tiny_gail_run_gives_a_policy_that_acts_in_the_box(monkeypatch, rng):
     pytest.importorskip("gymnasium")
     from stlgan.train import ppo_expert
 
-    tiny = ppo_expert.ExpertSettings(
-        timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,)
-    )
-    monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, "mujoco-pendulum", tiny)
+    use_tiny_ppo(monkeypatch)
     system, demos = _pendulum_demos(rng, [50, 50, 20])
     seen = []
     policy, metrics = train_gail(

@@ -10,6 +10,7 @@ import pytest
 from stlgan.envs.mujoco import PendulumSystem
 from stlgan.errors import StlganError
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
+from tests.mujoco_support import use_tiny_ppo
 
 
 def test_systems_with_known_dynamics_are_refused(tmp_path):
@@ -23,13 +24,9 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
     pytest.importorskip("gymnasium")
     pytest.importorskip("stable_baselines3")
     from stlgan.nn.dynamics import load_dynamics
-    from stlgan.train import ppo_expert
     from stlgan.train.adversarial import AdversarialConfig
 
-    tiny = ppo_expert.ExpertSettings(
-        timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,)
-    )
-    monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, "mujoco-pendulum", tiny)
+    use_tiny_ppo(monkeypatch)
     system = PendulumSystem(cache_dir=str(tmp_path / "cache"))
     demos = system.expert(10, np.random.default_rng(0))
     config = AdversarialConfig(

@@ -135,3 +135,21 @@ def test_config_refuses_unknown_keys():
         AdversarialConfig.from_dict({"policy": {"step": 3}})
     with pytest.raises(ConfigError, match="inference.*epoch"):
         AdversarialConfig.from_dict({"inference": {"epoch": 3}}).tlinet_config(5, 24)
+
+
+def test_example_configs_load():
+    from pathlib import Path
+
+    import yaml
+
+    from stlgan.train.adversarial import load_adversarial_config
+    from stlgan.train.bc import BCConfig
+    from stlgan.train.policy import PolicyConfig
+
+    root = Path(__file__).resolve().parents[2] / "examples" / "configs"
+    nav = load_adversarial_config(root / "adversarial_navigation.yaml")
+    assert nav.tlinet_config(5, 24).n_features == 5
+    driving = load_adversarial_config(root / "adversarial_driving.yaml")
+    assert len(driving.tlinet_config(4, 57).boolean) == 2 and driving.rules
+    PolicyConfig.from_dict(yaml.safe_load((root / "policy.yaml").read_text()))
+    BCConfig.from_dict(yaml.safe_load((root / "bc.yaml").read_text()))

@@ -134,7 +134,7 @@ def infer(
         return
     print(
         f"# train MCR {_percent(metrics['train_mcr'])}, validation MCR {_percent(metrics['val_mcr'])}, "
-        f"margin {metrics['margin'] if metrics['margin'] is not None else 'n/a'}"
+        f"margin {format(metrics['margin'], '.3g') if metrics['margin'] is not None else 'n/a'}"
         + (f" (model: {output})" if output else "")
     )
     print(to_string(formula, _style(None)))

@@ -257,3 +257,28 @@ def test_bimodal_regulariser_is_zero_on_binary_values_and_peaks_at_one_half():
     zero = bimodal_regulariser([torch.tensor([0.0, 1.0]), torch.tensor([1.0])])
     half = bimodal_regulariser([torch.tensor([0.5, 0.5]), torch.tensor([0.5])])
     assert zero.item() == 0.0 and half.item() == pytest.approx((0.5 + 0.25) / 2)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_straight_through_output_has_the_sign_of_the_decoded_formula(seed):
+    gen = torch.Generator().manual_seed(seed)
+    net = _net(
+        seed,
+        temporal=[TemporalLayerConfig(), TemporalLayerConfig()] if seed % 2 else [TemporalLayerConfig()],
+        boolean=[BooleanLayerConfig(3), BooleanLayerConfig(1)],
+    )
+    x = torch.randn(200, 11, 2, generator=gen, dtype=torch.float64)
+    net.fit_data(x, gen)
+    with torch.no_grad():  # fractional parameters everywhere; every module selects something
+        for layer in net.temporal:
+            layer.t1.uniform_(0.0, 5.0, generator=gen)
+            layer.t2.uniform_(5.0, 10.0, generator=gen)
+        for layer in net.boolean:
+            layer.p.uniform_(0.2, 0.95, generator=gen)
+            layer.p[:, 0] = 0.9
+    net.project_(gen)
+    hard = net(x, hard=True).detach()
+    soft = net(x).detach()
+    decided = hard.abs() > 1e-9
+    assert decided.sum() > 150
+    assert torch.equal(torch.sign(soft[decided]), torch.sign(hard[decided]))

@@ -201,12 +201,13 @@ def train_policy_cmd(
     cfg = _policy_config(config)
     env_pool = states = None
     if data is not None:
+        import numpy as np
+
         from stlgan.data import load_demonstrations
         from stlgan.train.rollout import split_states
 
-        demos = load_demonstrations(data)
-        ag, env_pool = split_states(system, demos)
-        states = __import__("numpy").concatenate([ag, env_pool], axis=-1)
+        ag, env_pool = split_states(system, load_demonstrations(data))
+        states = np.concatenate([ag, env_pool], axis=-1)
     with _progress("training policy") as update:
         policy, metrics = train_policy(
             system,

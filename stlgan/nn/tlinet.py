@@ -169,6 +169,12 @@ class TemporalLayer(nn.Module):
         make = hard_window if hard else time_window
         return make(self.t1, self.t2, self.horizon + 1, self.tau)
 
+    def support(self, length: int) -> tuple[int, int]:
+        """The offsets ``[lo, hi]`` outside which every module's soft window weight is 0."""
+        lo = math.floor(float(self.t1.detach().min()) - self.tau)
+        hi = math.ceil(float(self.t2.detach().max()) + self.tau)
+        return max(lo, 0), min(max(hi, 0), length - 1)
+
     def eventually_mask(self) -> torch.Tensor:
         """``[P]`` bool: the decoded type (True = F, κ > 0.5)."""
         return self.kappa > 0.5
@@ -204,9 +210,12 @@ class TemporalLayer(nn.Module):
             w = _straight_through(w >= 0.5, w)
         length = r.shape[-1]
         if sliding:
-            x = sliding_windows(r, length, 0.0)  # [B, P, L, K]: row i = r[i : i+K], zero-padded
+            # Only the offsets some module can weight (its soft window is 0 beyond ±τ of [t1, t2])
+            # are unfolded: [lo, hi] instead of all L, which is exact and saves O(L²) work.
+            lo, hi = self.support(length)
+            x = sliding_windows(r, hi + 1, 0.0)[..., lo:]  # [B, P, L, K]: r[i+lo : i+hi+1], 0-padded
             # Offsets past the end (and undefined inner samples) carry weight 0: windows are cut.
-            weights = w[:, None, :] * sliding_windows(valid, length, 0.0)  # [P, L, K]
+            weights = w[:, None, lo : hi + 1] * sliding_windows(valid, hi + 1, 0.0)[..., lo:]  # [P, L, K]
         else:
             x, weights = r, w * valid  # [B, P, L], [P, L]
         if hard:

@@ -10,7 +10,8 @@ with labels ``l ∈ {+1, −1}``, the smooth robustness ``r̃`` and the learned 
 by the projection). Training is Adam over shuffled mini-batches, seeded (``torch.Generator`` and a
 numpy generator); every ``eval_every`` epochs the *decoded* formula is evaluated exactly (the hard
 network, which equals the decoded formula's exact robustness) and the checkpoint with the fewest
-misclassified training traces is kept (ties: larger margin, then later). The kept network is then
+misclassified training traces is kept (ties: larger margin, then later; the validation MCR is
+reported to the progress callback but not used). The kept network is then
 rounded to readable thresholds, pruned greedily (:func:`stlgan.nn.decode.greedy_prune`) and scored
 with the exact monitor.
 """
@@ -252,6 +253,9 @@ def train_inference(
         if best is None or key >= best[0]:
             best = (key, epoch, copy.deepcopy(net.state_dict()))
         last_metrics["decoded_train_mcr"] = errors / max(n_train, 1)
+        if x_val.shape[0]:  # reported only; selection uses the training data
+            val_errors = misclassified(hard_robustness(model, x_val), y_val)
+            last_metrics["decoded_val_mcr"] = val_errors / x_val.shape[0]
         model.train()
 
     checkpoint(0)  # the initialisation competes too: training never returns something worse

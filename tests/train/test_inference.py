@@ -39,7 +39,7 @@ def test_learns_a_planted_formula(rng):
     assert metrics["train_mcr"] <= 0.05 and metrics["val_mcr"] <= 0.1, (metrics, str(model.decode()))
     assert set(metrics) >= {"train_mcr", "val_mcr", "margin", "epochs", "best_epoch"}
     assert [s[0] for s in seen] == list(range(1, 11)) and seen[-1][1] == 10
-    assert "decoded_train_mcr" in seen[-1][2]
+    assert "decoded_train_mcr" in seen[-1][2] and "decoded_val_mcr" in seen[-1][2]
     # The reported MCR is the decoded formula's, by the exact monitor.
     fresh_pos, fresh_neg = planted_data(np.random.default_rng(7), 200)
     formula = model.decode()

@@ -46,6 +46,8 @@ from stlgan.nn.smooth import (
 
 #: Smallest |a| of a coordinate predicate (its threshold b/a must stay finite).
 MIN_GAIN = 1e-3
+#: The search initialisation looks at no more than this many traces (a random subset).
+SEARCH_TRACES = 2000
 #: Floor of the learned margin ε.
 MIN_EPSILON = 1e-5
 _DTYPES = {"float64": torch.float64, "float32": torch.float32}
@@ -452,6 +454,9 @@ class TLINet(nn.Module):
         pred = self.predicates
         if pred.kind != "coordinate":
             return
+        if features.shape[0] > SEARCH_TRACES:  # bounded time and memory: a random subset decides
+            keep = torch.randperm(features.shape[0], generator=generator)[:SEARCH_TRACES]
+            features, labels = features[keep], labels[keep]
         positive, negative = labels > 0, labels < 0
         if int(positive.sum()) < 2 or int(negative.sum()) < 1:
             return

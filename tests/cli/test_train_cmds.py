@@ -137,18 +137,10 @@ def test_adversarial_killed_mid_run_resumes_then_its_folder_serves_as_model_and_
         capsys, "adversarial", str(workdir / "nav.npz"), "--env", "navigation", "-o", str(run_dir)
     )
     assert code == 2 and "--resume" in err
-    resumed = cli(
-        "adversarial",
-        str(workdir / "nav.npz"),
-        "--env",
-        "navigation",
-        "-o",
-        str(run_dir),
-        "--resume",
-        "--json",
-    )
-    assert resumed.exit_code == 0, resumed.stderr
-    report = json.loads(resumed.stdout)
+    code, stdout, err = run(capsys, "adversarial", str(workdir / "nav.npz"), "--env", "navigation",
+                            "-o", str(run_dir), "--resume", "--json")  # fmt: skip
+    assert code == 0, err
+    report = json.loads(stdout)
     assert [r["iteration"] for r in report["metrics"]] == [0, 1, 2]
     assert (run_dir / "best" / "policy.pt").is_file() and (run_dir / "iter_002" / "model.pt").is_file()
     # The run folder works wherever a model or a policy is taken.

@@ -6,6 +6,7 @@ rules:
   - "G[0,57] ((v_eg <= 10) & (v_eg > -1))"
 inference:
   epochs: 100
+  n_predicates: 16         # 4·n_f branches: recovers the two-situation structure (2·n_f did not)
 policy:
   steps: 200
   batch_size: 64

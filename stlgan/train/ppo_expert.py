@@ -67,7 +67,7 @@ EXPERT_SETTINGS: dict[str, ExpertSettings] = {
         ppo={"n_steps": 1024, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4, "gamma": 0.99},
     ),
     "mujoco-reacher": ExpertSettings(
-        timesteps=500_000,
+        timesteps=800_000,
         ppo={
             "n_steps": 512,
             "batch_size": 32,

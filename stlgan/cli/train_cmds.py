@@ -65,9 +65,24 @@ def _note(message: str) -> None:
     print(message, file=sys.stderr)
 
 
+def _one_thread() -> None:
+    """Run torch on one intra-op thread.
+
+    The policy's tensors are small ([batch, 64]); extra threads only add synchronisation, and on a
+    shared machine they oversubscribe the cores (measured: a 2-thread train-policy used 5× the CPU
+    time of a 1-thread one for the same steps). Set ``STLGAN_TORCH_THREADS`` to use more.
+    """
+    import os
+
+    import torch
+
+    torch.set_num_threads(max(1, int(os.environ.get("STLGAN_TORCH_THREADS", "1"))))
+
+
 def _check_device(device: str) -> str:
     import torch
 
+    _one_thread()
     if device not in ("cpu", "cuda"):
         raise ConfigError(f"--device must be cpu or cuda, got {device!r}")
     if device == "cuda" and not torch.cuda.is_available():
@@ -403,6 +418,7 @@ def evaluate_cmd(
     from stlgan.evaluate import evaluate_policy
 
     system = _system(env)
+    _one_thread()
     policy, _, _ = _load_policy_for(policy_path, system)
     judged = _formulas([formula], None)[0] if formula is not None else None
     result = evaluate_policy(system, policy, judged, n=n, seed=seed)
@@ -505,6 +521,7 @@ def demo_cmd(
     from stlgan.train.adversarial import AdversarialConfig
     from stlgan.train.rollout import rollout, split_states
 
+    _one_thread()
     settings = DEMO_FULL if full else DEMO_QUICK
     run_dir = output / "run"
     if run_dir.exists() and any(run_dir.iterdir()):

@@ -43,6 +43,9 @@ def shares(system, policy, limit: float, n: int, seed: int) -> dict:
     stop = satisfied(parse(STOP), feats, names)
     go = satisfied(parse(GO), feats, names)
     keeps = satisfied(parse(f"G[0,57] ((v_eg <= {limit}) & (v_eg > -1))"), feats, names)
+    # v_eg(0) is drawn by the system (3.5–4.5 m/s), not chosen by the policy: the share that keeps
+    # the limit from the first controlled step on.
+    keeps_after_start = satisfied(parse(f"G[1,57] ((v_eg <= {limit}) & (v_eg > -1))"), feats, names)
     rules = satisfied(system.true_formula, feats, names)
     return {
         "n": n,
@@ -50,6 +53,7 @@ def shares(system, policy, limit: float, n: int, seed: int) -> dict:
         "stops_for_pedestrian": float(stop[ped].mean()),
         "drives_on_without_pedestrian": float(go[none].mean()),
         "keeps_speed_limit": float(keeps.mean()),
+        "keeps_speed_limit_after_t0": float(keeps_after_start.mean()),
         "limit": limit,
         "expert_rules": float(rules.mean()),
         "max_speed": float(feats[..., 1].max()),
@@ -67,6 +71,12 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=0)
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--finetune-steps", type=int, default=200)
+    parser.add_argument(
+        "--extra-finetune-steps",
+        type=int,
+        default=0,
+        help="a second fine-tune phase (seed + 1) after the first",
+    )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -123,7 +133,20 @@ def main() -> None:
         seed=args.seed,
     )  # fmt: skip
     times["finetune"] = time.perf_counter() - t
+    from stlgan.nn.policy import save_policy
+
+    save_policy(
+        out / "tuned_limit4.pt", tuned, {"system": system.name, "state_names": list(system.state_names)}
+    )
     result["limit_4"] = shares(system, tuned, 4.0, args.episodes, 10_000 + args.seed)
+    if args.extra_finetune_steps:
+        t = time.perf_counter()
+        more = PolicyConfig(
+            **{**cfg.policy_config().to_dict(), "steps": args.extra_finetune_steps, "batch_size": 64}
+        )
+        tuned, _ = finetune_policy(system, tuned, objective, config=more, seed=args.seed + 1)
+        times["extra_finetune"] = time.perf_counter() - t
+        result["limit_4_more"] = shares(system, tuned, 4.0, args.episodes, 10_000 + args.seed)
     result["seconds"] = {k: round(v, 1) for k, v in times.items()}
     result["seconds_per_iteration"] = round(times["adversarial"] / max(1, len(run["metrics"])), 1)
     (out.parent / f"seed_{args.seed}.json").write_text(json.dumps(result, indent=1, sort_keys=True))

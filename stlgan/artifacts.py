@@ -16,6 +16,7 @@ import io
 import json
 import os
 import tempfile
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -115,7 +116,11 @@ def load_bundle(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, Any]
     if not source.is_file():
         raise ArtifactError(f"{source}: no such file (expected a {kind} file)")
     try:
-        payload = torch.load(source, map_location="cpu", weights_only=True)
+        with warnings.catch_warnings():
+            # A foreign pickle (protocol > 2) makes torch warn before refusing it; the refusal is
+            # what the user sees, as one clear error.
+            warnings.simplefilter("ignore", UserWarning)
+            payload = torch.load(source, map_location="cpu", weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ArtifactError(

@@ -50,8 +50,13 @@ def run_seed(args: argparse.Namespace) -> dict:
     result: dict = {"seed": args.seed, "demos": args.demos, "config": cfg.to_dict()}
 
     t = time.perf_counter()
-    demos = system.expert(args.demos, np.random.default_rng(1000 + args.seed))
-    save_demonstrations(out / "demos.npz", demos)
+    if (out / "demos.npz").is_file():  # resuming: the run's own data (its hash is checked)
+        from stlgan.data import load_demonstrations
+
+        demos = load_demonstrations(out / "demos.npz")
+    else:
+        demos = system.expert(args.demos, np.random.default_rng(1000 + args.seed))
+        save_demonstrations(out / "demos.npz", demos)
     times["generate"] = time.perf_counter() - t
 
     t = time.perf_counter()

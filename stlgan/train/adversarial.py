@@ -57,6 +57,8 @@ class AdversarialConfig:
         rollouts_per_iteration: policy rollouts added to the pool each iteration (default: the
             number of positives).
         rules: formulas (text) conjoined to the learned one as frozen rules (``φ_θ ∧ φ_sl``).
+        warm_start_inference: continue training iteration ``k−1``'s TLINet (True) or start each
+            iteration from TLINet's data-driven search initialisation on the current data (False).
     """
 
     iterations: int = 8
@@ -66,6 +68,7 @@ class AdversarialConfig:
     random_negatives: int | None = None
     rollouts_per_iteration: int | None = None
     rules: list[str] = field(default_factory=list)
+    warm_start_inference: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 1:
@@ -78,6 +81,10 @@ class AdversarialConfig:
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
         if not isinstance(self.inference, dict):
             raise ConfigError("inference: expected a mapping of TLINet config keys")
+        if not isinstance(self.warm_start_inference, bool):
+            raise ConfigError(
+                f"warm_start_inference must be true or false, got {self.warm_start_inference!r}"
+            )
         if not isinstance(self.rules, list) or not all(isinstance(r, str) for r in self.rules):
             raise ConfigError("rules: expected a list of formulas (strings)")
         self.policy_config()  # validate early
@@ -281,8 +288,9 @@ def run_adversarial(
         chosen = rng.choice(negatives.shape[0], size=min(n_pos, negatives.shape[0]), replace=False)
 
         report(iteration=k, phase="inference", done=0, total=int(tlinet_config.epochs))
+        warm = model is not None and config.warm_start_inference
         model, inf_metrics = _train_inference(
-            model if model is not None else tlinet_config,
+            model if warm else tlinet_config,
             pos_features,
             negatives[chosen],
             tuple(system.feature_names),

@@ -128,6 +128,26 @@ def test_bad_run_folders_are_refused(tmp_path, demos_path):
         runs.resolve_policy_path(busy)
 
 
+@pytest.mark.parametrize("warm", [True, False])
+def test_inference_warm_start_is_a_choice(tmp_path, demos_path, monkeypatch, warm):
+    import stlgan.train.adversarial as adversarial
+    from stlgan.nn.config import TLINetConfig
+
+    started_from = []
+    real = adversarial._train_inference
+
+    def recording(model_or_config, *args, **kwargs):
+        started_from.append("config" if isinstance(model_or_config, TLINetConfig) else "model")
+        return real(model_or_config, *args, **kwargs)
+
+    monkeypatch.setattr(adversarial, "_train_inference", recording)
+    config = AdversarialConfig.from_dict({**tiny_config(2).to_dict(), "warm_start_inference": warm})
+    run_adversarial(
+        get_system("navigation"), load_demonstrations(demos_path), tmp_path / "run", config=config, seed=2
+    )
+    assert started_from == ["config", "model" if warm else "config"]
+
+
 def test_config_refuses_unknown_keys():
     with pytest.raises(ConfigError, match="unknown setting.*iteration"):
         AdversarialConfig.from_dict({"iteration": 3})
@@ -135,6 +155,8 @@ def test_config_refuses_unknown_keys():
         AdversarialConfig.from_dict({"policy": {"step": 3}})
     with pytest.raises(ConfigError, match="inference.*epoch"):
         AdversarialConfig.from_dict({"inference": {"epoch": 3}}).tlinet_config(5, 24)
+    with pytest.raises(ConfigError, match="warm_start_inference must be true or false"):
+        AdversarialConfig.from_dict({"warm_start_inference": "no"})
 
 
 def test_example_configs_load():

@@ -11,8 +11,10 @@ Exit codes: 0 success, 1 a negative verdict (``monitor``, ``fmt --check``), 2 ba
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
+from collections.abc import Callable, Iterator
 from typing import Annotated
 
 import typer
@@ -47,6 +49,35 @@ def _root(
 ) -> None:
     """Interpretable imitation learning with Signal Temporal Logic."""
     _state["debug"] = debug
+
+
+@contextlib.contextmanager
+def progress_bar(description: str) -> Iterator[Callable[..., None]]:
+    """The CLI's one progress bar: rich on a terminal's stderr, silent in pipes and files.
+
+    Yields ``update(done, total, text="")``.
+    """
+    if not sys.stderr.isatty():
+        yield lambda done, total, text="": None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("{task.fields[info]}"),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task(description, total=None, info="")
+
+        def update(done: int, total: int, text: str = "") -> None:
+            bar.update(task, completed=done, total=total, info=text)
+
+        yield update
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:

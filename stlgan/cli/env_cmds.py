@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from stlgan.cli.app import app, fail
-from stlgan.cli.train_cmds import _progress  # the CLI's one rich progress bar (quiet in pipes)
+from stlgan.cli.app import progress_bar as _progress  # the CLI's one progress bar (quiet in pipes)
 
 #: Default sizes of ``stlgan generate`` (the paper's data sets).
 DEFAULT_SIZES = {

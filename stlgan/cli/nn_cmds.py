@@ -6,46 +6,27 @@ inside the functions, so other commands start without them.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from stlgan.cli.app import app
+from stlgan.cli.app import app, progress_bar
 from stlgan.errors import ConfigError
 
 
-@contextlib.contextmanager
-def _progress_bar(description: str, total: int) -> Iterator[Any]:
-    """Yields ``update(epoch, epochs, metrics)``: a rich bar on a terminal's stderr, else silent."""
-    if not sys.stderr.isatty():
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+def _epoch_reporter(update: Any) -> Any:
+    """Adapt the shared bar to the trainer's ``progress(epoch, epochs, metrics)`` callback."""
 
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[info]}"),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        task = bar.add_task(description, total=total, info="")
+    def on_epoch(epoch: int, epochs: int, metrics: dict[str, float]) -> None:
+        info = f"loss {metrics.get('loss', float('nan')):.4f}"
+        if "decoded_train_mcr" in metrics:
+            info += f"  decoded MCR {100 * metrics['decoded_train_mcr']:.1f}%"
+        update(epoch, epochs, info)
 
-        def update(epoch: int, epochs: int, metrics: dict[str, float]) -> None:
-            info = f"loss {metrics.get('loss', float('nan')):.4f}"
-            if "decoded_train_mcr" in metrics:
-                info += f"  decoded MCR {100 * metrics['decoded_train_mcr']:.1f}%"
-            bar.update(task, completed=epoch, total=epochs, info=info)
-
-        yield update
+    return on_epoch
 
 
 def model_file(path: Path) -> Path:
@@ -110,8 +91,7 @@ def infer(
     else:
         net_config = default_config(sizes["n_features"], sizes["horizon"], boolean_layers)
     frozen = [parse_file(str(p)) for p in rules or []] + [parse(t, source="--add") for t in add or []]
-    total = net_config.epochs if epochs is None else epochs
-    with _progress_bar("TLINet", total) as update:
+    with progress_bar("TLINet") as update:
         model, metrics = train_inference(
             net_config,
             data.positives().features,
@@ -122,7 +102,7 @@ def infer(
             val_split=val_split,
             rules=frozen,
             device=device,
-            progress=update,
+            progress=_epoch_reporter(update),
         )
     model.to("cpu")
     formula = model.decode()

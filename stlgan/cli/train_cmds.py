@@ -6,16 +6,15 @@ Each command parses its options, makes one library call and renders the result; 
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
 from stlgan.cli.app import app, fail
+from stlgan.cli.app import progress_bar as _progress
 from stlgan.errors import ArtifactError, ConfigError
 
 EnvOpt = Annotated[str, typer.Option("--env", help="System name (see `stlgan envs`).")]
@@ -32,35 +31,6 @@ ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", help="YAML con
 
 
 # ---------------------------------------------------------------------------------------- helpers
-@contextlib.contextmanager
-def _progress(description: str) -> Iterator[Any]:
-    """A rich progress bar on a terminal's stderr; a no-op updater otherwise.
-
-    Yields ``update(done, total, text="")``.
-    """
-    if not sys.stderr.isatty():
-        yield lambda done, total, text="": None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[info]}"),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        task = bar.add_task(description, total=None, info="")
-
-        def update(done: int, total: int, text: str = "") -> None:
-            bar.update(task, completed=done, total=total, info=text)
-
-        yield update
-
-
 def _note(message: str) -> None:
     print(message, file=sys.stderr)
 

@@ -15,7 +15,7 @@ import contextlib
 import os
 import sys
 from collections.abc import Callable, Iterator
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -34,9 +34,7 @@ _state = {"debug": False}
 
 # Typer re-exports click's usage errors only through their subclasses; find the common base
 # (click.ClickException, vendored or not) so one handler covers every usage error.
-_CLICK_EXCEPTION: type[Exception] = next(
-    cls for cls in typer.BadParameter.__mro__ if cls.__name__ == "ClickException"
-)
+_CLICK_EXCEPTION: Any = next(cls for cls in typer.BadParameter.__mro__ if cls.__name__ == "ClickException")
 
 
 def debug_enabled() -> bool:

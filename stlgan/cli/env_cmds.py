@@ -57,7 +57,7 @@ def generate(
     system = get_system(env)
     if hasattr(system, "cache_dir"):  # the MuJoCo systems' PPO expert cache (stlgan.train.ppo_expert)
         system.cache_dir = None if cache is None else str(cache)
-        system.retrain = retrain
+        system.retrain = retrain  # type: ignore[attr-defined]
     elif cache is not None or retrain:
         raise fail(f"--cache and --retrain apply to the MuJoCo systems only, not {system.name}")
     size = DEFAULT_SIZES.get(system.name, 100) if n is None else n

@@ -43,7 +43,7 @@ def shares(system, policy, limit: float, n: int, seed: int) -> dict:
     stop = satisfied(parse(STOP), feats, names)
     go = satisfied(parse(GO), feats, names)
     keeps = satisfied(parse(f"G[0,57] ((v_eg <= {limit}) & (v_eg > -1))"), feats, names)
-    # v_eg(0) is drawn by the system (3.5–4.5 m/s), not chosen by the policy: the share that keeps
+    # v_eg(0) is drawn by the system (2.5–3.5 m/s), not chosen by the policy: the share that keeps
     # the limit from the first controlled step on.
     keeps_after_start = satisfied(parse(f"G[1,57] ((v_eg <= {limit}) & (v_eg > -1))"), feats, names)
     rules = satisfied(system.true_formula, feats, names)
@@ -76,6 +76,13 @@ def main() -> None:
         type=int,
         default=0,
         help="a second fine-tune phase (seed + 1) after the first",
+    )
+    parser.add_argument(
+        "--use-iteration",
+        type=int,
+        default=None,
+        help="edit and fine-tune this iteration's formula and policy instead of best/ (by DTW): "
+        "the iteration a person reading the run's formulas would pick",
     )
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args()
@@ -111,14 +118,22 @@ def main() -> None:
         progress=lambda e: e["phase"] == "done" and print(json.dumps(e["record"]), flush=True),
     )  # fmt: skip
     times["adversarial"] = time.perf_counter() - t
-    policy, _ = load_policy(out / "run" / "best" / "policy.pt")
-    model = InferenceModel.load(out / "run" / "best" / "model.pt")
+    from stlgan import runs
+
+    chosen = (
+        out / "run" / "best"
+        if args.use_iteration is None
+        else runs.iteration_dir(out / "run", args.use_iteration)
+    )
+    policy, _ = load_policy(chosen / "policy.pt")
+    model = InferenceModel.load(chosen / "model.pt")
     learned = model.decode()
     result = {
         "seed": args.seed,
         "config": cfg.to_dict(),
         "iterations": run["metrics"],
         "best_iteration": run["best_iteration"],
+        "used_iteration": "best" if args.use_iteration is None else args.use_iteration,
         "formula": to_string(learned),
         "formula_unicode": to_string(learned, "unicode"),
         "limit_10": shares(system, policy, 10.0, args.episodes, 10_000 + args.seed),
@@ -149,10 +164,15 @@ def main() -> None:
         result["limit_4_more"] = shares(system, tuned, 4.0, args.episodes, 10_000 + args.seed)
     result["seconds"] = {k: round(v, 1) for k, v in times.items()}
     result["seconds_per_iteration"] = round(times["adversarial"] / max(1, len(run["metrics"])), 1)
-    (out.parent / f"seed_{args.seed}.json").write_text(json.dumps(result, indent=1, sort_keys=True))
+    suffix = "" if args.use_iteration is None else f"_iter{args.use_iteration}"
+    (out.parent / f"seed_{args.seed}{suffix}.json").write_text(json.dumps(result, indent=1, sort_keys=True))
     print(
         json.dumps(
-            {k: result[k] for k in ("formula", "edited_formula", "limit_10", "limit_4", "seconds")}, indent=1
+            {
+                k: result.get(k)
+                for k in ("formula", "edited_formula", "limit_10", "limit_4", "limit_4_more", "seconds")
+            },
+            indent=1,
         )
     )
 

@@ -15,7 +15,7 @@ control ``a ∈ [−5, 3]`` m/s²::
 State ``x = (p_eg, v_eg, p_ot, v_ot)`` = features (``h(x) = x``); agent ``(p_eg, v_eg)``,
 environment ``(p_ot, v_ot)``.
 
-Expert ego: accelerates from 3.5–4.5 m/s to a cruising speed of 4.2–5.4 m/s (so above 4, the
+Expert ego: accelerates from 2.5–3.5 m/s to a cruising speed of 4.2–5.4 m/s (so above 4, the
 tightened limit of the paper's unseen scenario, and far below 10); when it sees the other vehicle
 slow down by 0.3 m/s it reacts (after 1–4 steps) by braking smoothly to a full stop 2–5 m before the
 crosswalk and waits; otherwise it drives through. Negatives are the plausible mistakes: driving
@@ -139,8 +139,8 @@ class DrivingSystem(System):
 
     # ---------------------------------------------------------------- samplers
     def sample_initial_agent(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``p_eg ∈ [0, 2]``, ``v_eg ∈ [3.5, 4.5]`` uniform: ``[n, 2]``."""
-        return np.stack((rng.uniform(0.0, 2.0, n), rng.uniform(3.5, 4.5, n)), axis=-1)
+        """``p_eg ∈ [0, 2]``, ``v_eg ∈ [2.5, 3.5]`` uniform (below the road-works limit 4, so that limit is feasible from t = 0): ``[n, 2]``."""
+        return np.stack((rng.uniform(0.0, 2.0, n), rng.uniform(2.5, 3.5, n)), axis=-1)
 
     def sample_environment(
         self, n: int, rng: np.random.Generator, pedestrian: np.ndarray | None = None

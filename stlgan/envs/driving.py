@@ -139,7 +139,10 @@ class DrivingSystem(System):
 
     # ---------------------------------------------------------------- samplers
     def sample_initial_agent(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``p_eg ∈ [0, 2]``, ``v_eg ∈ [2.5, 3.5]`` uniform (below the road-works limit 4, so that limit is feasible from t = 0): ``[n, 2]``."""
+        """``p_eg ∈ [0, 2]``, ``v_eg ∈ [2.5, 3.5]`` uniform: ``[n, 2]``.
+
+        The start speed is below the road-works limit 4, so that limit is feasible from t = 0.
+        """
         return np.stack((rng.uniform(0.0, 2.0, n), rng.uniform(2.5, 3.5, n)), axis=-1)
 
     def sample_environment(

@@ -20,7 +20,7 @@ import torch
 from torch import nn
 
 from stlgan.errors import ArtifactError, ConfigError, StlganError
-from stlgan.formula.ast import Formula
+from stlgan.formula.ast import TRUE, Formula
 from stlgan.nn.config import TLINetConfig
 from stlgan.nn.decode import conjoin, decode_tlinet
 from stlgan.nn.smooth import minimum_beta_h, sparse_softmax_min
@@ -66,7 +66,9 @@ class InferenceModel(nn.Module):
             raise ConfigError(f"feature names must be distinct, got {list(names)}")
         self.feature_names = names
         self.tlinet = TLINet(config, generator=generator)
-        compiled = [self._compile_rule(rule) for rule in rules]
+        # ``true`` is neutral in a conjunction, and its +inf robustness would turn the smooth
+        # minimum's gradient into NaN, so it is left out.
+        compiled = [self._compile_rule(rule) for rule in rules if not _is_true(rule)]
         self.rules = nn.ModuleList(compiled)
         self.rule_formulas: tuple[Formula, ...] = tuple(rule.formula for rule in compiled)  # type: ignore[misc]
         for parameter in self.rules.parameters():
@@ -108,17 +110,23 @@ class InferenceModel(nn.Module):
         Soft: the sparse-softmax minimum of the network's and the rules' smooth robustness (sound:
         its sign is the sign of the exact minimum). Hard: the exact robustness of :meth:`decode`.
         """
+        return self.network_and_model(signals, hard=hard)[1]
+
+    def network_and_model(
+        self, signals: torch.Tensor, *, hard: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(network, model)`` robustness ``[B]`` each: the learned network alone, and ∧ the rules."""
         signals = self.tlinet.check_signals(signals)
         learned = self.tlinet(signals, hard=hard, masks=self.decode_masks if hard else None)
         if not len(self.rules):
-            return learned
+            return learned, learned
         parts = torch.stack(
             [learned] + [rule(signals, hard=hard).to(learned.dtype) for rule in self.rules], -1
         )
         if hard:
-            return parts.amin(-1)
+            return learned, parts.amin(-1)
         beta = max(self.tlinet.beta, 1.05 * minimum_beta_h(parts.shape[-1]) / self.tlinet.h)
-        return sparse_softmax_min(parts, 1.0, beta, self.tlinet.h)
+        return learned, sparse_softmax_min(parts, 1.0, beta, self.tlinet.h)
 
     def rule_robustness(self, signals: torch.Tensor) -> torch.Tensor | None:
         """Exact robustness ``[B]`` of the conjunction of the rules, or None without rules."""
@@ -218,3 +226,9 @@ def _ascii(formula: Formula) -> str:
     from stlgan.formula import to_string
 
     return to_string(formula, "ascii")
+
+
+def _is_true(rule: Any) -> bool:
+    """Whether a rule (a formula or a compiled one) is the constant ``true``."""
+    formula = rule if isinstance(rule, Formula) else getattr(rule, "formula", None)
+    return formula == TRUE

@@ -33,7 +33,13 @@ import torch
 
 from stlgan.artifacts import atomic_write_bytes, atomic_write_text
 from stlgan.errors import ArtifactError, ConfigError, SchemaError
-from stlgan.train.policy import PolicyConfig, build_objective, config_from_dict, train_policy
+from stlgan.train.policy import (
+    PolicyConfig,
+    build_objective,
+    config_from_dict,
+    top_level_conjuncts,
+    train_policy,
+)
 from stlgan.train.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 
 #: ``progress(event)`` with ``event = {"iteration", "iterations", "phase", "done", "total", ...}``;
@@ -41,6 +47,10 @@ from stlgan.train.rollout import Starts, random_rollout, rollout, sample_starts,
 AdversarialProgress = Callable[[dict[str, Any]], None]
 
 RUN_KIND = "adversarial"
+SELECTIONS = ("dtw", "last")
+#: which record field each selection maximises
+SELECTION_KEYS = {"dtw": "dtw_score", "last": "iteration"}
+POLICY_OBJECTIVES = ("network", "formula")
 
 
 @dataclass
@@ -59,6 +69,19 @@ class AdversarialConfig:
         rules: formulas (text) conjoined to the learned one as frozen rules (``φ_θ ∧ φ_sl``).
         warm_start_inference: continue training iteration ``k−1``'s TLINet (True) or start each
             iteration from TLINet's data-driven search initialisation on the current data (False).
+        accumulate_formulas: counterexample-guided inference. Iteration ``k``'s model is
+            ``φ_θ ∧ φ_{k−1} ∧ … ∧ φ_0 ∧ rules``, the earlier iterations' learned formulas frozen as
+            rules, so the specification only ever tightens (every ``φ_j`` was fitted to hold on the
+            positives) and the policy cannot forget a conjunct it once learned. TLINet starts from
+            its search initialisation each iteration (it need not relearn what the frozen part
+            says) and trains against the pool's negatives that still satisfy the frozen part —
+            the counterexamples — topped up with a random sample of the others.
+        selection: which iteration ``best/`` holds: ``"dtw"`` (the paper: the highest DTW score)
+            or ``"last"`` (the latest; natural with ``accumulate_formulas``, where the
+            specification only tightens).
+        policy_objective: what the policy maximises: ``"network"`` (the paper: the smooth TLINet
+            ∧ rules) or ``"formula"`` (the decoded, pruned formula — the one printed — compiled
+            into a frozen module, one hinge term per top-level conjunct).
     """
 
     iterations: int = 8
@@ -69,6 +92,9 @@ class AdversarialConfig:
     rollouts_per_iteration: int | None = None
     rules: list[str] = field(default_factory=list)
     warm_start_inference: bool = True
+    accumulate_formulas: bool = False
+    selection: str = "dtw"
+    policy_objective: str = "network"
 
     def __post_init__(self) -> None:
         if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 1:
@@ -79,12 +105,14 @@ class AdversarialConfig:
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        for name, choices in (("selection", SELECTIONS), ("policy_objective", POLICY_OBJECTIVES)):
+            if getattr(self, name) not in choices:
+                raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {getattr(self, name)!r}")
         if not isinstance(self.inference, dict):
             raise ConfigError("inference: expected a mapping of TLINet config keys")
-        if not isinstance(self.warm_start_inference, bool):
-            raise ConfigError(
-                f"warm_start_inference must be true or false, got {self.warm_start_inference!r}"
-            )
+        for name in ("warm_start_inference", "accumulate_formulas"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not isinstance(self.rules, list) or not all(isinstance(r, str) for r in self.rules):
             raise ConfigError("rules: expected a list of formulas (strings)")
         self.policy_config()  # validate early
@@ -255,7 +283,8 @@ def run_adversarial(
     )
     records = runs.read_metrics(run_path)
     runs.remove_incomplete(run_path, len(records))
-    runs.sync_best(run_path, records)
+    selection_key = SELECTION_KEYS[config.selection]
+    runs.sync_best(run_path, records, selection_key)
 
     def report(**event: Any) -> None:
         if progress is not None:
@@ -285,22 +314,35 @@ def run_adversarial(
         started = time.perf_counter()
         rng = np.random.default_rng(derived_seed(seed, k, 1))
         negatives = np.concatenate(pool)
-        chosen = rng.choice(negatives.shape[0], size=min(n_pos, negatives.shape[0]), replace=False)
+        # Accumulating: the earlier iterations' learned formulas (read back from the metrics, so a
+        # resumed run rebuilds exactly the same rules) join the frozen part.
+        earlier = _parse_rules([r["learned"] for r in records]) if config.accumulate_formulas else []
+        frozen = rules + [part for formula in earlier for part in top_level_conjuncts(formula)]
+        if config.accumulate_formulas and records:
+            chosen, counterexamples = _counterexamples_first(
+                negatives, frozen, tuple(system.feature_names), n_pos, rng
+            )
+        else:
+            counterexamples = None
+            chosen = rng.choice(negatives.shape[0], size=min(n_pos, negatives.shape[0]), replace=False)
 
         report(iteration=k, phase="inference", done=0, total=int(tlinet_config.epochs))
-        warm = model is not None and config.warm_start_inference
+        warm = model is not None and config.warm_start_inference and not config.accumulate_formulas
         model, inf_metrics = _train_inference(
             model if warm else tlinet_config,
             pos_features,
             negatives[chosen],
             tuple(system.feature_names),
-            rules=rules,
+            rules=frozen,
             seed=derived_seed(seed, k, 2),
             progress=_phase_reporter(report, k, "inference"),
         )
         formula = model.decode()
 
-        objective = build_objective(system, models=[model])
+        if config.policy_objective == "formula":
+            objective = build_objective(system, formulas=[formula])
+        else:
+            objective = build_objective(system, models=[model])
         policy, pol_metrics = train_policy(
             system,
             objective,
@@ -321,11 +363,13 @@ def run_adversarial(
         record: dict[str, Any] = {
             "iteration": k,
             "formula": _ascii(formula),
+            "learned": _ascii(model.learned_formula()),
             "train_mcr": _number(inf_metrics.get("train_mcr")),
             "val_mcr": _number(inf_metrics.get("val_mcr")),
             "margin": _number(inf_metrics.get("margin")),
             "negatives": int(chosen.size),
             "pool": int(negatives.shape[0]),
+            "counterexamples": counterexamples,
             "policy_robustness": pol_metrics["robustness_mean"],
             "policy_satisfaction": pol_metrics["satisfaction"],
             "dtw_score": score,
@@ -354,11 +398,11 @@ def run_adversarial(
         record["seconds"] = round(time.perf_counter() - started, 3)
         runs.append_metrics(run_path, record)  # the completion marker: written last
         records.append(record)
-        runs.sync_best(run_path, records)
+        runs.sync_best(run_path, records, selection_key)
         pool.append(new_negatives)
         report(iteration=k, phase="done", done=1, total=1, record=record)
 
-    best = runs.best_iteration(records)
+    best = runs.best_iteration(records, selection_key)
     return {
         "run_dir": str(run_path),
         "iterations": len(records),
@@ -366,6 +410,32 @@ def run_adversarial(
         "best": records[best] if best is not None else None,
         "metrics": records,
     }
+
+
+def _counterexamples_first(
+    negatives: np.ndarray,
+    frozen: list[Any],
+    feature_names: tuple[str, ...],
+    size: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, int]:
+    """Indices of ``size`` negatives (and how many of the pool are counterexamples).
+
+    Those the ``frozen`` conjunction still accepts come first.
+
+    The accepted ones are the counterexamples the new conjunct has to reject; the rest (already
+    rejected) are a random top-up that keeps TLINet's search from overfitting a handful.
+    """
+    from stlgan.formula.robustness import robustness
+
+    size = min(size, negatives.shape[0])
+    accepted = np.ones(negatives.shape[0], dtype=bool)
+    for rule in frozen:
+        accepted &= robustness(rule, negatives, feature_names) > 0
+    survivors, others = np.flatnonzero(accepted), np.flatnonzero(~accepted)
+    take = rng.permutation(survivors)[:size]
+    rest = rng.choice(others, size=size - take.size, replace=False) if size > take.size else others[:0]
+    return np.sort(np.concatenate([take, rest])), int(survivors.size)
 
 
 def _phase_reporter(report: Callable[..., None], iteration: int, phase: str) -> Callable[..., None]:

@@ -267,8 +267,13 @@ def train_inference(
         for start in range(0, n_train, batch_size):
             index = order[start : start + batch_size]
             net.project_(generator)
-            r = model(x_train[index])
-            loss, stats = inference_loss(net, r, y_train[index])
+            labels = y_train[index]
+            learned, combined = model.network_and_model(x_train[index])
+            # Positives are scored on the network alone, negatives on the conjunction: the network
+            # must accept every positive (even one a frozen rule rejects, or a conjunction of
+            # learned rules would accept ever fewer), but need not reject what the rules reject.
+            r = torch.where(labels > 0, learned, combined)
+            loss, stats = inference_loss(net, r, labels)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()

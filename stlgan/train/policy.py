@@ -187,18 +187,52 @@ def build_objective(system: Any, models: Sequence[Any] = (), formulas: Sequence[
     labels: list[str] = []
     for model in models:
         model_names = tuple(getattr(model, "feature_names", names))
-        columns.append(_columns(names, model_names, "the inference model"))
-        conjuncts.append(model)
-        labels.append("model")
+        model_columns = _columns(names, model_names, "the inference model")
+        rules = list(getattr(model, "rules", ()))
+        # A model with frozen rules enters as its network plus each rule, so that the hinge
+        # pulls on every part that fails rather than only on the current minimum.
+        parts: list[tuple[nn.Module, str]] = [(NetworkPart(model), "model")] if rules else [(model, "model")]
+        parts += [(rule, to_string(rule.formula)) for rule in rules]
+        for module, label in parts:
+            conjuncts.append(module)
+            columns.append(model_columns)
+            labels.append(label)
     for formula in formulas:
-        compiled = compile_formula(formula, names, dtype=torch.float32)
-        # A window that starts past the episode's end is an error the user must see now, not
-        # at the first training step: evaluate once on a dummy episode of the system's length.
-        compiled(torch.zeros(1, int(system.horizon) + 1, len(names), dtype=torch.float32))
-        conjuncts.append(compiled)
-        columns.append(list(range(len(names))))
-        labels.append(to_string(formula))
+        for part in top_level_conjuncts(formula):
+            compiled = compile_formula(part, names, dtype=torch.float32)
+            # A window that starts past the episode's end is an error the user must see now, not
+            # at the first training step: evaluate once on a dummy episode of the system's length.
+            compiled(torch.zeros(1, int(system.horizon) + 1, len(names), dtype=torch.float32))
+            conjuncts.append(compiled)
+            columns.append(list(range(len(names))))
+            labels.append(to_string(part))
     return Objective(conjuncts, columns, labels)
+
+
+def top_level_conjuncts(formula: Any) -> list[Any]:
+    """``a ∧ (b ∧ c)`` → ``[a, b, c]``; any other formula → ``[formula]``.
+
+    The objective's robustness is the minimum over its conjuncts either way; split, each conjunct
+    gets its own hinge term.
+    """
+    from stlgan.formula.ast import And
+
+    if isinstance(formula, And):
+        return [part for operand in formula.operands for part in top_level_conjuncts(operand)]
+    return [formula]
+
+
+class NetworkPart(nn.Module):
+    """The learned network of an :class:`InferenceModel` alone (smooth robustness, no rules)."""
+
+    def __init__(self, model: Any):
+        super().__init__()
+        self.model = model
+        self.feature_names = model.feature_names
+
+    def forward(self, signals: torch.Tensor) -> torch.Tensor:
+        tlinet = self.model.tlinet
+        return tlinet(tlinet.check_signals(signals))
 
 
 def policy_loss(robustness: torch.Tensor, objective: str, margin: float) -> torch.Tensor:

@@ -76,6 +76,20 @@ def test_rules_are_frozen_and_conjoined(signals):
     assert trainable and all(name.startswith("tlinet.") for name in trainable)
 
 
+def test_a_true_rule_is_neutral_and_keeps_gradients_finite(signals):
+    plain = InferenceModel(default_config(2, 10, temporal=TAU1), NAMES, [parse("G[0,10] (y < 3)")])
+    with_true = InferenceModel(
+        default_config(2, 10, temporal=TAU1), NAMES, [parse("G[0,10] (y < 3)"), parse("true")]
+    )
+    for model in (plain, with_true):
+        _represent_fragment(model)
+    assert with_true.decode() == plain.decode()
+    soft = with_true(signals)
+    torch.testing.assert_close(soft, plain(signals))
+    soft.sum().backward()
+    assert torch.isfinite(with_true.tlinet.predicates.b.grad).all()
+
+
 def test_save_and_load_round_trip(tmp_path, signals):
     model = InferenceModel(default_config(2, 10, boolean_layers=2), NAMES, [parse("G[0,10] (y < 3)")])
     model.tlinet.fit_data(signals)

@@ -148,6 +148,62 @@ def test_inference_warm_start_is_a_choice(tmp_path, demos_path, monkeypatch, war
     assert started_from == ["config", "model" if warm else "config"]
 
 
+def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_path, demos_path):
+    from stlgan.formula import parse
+    from stlgan.formula.robustness import robustness
+    from stlgan.nn.inference_model import InferenceModel
+    from stlgan.train.policy import top_level_conjuncts
+
+    system = get_system("navigation")
+    demos = load_demonstrations(demos_path)
+    config = AdversarialConfig.from_dict({**tiny_config(3).to_dict(), "accumulate_formulas": True})
+    straight = run_adversarial(system, demos, tmp_path / "a", config=config, seed=4)
+    records = straight["metrics"]
+    assert records[0]["counterexamples"] is None and isinstance(records[1]["counterexamples"], int)
+    names = tuple(system.feature_names)
+    for k in (1, 2):
+        model = InferenceModel.load(runs.iteration_dir(tmp_path / "a", k) / "model.pt")
+        # Iteration k's frozen part is exactly the earlier iterations' learned formulas.
+        earlier = [
+            str(part)
+            for r in records[:k]
+            if r["learned"] != "true"
+            for part in top_level_conjuncts(parse(r["learned"]))
+        ]
+        assert [str(f) for f in model.rule_formulas] == earlier
+        # The model's formula is the conjunction: wherever an earlier conjunct fails, so does it.
+        pool = np.concatenate(
+            [np.load(runs.iteration_dir(tmp_path / "a", j) / "rollouts.npz")["features"] for j in range(3)]
+        )
+        combined = robustness(parse(records[k]["formula"]), pool, names)
+        for earlier in records[:k]:
+            assert np.all(combined <= robustness(parse(earlier["learned"]), pool, names) + 1e-9)
+
+    def interrupt(event):
+        if event["iteration"] == 2 and event["phase"] == "inference":
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        run_adversarial(system, demos, tmp_path / "b", config=config, seed=4, progress=interrupt)
+    resumed = run_adversarial(system, demos, tmp_path / "b", resume=True)
+    assert without_times(resumed["metrics"]) == without_times(records)
+
+
+def test_counterexamples_come_first_in_the_negative_sample():
+    from stlgan.formula import parse
+    from stlgan.train.adversarial import _counterexamples_first
+
+    # One feature; the frozen rule G[0,1](x > 0) accepts traces 0, 2, 4 and rejects 1, 3, 5, 6, 7.
+    values = np.array([1.0, -1.0, 2.0, -2.0, 3.0, -3.0, -4.0, -5.0])
+    negatives = np.repeat(values[:, None, None], 2, axis=1)
+    rng = np.random.default_rng(0)
+    chosen, n_counter = _counterexamples_first(negatives, [parse("G[0,1](x > 0)")], ("x",), 5, rng)
+    assert n_counter == 3 and len(chosen) == 5 and len(set(chosen.tolist())) == 5
+    assert {0, 2, 4} <= set(chosen.tolist())
+    chosen, _ = _counterexamples_first(negatives, [parse("G[0,1](x > 0)")], ("x",), 2, rng)
+    assert set(chosen.tolist()) <= {0, 2, 4} and len(chosen) == 2
+
+
 def test_config_refuses_unknown_keys():
     with pytest.raises(ConfigError, match="unknown setting.*iteration"):
         AdversarialConfig.from_dict({"iteration": 3})
@@ -157,6 +213,8 @@ def test_config_refuses_unknown_keys():
         AdversarialConfig.from_dict({"inference": {"epoch": 3}}).tlinet_config(5, 24)
     with pytest.raises(ConfigError, match="warm_start_inference must be true or false"):
         AdversarialConfig.from_dict({"warm_start_inference": "no"})
+    with pytest.raises(ConfigError, match="accumulate_formulas must be true or false"):
+        AdversarialConfig.from_dict({"accumulate_formulas": 1})
 
 
 def test_example_configs_load():

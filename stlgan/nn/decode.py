@@ -100,6 +100,64 @@ def snap_thresholds_(net: TLINet, digits: int = 2) -> None:
     pred.b.data.copy_(pred.a * (rounded - offset) / scale)
 
 
+@torch.no_grad()
+def relax_conjuncts_(
+    net: TLINet,
+    positives: torch.Tensor,
+    masks: Sequence[torch.Tensor] | None = None,
+    coverage: float = 1.0,
+    digits: int = 2,
+) -> int:
+    """Loosen the thresholds of a conjunction's branches until each accepts ``coverage`` of the positives.
+
+    Applies to a network that decodes to a conjunction of temporal branches (one Boolean layer of
+    one ∧ module, coordinate predicates); anything else is left as it is (returns 0). A branch
+    ``O_[a,b] (s·(y_c − θ) > 0)`` has exact robustness ``r`` that moves one-for-one with ``θ``,
+    so ``θ ← θ − s·δ`` with ``δ = −quantile_{1−coverage}(r over the positives)`` (when that is > 0)
+    makes it accept that share; the new θ is rounded outwards on the grid of
+    :func:`snap_thresholds_`, so the rounding never takes the acceptance back.
+
+    Args:
+        net: the network (changed in place).
+        positives: ``[N, T+1, D]`` traces the conjunction should hold on.
+        masks: the decoded operand selections (default ``p ≥ 0.5``).
+        coverage: the share of positives every selected branch must accept, in (0, 1].
+        digits: the rounding grid (as :func:`snap_thresholds_`).
+
+    Returns:
+        The number of branches loosened.
+    """
+    pred = net.predicates
+    masks = net.hard_masks() if masks is None else masks
+    if (
+        pred.kind != "coordinate"
+        or len(net.boolean) != 1
+        or masks[0].shape[0] != 1
+        or bool(net.boolean[0].disjunction_mask()[0])
+        or positives.shape[0] == 0
+    ):
+        return 0
+    selected = masks[0][0].nonzero().flatten()
+    branches = net.branches(positives, hard=True)  # [N, P], real units
+    sign, theta = pred.real_units()
+    c = pred.coords
+    scale, offset = pred.scale[c], pred.offset[c]
+    step = torch.pow(torch.tensor(10.0, dtype=scale.dtype), torch.floor(torch.log10(scale)) - digits)
+    loosened = 0
+    for i in selected.tolist():
+        shortfall = -float(torch.quantile(branches[:, i], 1.0 - coverage))
+        if shortfall <= 0:
+            continue
+        target = theta[i] - sign[i] * shortfall
+        # outwards: down for "y > θ", up for "y < θ"
+        rounded = (
+            torch.floor(target / step[i]) * step[i] if sign[i] > 0 else torch.ceil(target / step[i]) * step[i]
+        )
+        pred.b.data[i] = pred.a[i] * (rounded - offset[i]) / scale[i]
+        loosened += 1
+    return loosened
+
+
 def decode_intervals(net: TLINet) -> list[list[Interval]]:
     """The decoded interval of every temporal module, ``[layer][branch]`` (innermost layer first)."""
     horizon = net.horizon

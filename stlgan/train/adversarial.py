@@ -76,6 +76,10 @@ class AdversarialConfig:
             its search initialisation each iteration (it need not relearn what the frozen part
             says) and trains against the pool's negatives that still satisfy the frozen part —
             the counterexamples — topped up with a random sample of the others.
+        conjunct_coverage: after each TLINet training, loosen every conjunct of the decoded
+            formula until it accepts this share of the positives (conjunction-shaped networks
+            only), so that accumulated conjuncts do not reject ever more of the expert's
+            demonstrations; None keeps the trained thresholds.
         selection: which iteration ``best/`` holds: ``"dtw"`` (the paper: the highest DTW score)
             or ``"last"`` (the latest; natural with ``accumulate_formulas``, where the
             specification only tightens).
@@ -93,6 +97,7 @@ class AdversarialConfig:
     rules: list[str] = field(default_factory=list)
     warm_start_inference: bool = True
     accumulate_formulas: bool = False
+    conjunct_coverage: float | None = None
     selection: str = "dtw"
     policy_objective: str = "network"
 
@@ -105,6 +110,11 @@ class AdversarialConfig:
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
                 raise ConfigError(f"{name} must be a positive integer, got {value!r}")
+        coverage = self.conjunct_coverage
+        if coverage is not None and (
+            isinstance(coverage, bool) or not isinstance(coverage, (int, float)) or not 0 < coverage <= 1
+        ):
+            raise ConfigError(f"conjunct_coverage must be a number in (0, 1] or null, got {coverage!r}")
         for name, choices in (("selection", SELECTIONS), ("policy_objective", POLICY_OBJECTIVES)):
             if getattr(self, name) not in choices:
                 raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {getattr(self, name)!r}")
@@ -334,6 +344,7 @@ def run_adversarial(
             negatives[chosen],
             tuple(system.feature_names),
             rules=frozen,
+            conjunct_coverage=config.conjunct_coverage,
             seed=derived_seed(seed, k, 2),
             progress=_phase_reporter(report, k, "inference"),
         )
@@ -469,6 +480,7 @@ def _train_inference(
     feature_names: tuple[str, ...],
     *,
     rules: list[Any],
+    conjunct_coverage: float | None,
     seed: int,
     progress: Callable[..., None] | None,
 ) -> tuple[Any, dict[str, Any]]:
@@ -481,6 +493,7 @@ def _train_inference(
         negatives,
         feature_names,
         rules=rules,
+        conjunct_coverage=conjunct_coverage,
         seed=seed,
         progress=progress,
     )

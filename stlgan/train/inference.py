@@ -28,7 +28,7 @@ import torch
 
 from stlgan.errors import SchemaError, StlganError
 from stlgan.nn.config import TLINetConfig, default_config
-from stlgan.nn.decode import greedy_prune, misclassified, snap_thresholds_
+from stlgan.nn.decode import greedy_prune, misclassified, relax_conjuncts_, snap_thresholds_
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.tlinet import TLINet
 
@@ -144,6 +144,7 @@ def train_inference(
     device: str | torch.device = "cpu",
     prune: bool = True,
     round_thresholds: bool = True,
+    conjunct_coverage: float | None = None,
 ) -> tuple[InferenceModel, dict[str, Any]]:
     """Train TLINet (∧ frozen rules) to separate positive from negative trajectories.
 
@@ -163,6 +164,9 @@ def train_inference(
         prune: greedily prune the decoded formula on the training data.
         round_thresholds: round the kept network's thresholds to readable values
             (:func:`~stlgan.nn.decode.snap_thresholds_`) before pruning and scoring.
+        conjunct_coverage: after pruning, loosen each conjunct of a conjunction-shaped network
+            until it accepts this share of the training positives
+            (:func:`~stlgan.nn.decode.relax_conjuncts_`); None leaves the thresholds as trained.
 
     Returns:
         ``(model, metrics)``: metrics holds ``train_mcr``, ``val_mcr`` (None without validation
@@ -213,6 +217,8 @@ def train_inference(
     lr = config.lr if lr is None else float(lr)
     eval_every = config.eval_every if eval_every is None else int(eval_every)
     val_split = config.val_split if val_split is None else float(val_split)
+    if conjunct_coverage is not None and not 0 < conjunct_coverage <= 1:
+        raise StlganError(f"conjunct_coverage must be in (0, 1], got {conjunct_coverage}")
     if epochs < 0 or batch_size < 1 or eval_every < 1 or not 0 <= val_split < 1:
         raise StlganError("epochs must be ≥ 0, batch_size and eval_every ≥ 1, val_split in [0, 1)")
 
@@ -297,8 +303,12 @@ def train_inference(
         model.decode_masks = greedy_prune(
             net, x_train, y_train, net.hard_masks(), extra=model.rule_robustness(x_train)
         )
+    loosened = 0
+    if conjunct_coverage is not None:
+        loosened = relax_conjuncts_(net, x_train[y_train > 0], model.decode_masks, conjunct_coverage)
     metrics = evaluate_formula(model, x_train, y_train, x_val, y_val)
     metrics.update(
+        loosened=loosened,
         epochs=epochs,
         best_epoch=best[1],
         epsilon=float(net.epsilon.detach()),

@@ -187,3 +187,37 @@ def test_greedy_prune_drops_a_redundant_conjunct(rng):
     masks = greedy_prune(net, signals, labels)
     assert masks[0].tolist() == [[True, False, False]]
     assert decode_tlinet(net, ("x",), masks) == Always(Predicate(((1.0, "x"),), ">", 1.0), Interval(0, 4))
+
+
+def test_relaxed_conjuncts_accept_the_positives_and_stay_exactly_decodable(rng):
+    from stlgan.nn.decode import relax_conjuncts_
+
+    net = TLINet(default_config(2, 10, temporal=[TemporalLayerConfig(tau=1.0)]))
+    with torch.no_grad():
+        net.predicates.b.copy_(torch.tensor([1.0, -2.0, 0.5, -0.25], dtype=torch.float64))
+    # G[0,5](x > 1) ∧ F[3,9](y < 0.25); the branches x < 2 and y > 0.5 are not selected
+    _set_network(net, [(0, 5), (1, 2), (2, 8), (3, 9)], [0.0, 0.0, 1.0, 1.0], [[1.0, 0.0, 0.0, 1.0]], [0.0])
+    positives = torch.as_tensor(rng.normal(loc=[1.5, 1.0], scale=0.4, size=(200, 11, 2)))
+    before = decode_tlinet(net, ("x", "y"))
+    assert (robustness(before, positives.numpy(), ("x", "y")) <= 0).mean() > 0.5
+    assert relax_conjuncts_(net, positives, coverage=1.0) == 2
+    after = decode_tlinet(net, ("x", "y"))
+    exact = robustness(after, positives.numpy(), ("x", "y"))
+    assert (exact > 0).all()
+    # loosened, not rewritten: same structure, thresholds moved outwards onto the 2-digit grid
+    (always, eventually) = after.operands
+    assert always.interval == Interval(0, 5) and eventually.interval == Interval(3, 9)
+    assert always.child.bound < 1.0 and eventually.child.bound > 0.25
+    assert round(always.child.bound, 2) == always.child.bound
+    torch.testing.assert_close(net(positives, hard=True), torch.as_tensor(exact))
+    assert relax_conjuncts_(net, positives, coverage=1.0) == 0  # already accepts them all
+
+
+def test_relaxing_leaves_a_disjunction_alone(rng):
+    from stlgan.nn.decode import relax_conjuncts_
+
+    net = TLINet(default_config(2, 10, temporal=[TemporalLayerConfig(tau=1.0)]))
+    _set_network(net, [(0, 5), (1, 2), (2, 8), (3, 9)], [0.0, 0.0, 1.0, 1.0], [[1.0, 0.0, 0.0, 1.0]], [1.0])
+    before = decode_tlinet(net, ("x", "y"))
+    assert relax_conjuncts_(net, torch.as_tensor(rng.normal(size=(50, 11, 2)))) == 0
+    assert decode_tlinet(net, ("x", "y")) == before

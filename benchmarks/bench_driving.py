@@ -10,7 +10,9 @@
    before the crosswalk when a pedestrian crosses (``F(v_eg<0.01) & G(p_eg<40)``), the share that
    does not stop otherwise (``G(v_eg>1)``), and the share that keeps the speed limit.
 4. Edit the learned formula as a person would (``replace v_eg<=10 → v_eg<=4``), fine-tune the policy
-   on the edited formula (no expert data) and measure the same shares, the limit now being 4.
+   on the edited formula (no expert data; the edited conjunct is a rule, weighted
+   ``policy.rule_weight`` as ``stlgan finetune --add`` does) and measure the same shares, the limit
+   now being 4.
 """
 
 from __future__ import annotations
@@ -96,7 +98,7 @@ def main() -> None:
     from stlgan.nn.policy import load_policy
     from stlgan.train.adversarial import AdversarialConfig, run_adversarial
     from stlgan.train.finetune import finetune_policy
-    from stlgan.train.policy import PolicyConfig, build_objective
+    from stlgan.train.policy import PolicyConfig, build_objective, top_level_conjuncts
 
     out = Path(args.out) / f"seed_{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
@@ -141,7 +143,15 @@ def main() -> None:
     edited = replace(learned, parse("v_eg <= 10"), parse("v_eg <= 4"))
     result["edited_formula"] = to_string(edited)
     t = time.perf_counter()
-    objective = build_objective(system, formulas=[edited])
+    # The conjuncts the edit changed are the person's requirements (rules, weighted
+    # policy.rule_weight in the hinge); the rest is the learned formula as it was.
+    unchanged = set(top_level_conjuncts(learned))
+    edited_parts = top_level_conjuncts(edited)
+    objective = build_objective(
+        system,
+        formulas=[p for p in edited_parts if p in unchanged],
+        rules=[p for p in edited_parts if p not in unchanged],
+    )
     tuned, metrics = finetune_policy(
         system, policy, objective,
         config=PolicyConfig(**{**cfg.policy_config().to_dict(), "steps": args.finetune_steps}),

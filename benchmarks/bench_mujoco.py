@@ -31,6 +31,17 @@ from typing import Any
 import numpy as np
 import torch
 
+#: ``--loop``: the paper's adversarial loop, or the counterexample-guided one (docs/training.md)
+LOOPS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "accumulate": {
+        "accumulate_formulas": True,
+        "conjunct_coverage": 0.998,
+        "selection": "last",
+        "policy_objective": "formula",
+    },
+}
+
 
 def _stats(values: list[float] | np.ndarray) -> str:
     values = np.asarray(values, dtype=np.float64)
@@ -68,6 +79,7 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
         policy={"steps": args.policy_steps, "batch_size": args.batch_size},
         rollouts_per_iteration=args.rollouts,
         random_negatives=args.rollouts,
+        **LOOPS[args.loop],
     )
     out: dict[str, Any] = {"system": name, "seeds": {}, "config": config.to_dict()}
     pooled: dict[str, list[float]] = {"ours": [], "gail": [], "expert": []}
@@ -141,6 +153,7 @@ def main() -> None:
     parser.add_argument("--demos-dir", default=None, help="read/write the demonstrations here")
     parser.add_argument("--iterations", type=int, default=2, help="adversarial iterations per round")
     parser.add_argument("--rounds", type=int, default=2, help="dynamics refits (rounds)")
+    parser.add_argument("--loop", choices=sorted(LOOPS), default="paper")
     parser.add_argument("--tlinet-epochs", type=int, default=100)
     parser.add_argument("--policy-steps", type=int, default=150)
     parser.add_argument("--batch-size", type=int, default=128)

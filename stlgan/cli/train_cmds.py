@@ -25,7 +25,12 @@ FormulaOpt = Annotated[
     list[Path] | None, typer.Option("--formula", help="Formula file to satisfy (repeatable; conjoined).")
 ]
 AddOpt = Annotated[
-    list[str] | None, typer.Option("--add", help="Formula text conjoined on the spot (repeatable).")
+    list[str] | None,
+    typer.Option(
+        "--add",
+        help="A rule conjoined on the spot (repeatable): a requirement, weighted policy.rule_weight "
+        "(default 10) in the hinge against the learned or --formula conjuncts.",
+    ),
 ]
 ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", help="YAML config file.")]
 
@@ -179,10 +184,10 @@ def train_policy_cmd(
     system = _system(env)
     device = _check_device(device)
     models = [_load_model(p) for p in model or []]
-    formulas = _formulas(formula, add)
-    if not models and not formulas:
+    formulas, rules = _formulas(formula, None), _formulas(None, add)
+    if not models and not formulas and not rules:
         raise fail("give at least one objective: --model MODEL, --formula FILE or --add FORMULA")
-    objective = build_objective(system, models=models, formulas=formulas)
+    objective = build_objective(system, models=models, formulas=formulas, rules=rules)
     cfg = _policy_config(config)
     env_pool = states = None
     if data is not None:
@@ -204,7 +209,7 @@ def train_policy_cmd(
             progress=_policy_progress(update),
             device=device,
         )
-    text = _objective_text(models, formulas)
+    text = _objective_text(models, [*formulas, *rules])
     save_policy(output, policy, _policy_meta(system, objective=text, seed=seed, metrics=metrics))
     if as_json:
         _print_json({"policy": str(output), "objective": text, **metrics})
@@ -317,15 +322,15 @@ def finetune_cmd(
     system = _system(env)
     device = _check_device(device)
     policy, meta, resolved = _load_policy_for(source, system)
-    formulas = _formulas(formula, add)
+    formulas, rules = _formulas(formula, None), _formulas(None, add)
     model_paths = list(model or [])
     if not model_paths and not formula and source.is_dir():
         # The learned formula of the run: its best inference model (edited formulas replace it).
         model_paths = [runs.resolve_model_path(source)]
-    if not model_paths and not formulas:
+    if not model_paths and not formulas and not rules:
         raise fail("give the objective: --formula FILE or --add FORMULA (or a run folder with a model)")
     models = [_load_model(p) for p in model_paths]
-    objective = build_objective(system, models=models, formulas=formulas)
+    objective = build_objective(system, models=models, formulas=formulas, rules=rules)
     with _progress("fine-tuning policy") as update:
         tuned, metrics = finetune_policy(
             system,
@@ -336,7 +341,7 @@ def finetune_cmd(
             progress=_policy_progress(update),
             device=device,
         )
-    text = _objective_text(models, formulas)
+    text = _objective_text(models, [*formulas, *rules])
     tuned_meta = _policy_meta(
         system, objective=text, seed=seed, metrics=metrics, finetuned_from=str(resolved)
     )

@@ -275,6 +275,7 @@ def run_adversarial(
     pos_features = np.asarray(positives.features, dtype=np.float64)
     data_negatives = np.asarray(demos.negatives().features, dtype=np.float64)
     rules = _parse_rules(config.rules)
+    rule_labels = {_ascii(part) for rule in rules for part in top_level_conjuncts(rule)}
     tlinet_config = config.tlinet_config(len(system.feature_names), int(system.horizon))
     policy_config = config.policy_config()
     normalisation = np.concatenate([expert_ag, expert_env], axis=-1)
@@ -354,6 +355,9 @@ def run_adversarial(
             objective = build_objective(system, formulas=[formula])
         else:
             objective = build_objective(system, models=[model])
+        # Only the config's rules are requirements (weighted by policy.rule_weight); frozen
+        # learned formulas weigh as much as the network's own.
+        objective.is_rule = [label in rule_labels for label in objective.labels]
         policy, pol_metrics = train_policy(
             system,
             objective,

@@ -54,6 +54,10 @@ class PolicyConfig:
         eval_every: every this many steps, score the policy on a fixed validation batch and keep
             the best one seen (0 = keep the last).
         eval_size: size of that validation batch.
+        rule_weight: weight of the rules' hinge terms (``--add``, a model's frozen rules) against
+            the learned or given formulas' (1): a rule a person adds is a requirement, and where
+            it conflicts with a learned conjunct (reach 28 m by t = 32 under a tightened speed
+            limit) the rule must win. The ``mean`` objective ignores it.
     """
 
     steps: int = 300
@@ -66,6 +70,7 @@ class PolicyConfig:
     num_layers: int = 3
     eval_every: int = 25
     eval_size: int = 256
+    rule_weight: float = 10.0
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -80,6 +85,12 @@ class PolicyConfig:
             raise ConfigError(f"policy.eval_every must be >= 0, got {self.eval_every!r}")
         if not (isinstance(self.lr, (int, float)) and self.lr > 0):
             raise ConfigError(f"policy.lr must be a positive number, got {self.lr!r}")
+        if (
+            isinstance(self.rule_weight, bool)
+            or not isinstance(self.rule_weight, (int, float))
+            or self.rule_weight <= 0
+        ):
+            raise ConfigError(f"policy.rule_weight must be a positive number, got {self.rule_weight!r}")
         if not isinstance(self.margin, (int, float)) or self.margin < 0:
             raise ConfigError(f"policy.margin must be a number >= 0, got {self.margin!r}")
 
@@ -118,7 +129,11 @@ class Objective(nn.Module):
     """
 
     def __init__(
-        self, conjuncts: Sequence[nn.Module], columns: Sequence[Sequence[int]], labels: Sequence[str]
+        self,
+        conjuncts: Sequence[nn.Module],
+        columns: Sequence[Sequence[int]],
+        labels: Sequence[str],
+        is_rule: Sequence[bool] | None = None,
     ):
         super().__init__()
         if not conjuncts:
@@ -126,6 +141,11 @@ class Objective(nn.Module):
         self.conjuncts = nn.ModuleList(conjuncts)
         self.columns = [list(c) for c in columns]
         self.labels = list(labels)
+        self.is_rule = [bool(r) for r in is_rule] if is_rule is not None else [False] * len(self.conjuncts)
+
+    def weights(self, rule_weight: float) -> torch.Tensor:
+        """``[K]`` hinge weights: ``rule_weight`` for the rules, 1 for everything else."""
+        return torch.tensor([rule_weight if r else 1.0 for r in self.is_rule])
 
     @contextlib.contextmanager
     def frozen(self) -> Iterator[None]:
@@ -168,11 +188,15 @@ def _columns(feature_names: Sequence[str], wanted: Sequence[str], what: str) -> 
     return [list(feature_names).index(n) for n in wanted]
 
 
-def build_objective(system: Any, models: Sequence[Any] = (), formulas: Sequence[Any] = ()) -> Objective:
-    """Conjoin trained inference models and formulas into one objective over ``system``'s features.
+def build_objective(
+    system: Any, models: Sequence[Any] = (), formulas: Sequence[Any] = (), rules: Sequence[Any] = ()
+) -> Objective:
+    """Conjoin trained inference models, formulas and rules into one objective over ``system``'s features.
 
-    Formulas are compiled (frozen, float32) against the system's feature names; models are bound to
-    the system's features by their own ``feature_names``.
+    Formulas and rules are compiled (frozen, float32) against the system's feature names, one
+    conjunct per top-level conjunct; models are bound to the system's features by their own
+    ``feature_names``. Rules — and a model's own frozen rules — are flagged so that the hinge
+    weighs them by :attr:`PolicyConfig.rule_weight`.
 
     Raises:
         SignalError: a formula or model names a signal the system does not have.
@@ -185,19 +209,24 @@ def build_objective(system: Any, models: Sequence[Any] = (), formulas: Sequence[
     conjuncts: list[nn.Module] = []
     columns: list[list[int]] = []
     labels: list[str] = []
+    is_rule: list[bool] = []
     for model in models:
         model_names = tuple(getattr(model, "feature_names", names))
         model_columns = _columns(names, model_names, "the inference model")
-        rules = list(getattr(model, "rules", ()))
         # A model with frozen rules enters as its network plus each rule, so that the hinge
         # pulls on every part that fails rather than only on the current minimum.
-        parts: list[tuple[nn.Module, str]] = [(NetworkPart(model), "model")] if rules else [(model, "model")]
-        parts += [(rule, to_string(rule.formula)) for rule in rules]
-        for module, label in parts:
+        model_rules = list(getattr(model, "rules", ()))
+        parts: list[tuple[nn.Module, str, bool]] = [
+            (NetworkPart(model), "model", False) if model_rules else (model, "model", False)
+        ]
+        parts += [(rule, to_string(rule.formula), True) for rule in model_rules]
+        for module, label, flag in parts:
             conjuncts.append(module)
             columns.append(model_columns)
             labels.append(label)
-    for formula in formulas:
+            is_rule.append(flag)
+    given = [(formula, False) for formula in formulas] + [(rule, True) for rule in rules]
+    for formula, flag in given:
         for part in top_level_conjuncts(formula):
             compiled = compile_formula(part, names, dtype=torch.float32)
             # A window that starts past the episode's end is an error the user must see now, not
@@ -206,7 +235,8 @@ def build_objective(system: Any, models: Sequence[Any] = (), formulas: Sequence[
             conjuncts.append(compiled)
             columns.append(list(range(len(names))))
             labels.append(to_string(part))
-    return Objective(conjuncts, columns, labels)
+            is_rule.append(flag)
+    return Objective(conjuncts, columns, labels, is_rule)
 
 
 def top_level_conjuncts(formula: Any) -> list[Any]:
@@ -235,11 +265,19 @@ class NetworkPart(nn.Module):
         return tlinet(tlinet.check_signals(signals))
 
 
-def policy_loss(robustness: torch.Tensor, objective: str, margin: float) -> torch.Tensor:
-    """The loss to minimise from per-conjunct robustness ``[K, B]`` (see the module docstring)."""
+def policy_loss(
+    robustness: torch.Tensor, objective: str, margin: float, weights: torch.Tensor | None = None
+) -> torch.Tensor:
+    """The loss to minimise from per-conjunct robustness ``[K, B]`` (see the module docstring).
+
+    ``weights`` ``[K]`` scale the hinge terms (default 1 each); the mean objective ignores them.
+    """
     if objective == "mean":
         return -robustness.min(dim=0).values.mean()
-    return torch.relu(margin - robustness).mean(dim=1).sum()
+    terms = torch.relu(margin - robustness).mean(dim=1)
+    if weights is not None:
+        terms = terms * weights.to(terms)
+    return terms.sum()
 
 
 def new_policy(
@@ -330,6 +368,7 @@ def _train(
     objective.to(device)
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.lr)
     validation = sample_starts(system, config.eval_size, rng, env_pool)
+    weights = objective.weights(config.rule_weight).to(device)
     best_state, best_key, best_step = None, (-math.inf, -math.inf), 0
     loss_value = float("nan")
     rob_mean = float("nan")
@@ -337,7 +376,7 @@ def _train(
         starts = sample_starts(system, config.batch_size, rng, env_pool)
         _, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
         rob = objective(feats)
-        loss = policy_loss(rob, config.objective, config.margin)
+        loss = policy_loss(rob, config.objective, config.margin, weights)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         if config.grad_clip > 0:

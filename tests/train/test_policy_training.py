@@ -27,6 +27,45 @@ def test_hinge_loss_ignores_rollouts_satisfied_by_the_margin_and_mean_uses_the_m
     assert float(policy_loss(rob, "mean", 0.1)) == pytest.approx(-(0.5 - 0.2 - 0.1) / 3)
 
 
+def test_weights_scale_the_hinge_terms():
+    rob = torch.tensor([[0.5, -0.2, 0.05], [1.0, 0.3, -0.1]])
+    weighted = policy_loss(rob, "hinge", 0.1, torch.tensor([1.0, 10.0]))
+    assert float(weighted) == pytest.approx((0.3 + 0.05) / 3 + 10 * 0.2 / 3)
+    assert float(policy_loss(rob, "mean", 0.1, torch.tensor([1.0, 10.0]))) == pytest.approx(
+        float(policy_loss(rob, "mean", 0.1))
+    )
+
+
+def test_formulas_split_into_conjuncts_and_rules_are_flagged():
+    system = get_system("navigation")
+    objective = build_objective(
+        system,
+        formulas=[parse("F[0,24] (p_x > 3) & G[0,24] (p_y < 4)")],
+        rules=[parse("G[0,24] (d_o > 0.5)")],
+    )
+    assert objective.labels == ["F[0,24] (p_x > 3)", "G[0,24] (p_y < 4)", "G[0,24] (d_o > 0.5)"]
+    assert objective.is_rule == [False, False, True]
+    assert objective.weights(10.0).tolist() == [1.0, 1.0, 10.0]
+
+
+def test_a_heavier_rule_wins_a_conflict_with_a_learned_conjunct():
+    # Reach p_x > 5 soon (the "learned" conjunct) against a rule that keeps p_x below 4: they
+    # conflict, and the rule's weight decides which one the policy keeps.
+    system = get_system("navigation")
+    learned, rule = parse("F[0,10] (p_x > 5)"), parse("G[0,24] (p_x < 4)")
+    objective = build_objective(system, formulas=[learned], rules=[rule])
+    rng = np.random.default_rng(1)
+    starts = sample_starts(system, 64, rng)
+    kept = {}
+    for weight in (0.1, 10.0):
+        cfg = PolicyConfig(**{**TINY.to_dict(), "steps": 25, "rule_weight": weight})
+        policy, _ = train_policy(system, objective, config=cfg, seed=2)
+        with torch.no_grad():
+            rob = objective(rollout(system, policy, starts.x_ag0, starts.env_traj)[2])
+        kept[weight] = float((rob[1] > 0).float().mean())
+    assert kept[10.0] > kept[0.1] + 0.3
+
+
 def test_objective_refuses_unknown_signals_and_windows_starting_past_the_end():
     system = get_system("navigation")
     with pytest.raises(SignalError, match="v_eg.*p_x, p_y, d_g1, d_g2, d_o"):
@@ -76,3 +115,5 @@ def test_config_rejects_unknown_keys_and_bad_values():
         PolicyConfig(objective="max")
     with pytest.raises(ConfigError, match="steps"):
         PolicyConfig(steps=0)
+    with pytest.raises(ConfigError, match="rule_weight"):
+        PolicyConfig(rule_weight=0)

@@ -457,19 +457,32 @@ def train_bc_cmd(
 
 # ------------------------------------------------------------------------------------------- demo
 #: The demo's quick settings (≤ 10 minutes on 2 cores) and the paper's settings (``--full``).
+#: The counterexample-guided loop (docs/training.md), as in examples/configs/adversarial_navigation.yaml.
+_DEMO_LOOP: dict[str, Any] = {
+    "accumulate_formulas": True,
+    "selection": "last",
+    "policy_objective": "formula",
+}
+_DEMO_TLINET: dict[str, Any] = {"n_predicates": 20, "boolean": [{"width": 1, "type": "and"}]}
 DEMO_QUICK: dict[str, Any] = {
     "demos": 300,
     "config": {
-        "iterations": 4,
-        "inference": {"epochs": 60},
-        "policy": {"steps": 150, "batch_size": 64},
+        **_DEMO_LOOP,
+        "iterations": 6,
+        "inference": {**_DEMO_TLINET, "epochs": 60},
+        "policy": {"steps": 200, "batch_size": 64},
     },
 }
 #: Fresh episodes the demo evaluates the learned policy and the expert on.
 DEMO_EVAL_EPISODES = (500, 200)
 DEMO_FULL: dict[str, Any] = {
     "demos": 1000,
-    "config": {"iterations": 8, "policy": {"steps": 300, "batch_size": 128}},
+    "config": {
+        **_DEMO_LOOP,
+        "iterations": 10,
+        "inference": {**_DEMO_TLINET, "epochs": 100},
+        "policy": {"steps": 300, "batch_size": 64},
+    },
 }
 
 

@@ -229,6 +229,9 @@ def test_example_configs_load():
     root = Path(__file__).resolve().parents[2] / "examples" / "configs"
     nav = load_adversarial_config(root / "adversarial_navigation.yaml")
     assert nav.tlinet_config(5, 24).n_features == 5
+    assert nav.accumulate_formulas and nav.selection == "last" and nav.policy_objective == "formula"
+    paper = load_adversarial_config(root / "adversarial_navigation_paper.yaml")
+    assert not paper.accumulate_formulas and paper.selection == "dtw" and paper.policy_objective == "network"
     driving = load_adversarial_config(root / "adversarial_driving.yaml")
     assert len(driving.tlinet_config(4, 57).boolean) == 2 and driving.rules
     PolicyConfig.from_dict(yaml.safe_load((root / "policy.yaml").read_text()))

@@ -33,13 +33,8 @@ import torch
 
 #: ``--loop``: the paper's adversarial loop, or the counterexample-guided one (docs/training.md)
 LOOPS: dict[str, dict[str, Any]] = {
-    "paper": {},
-    "accumulate": {
-        "accumulate_formulas": True,
-        "conjunct_coverage": 0.998,
-        "selection": "last",
-        "policy_objective": "formula",
-    },
+    "paper": {"accumulate_formulas": False, "selection": "dtw", "policy_objective": "network"},
+    "accumulate": {"accumulate_formulas": True, "selection": "last", "policy_objective": "formula"},
 }
 
 

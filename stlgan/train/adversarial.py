@@ -96,10 +96,12 @@ class AdversarialConfig:
     rollouts_per_iteration: int | None = None
     rules: list[str] = field(default_factory=list)
     warm_start_inference: bool = True
-    accumulate_formulas: bool = False
+    # The counterexample-guided loop by default; the paper's is
+    # ``accumulate_formulas: false, selection: dtw, policy_objective: network``.
+    accumulate_formulas: bool = True
     conjunct_coverage: float | None = None
-    selection: str = "dtw"
-    policy_objective: str = "network"
+    selection: str = "last"
+    policy_objective: str = "formula"
 
     def __post_init__(self) -> None:
         if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 1:

@@ -141,7 +141,9 @@ def test_inference_warm_start_is_a_choice(tmp_path, demos_path, monkeypatch, war
         return real(model_or_config, *args, **kwargs)
 
     monkeypatch.setattr(adversarial, "_train_inference", recording)
-    config = AdversarialConfig.from_dict({**tiny_config(2).to_dict(), "warm_start_inference": warm})
+    config = AdversarialConfig.from_dict(
+        {**tiny_config(2).to_dict(), "warm_start_inference": warm, "accumulate_formulas": False}
+    )
     run_adversarial(
         get_system("navigation"), load_demonstrations(demos_path), tmp_path / "run", config=config, seed=2
     )

@@ -1,6 +1,7 @@
 """Driving results (paper §5.3): the learned formula with the speed-limit rule, then tightened to 4.
 
     python benchmarks/bench_driving.py --seed 0 --out scratch/bench_drive
+    python benchmarks/bench_driving.py --summarise scratch/bench_drive/seed_*.json
 
 1. Generate the paper-sized mixed data set (800 episodes, a quarter each of {positive, negative} ×
    {pedestrian, none}).
@@ -62,6 +63,35 @@ def shares(system, policy, limit: float, n: int, seed: int) -> dict:
     }
 
 
+def summarise(paths: list[str]) -> None:
+    """The Markdown table of docs/benchmarks.md from per-seed JSON files: mean ± std over seeds."""
+    results = [json.loads(Path(p).read_text()) for p in paths]
+    rows = [
+        ("stops fully before the crosswalk when a pedestrian crosses", "stops_for_pedestrian", "≥ 95 %"),
+        ("does not stop when none crosses (`G (v_eg > 1)`)", "drives_on_without_pedestrian", "≥ 95 %"),
+        ("keeps the speed limit, `G[0,57]` (exact)", "keeps_speed_limit", "100 %"),
+        ("all expert rules (`driving_rules`)", "expert_rules", ""),
+    ]
+
+    def cell(phase: str, key: str) -> str:
+        values = 100.0 * np.array([r[phase][key] for r in results])
+        return f"{values.mean():.1f} ± {values.std():.1f} %"
+
+    print("| share of rollouts | limit 10 (the loop's policy) | edited to 4, fine-tuned | bar |")
+    print("|---|---|---|---|")
+    for label, key, bar in rows:
+        print(f"| {label} | {cell('limit_10', key)} | {cell('limit_4', key)} | {bar} |")
+    print()
+    print(f"seeds: {[r['seed'] for r in results]}, episodes per seed: {results[0]['limit_10']['n']}")
+    for r in results:
+        seconds = r["seconds"]
+        print(
+            f"- seed {r['seed']}: adversarial {seconds['adversarial']:.0f} s "
+            f"({r['seconds_per_iteration']:.0f} s/iteration), fine-tune {seconds['finetune']:.0f} s, "
+            f"max speed after tightening {r['limit_4']['max_speed']:.2f}; formula `{r['formula']}`"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -87,7 +117,11 @@ def main() -> None:
         "the iteration a person reading the run's formulas would pick",
     )
     parser.add_argument("--threads", type=int, default=1)
+    parser.add_argument("--summarise", nargs="*", help="print the table of these per-seed JSON files")
     args = parser.parse_args()
+    if args.summarise:
+        summarise(args.summarise)
+        return
     torch.set_num_threads(args.threads)
 
     from stlgan.data import save_demonstrations

@@ -121,6 +121,21 @@ def run_seed(args: argparse.Namespace) -> dict:
     return result
 
 
+def _expert_acceptance(results: list[dict], n: int = 500) -> list[float]:
+    """Per result: the share of ``n`` fresh expert trajectories (seeded by its seed) its formula accepts."""
+    from stlgan.envs import get_system
+    from stlgan.formula import parse
+    from stlgan.formula.robustness import robustness
+
+    system = get_system("navigation")
+    names = tuple(system.feature_names)
+    shares = []
+    for r in results:
+        expert = system.expert(n, np.random.default_rng(40_000 + r["seed"])).features
+        shares.append(float((robustness(parse(r["formula"]), expert, names) > 0).mean()))
+    return shares
+
+
 def summarise(paths: list[str]) -> None:
     results = [json.loads(Path(p).read_text()) for p in paths]
 
@@ -144,11 +159,13 @@ def summarise(paths: list[str]) -> None:
     print("| Success rate | " + " | ".join(cell(k, "success_rate", True) for k, _ in cols) + " |")
     print()
     print(f"seeds: {[r['seed'] for r in results]}, episodes per seed: {results[0]['ours']['n']}")
-    for r in results:
+    accepted = _expert_acceptance(results)
+    for r, share in zip(results, accepted, strict=True):
         seconds = r["seconds"]
         print(
             f"- seed {r['seed']}: best iteration {r['best_iteration']}, "
             f"agreement {100 * r['agreement']:.1f} % (n={r['agreement_n']}), "
+            f"accepts {100 * share:.1f} % of fresh expert trajectories, "
             f"adversarial {seconds['adversarial']:.0f} s ({r['seconds_per_iteration']:.0f} s/iteration), "
             f"OOD fine-tune {seconds['finetune_ood']:.0f} s, BC {seconds['bc']:.0f} s; "
             f"formula `{r['formula']}`"

@@ -4,13 +4,20 @@ Iteration ``k`` (0-based):
 
 1. **Negatives.** Iteration 0 starts the negative pool with the data's negatives, or — when the
    data has only positives — with rollouts of the uniformly random policy.
-2. **Inference.** Train TLINet (warm-started from iteration ``k−1``) on the positives against an
-   equal-size random sample of the negative pool; decode its formula.
-3. **Policy.** Train the policy (warm-started) to maximise the network's robustness ∧ any rules.
+2. **Inference.** Train TLINet on the positives against an equal-size sample of the negative pool;
+   decode its formula. By default (``accumulate_formulas``) the earlier iterations' formulas are
+   frozen rules of the model, TLINet starts from its search initialisation, and the sample puts
+   first the counterexamples — negatives the frozen part still accepts. The paper's loop
+   (``accumulate_formulas: false``) warm-starts TLINet from iteration ``k−1`` on a random sample.
+3. **Policy.** Train the policy (warm-started) to maximise the decoded formula's robustness
+   (``policy_objective: formula``, the default) or the network's ∧ any rules (``network``).
 4. **Score.** Roll the policy out from every expert demonstration's initial state against its
    environment trajectory and score it by ``r(π) = −Σ_i DTW(x^{i,π}, x^i)``; also record the
    success rate against the system's true formula when it has one.
 5. **Grow the pool.** Roll the policy out from fresh starts and add the rollouts as negatives.
+
+``best/`` is the last iteration (``selection: last``, the default: the specification only
+tightens) or the one with the highest DTW score (``dtw``, the paper's).
 
 The run folder (:mod:`stlgan.runs`) keeps every iteration's formula, model, policy and rollouts;
 the metrics line of an iteration is written last and marks it complete, so an interrupted run

@@ -54,7 +54,7 @@ class PolicyConfig:
         eval_every: every this many steps, score the policy on a fixed validation batch and keep
             the best one seen (0 = keep the last).
         eval_size: size of that validation batch.
-        rule_weight: weight of the rules' hinge terms (``--add``, a model's frozen rules) against
+        rule_weight: weight of the rules' hinge terms (``--add``, the adversarial config's) against
             the learned or given formulas' (1): a rule a person adds is a requirement, and where
             it conflicts with a learned conjunct (reach 28 m by t = 32 under a tightened speed
             limit) the rule must win. The ``mean`` objective ignores it.
@@ -195,8 +195,8 @@ def build_objective(
 
     Formulas and rules are compiled (frozen, float32) against the system's feature names, one
     conjunct per top-level conjunct; models are bound to the system's features by their own
-    ``feature_names``. Rules — and a model's own frozen rules — are flagged so that the hinge
-    weighs them by :attr:`PolicyConfig.rule_weight`.
+    ``feature_names`` and enter as their network plus each of their frozen rules. ``rules`` are
+    flagged so that the hinge weighs them by :attr:`PolicyConfig.rule_weight`.
 
     Raises:
         SignalError: a formula or model names a signal the system does not have.
@@ -219,7 +219,9 @@ def build_objective(
         parts: list[tuple[nn.Module, str, bool]] = [
             (NetworkPart(model), "model", False) if model_rules else (model, "model", False)
         ]
-        parts += [(rule, to_string(rule.formula), True) for rule in model_rules]
+        # A model's rules weigh as much as its network: they may be earlier iterations'
+        # learned formulas; requirements come in as ``rules`` (and the loop flags its config's).
+        parts += [(rule, to_string(rule.formula), False) for rule in model_rules]
         for module, label, flag in parts:
             conjuncts.append(module)
             columns.append(model_columns)

@@ -48,6 +48,21 @@ def test_formulas_split_into_conjuncts_and_rules_are_flagged():
     assert objective.weights(10.0).tolist() == [1.0, 1.0, 10.0]
 
 
+def test_a_model_enters_as_its_network_and_its_rules_unweighted():
+    from stlgan.nn.config import default_config
+    from stlgan.nn.inference_model import InferenceModel
+
+    system = get_system("navigation")
+    names = tuple(system.feature_names)
+    model = InferenceModel(default_config(len(names), system.horizon), names, [parse("G[0,24] (p_y < 4)")])
+    objective = build_objective(system, models=[model], rules=[parse("G[0,24] (d_o > 0.5)")])
+    assert objective.labels == ["model", "G[0,24] (p_y < 4)", "G[0,24] (d_o > 0.5)"]
+    assert objective.is_rule == [False, False, True]
+    feats = torch.as_tensor(np.random.default_rng(0).normal(size=(4, system.horizon + 1, len(names))))
+    parts = objective(feats)
+    torch.testing.assert_close(parts[0], model.tlinet(feats))  # the network alone
+
+
 def test_a_heavier_rule_wins_a_conflict_with_a_learned_conjunct():
     # Reach p_x > 5 soon (the "learned" conjunct) against a rule that keeps p_x below 4: they
     # conflict, and the rule's weight decides which one the policy keeps.

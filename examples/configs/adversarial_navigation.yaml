@@ -3,7 +3,7 @@
 iterations: 10
 boolean_layers: 1
 accumulate_formulas: true   # every iteration's formula stays, frozen: the specification only tightens
-conjunct_coverage: null     # or e.g. 0.98: loosen each learned conjunct to accept 98 % of the demonstrations
+conjunct_coverage: 0.98     # loosen each learned conjunct to accept ≥ 98 % of the demonstrations
 selection: last             # best/ = the last iteration (the tightest specification)
 policy_objective: formula   # the policy maximises the decoded formula, one hinge term per conjunct
 inference:            # TLINet config keys (see docs/inference.md) over the default structure

@@ -460,6 +460,7 @@ def train_bc_cmd(
 #: The counterexample-guided loop (docs/training.md), as in examples/configs/adversarial_navigation.yaml.
 _DEMO_LOOP: dict[str, Any] = {
     "accumulate_formulas": True,
+    "conjunct_coverage": 0.98,
     "selection": "last",
     "policy_objective": "formula",
 }

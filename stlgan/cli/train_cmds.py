@@ -456,7 +456,7 @@ def train_bc_cmd(
 
 
 # ------------------------------------------------------------------------------------------- demo
-#: The demo's quick settings (≤ 10 minutes on 2 cores) and the paper's settings (``--full``).
+#: The demo's quick settings (≤ 10 minutes on 2 cores) and the paper's sizes (``--full``).
 #: The counterexample-guided loop (docs/training.md), as in examples/configs/adversarial_navigation.yaml.
 _DEMO_LOOP: dict[str, Any] = {
     "accumulate_formulas": True,
@@ -492,7 +492,7 @@ def demo_cmd(
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Folder for the data, run and figure.")
     ] = Path("stlgan-demo"),
-    full: Annotated[bool, typer.Option("--full", help="The paper's settings (much longer).")] = False,
+    full: Annotated[bool, typer.Option("--full", help="The paper's sizes: 1000 demonstrations, 10 iterations (much longer).")] = False,
     seed: SeedOpt = 0,
     as_json: JsonOpt = False,
 ) -> None:

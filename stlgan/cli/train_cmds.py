@@ -492,7 +492,10 @@ def demo_cmd(
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Folder for the data, run and figure.")
     ] = Path("stlgan-demo"),
-    full: Annotated[bool, typer.Option("--full", help="The paper's sizes: 1000 demonstrations, 10 iterations (much longer).")] = False,
+    full: Annotated[
+        bool,
+        typer.Option("--full", help="The paper's sizes: 1000 demonstrations, 10 iterations (much longer)."),
+    ] = False,
     seed: SeedOpt = 0,
     as_json: JsonOpt = False,
 ) -> None:

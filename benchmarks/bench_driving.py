@@ -77,10 +77,13 @@ def summarise(paths: list[str]) -> None:
         values = 100.0 * np.array([r[phase][key] for r in results])
         return f"{values.mean():.1f} ± {values.std():.1f} %"
 
-    print("| share of rollouts | limit 10 (the loop's policy) | edited to 4, fine-tuned | bar |")
-    print("|---|---|---|---|")
+    more = all(r.get("limit_4_more") for r in results)  # --extra-finetune-steps on every seed
+    extra = " edited to 4, then the second fine-tune |" if more else ""
+    print(f"| share of rollouts | limit 10 (the loop's policy) | edited to 4, fine-tuned |{extra} bar |")
+    print("|---|---|---|---|" + ("---|" if more else ""))
     for label, key, bar in rows:
-        print(f"| {label} | {cell('limit_10', key)} | {cell('limit_4', key)} | {bar} |")
+        second = f" {cell('limit_4_more', key)} |" if more else ""
+        print(f"| {label} | {cell('limit_10', key)} | {cell('limit_4', key)} |{second} {bar} |")
     print()
     print(f"seeds: {[r['seed'] for r in results]}, episodes per seed: {results[0]['limit_10']['n']}")
     for r in results:

@@ -71,12 +71,18 @@ def _system(name: str) -> Any:
     return get_system(name)
 
 
-def _formulas(paths: list[Path] | None, adds: list[str] | None) -> list[Any]:
-    from stlgan.formula import parse, parse_file
+def _formula_files(paths: list[Path] | None) -> list[Any]:
+    """The formulas of ``--formula`` files."""
+    from stlgan.formula import parse_file
 
-    result = [parse_file(str(p)) for p in paths or []]
-    result += [parse(text, source="--add") for text in adds or []]
-    return result
+    return [parse_file(str(p)) for p in paths or []]
+
+
+def _added_rules(adds: list[str] | None) -> list[Any]:
+    """The rules given as text with ``--add``."""
+    from stlgan.formula import parse
+
+    return [parse(text, source="--add") for text in adds or []]
 
 
 def _load_policy_for(path: Path, system: Any) -> tuple[Any, dict[str, Any], Path]:
@@ -184,7 +190,7 @@ def train_policy_cmd(
     system = _system(env)
     device = _check_device(device)
     models = [_load_model(p) for p in model or []]
-    formulas, rules = _formulas(formula, None), _formulas(None, add)
+    formulas, rules = _formula_files(formula), _added_rules(add)
     if not models and not formulas and not rules:
         raise fail("give at least one objective: --model MODEL, --formula FILE or --add FORMULA")
     objective = build_objective(system, models=models, formulas=formulas, rules=rules)
@@ -245,7 +251,7 @@ def adversarial_cmd(
     if add:
         if cfg is None:
             raise fail("--add on --resume: the run's rules are fixed; start a new run to add rules")
-        _formulas(None, add)  # fail early on a bad formula
+        _added_rules(add)  # fail early on a bad formula
         cfg.rules = [*cfg.rules, *add]
     if cfg is not None and iterations is not None:
         cfg.iterations = iterations
@@ -322,7 +328,7 @@ def finetune_cmd(
     system = _system(env)
     device = _check_device(device)
     policy, meta, resolved = _load_policy_for(source, system)
-    formulas, rules = _formulas(formula, None), _formulas(None, add)
+    formulas, rules = _formula_files(formula), _added_rules(add)
     model_paths = list(model or [])
     if not model_paths and not formula and source.is_dir():
         # The learned formula of the run: its best inference model (edited formulas replace it).
@@ -395,7 +401,7 @@ def evaluate_cmd(
     system = _system(env)
     _one_thread()
     policy, _, _ = _load_policy_for(policy_path, system)
-    judged = _formulas([formula], None)[0] if formula is not None else None
+    judged = _formula_files([formula])[0] if formula is not None else None
     result = evaluate_policy(system, policy, judged, n=n, seed=seed)
     if as_json:
         _print_json(result)

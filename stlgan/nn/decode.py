@@ -92,12 +92,22 @@ def snap_thresholds_(net: TLINet, digits: int = 2) -> None:
     pred = net.predicates
     if pred.kind != "coordinate":
         return
-    c = pred.coords
-    scale, offset = pred.scale[c], pred.offset[c]
-    step = torch.pow(torch.tensor(10.0, dtype=scale.dtype), torch.floor(torch.log10(scale)) - digits)
+    step = threshold_grid(net, digits)
     _, theta = pred.real_units()
-    rounded = torch.round(theta / step) * step
-    pred.b.data.copy_(pred.a * (rounded - offset) / scale)
+    set_thresholds_(net, torch.round(theta / step) * step)
+
+
+def threshold_grid(net: TLINet, digits: int = 2) -> torch.Tensor:
+    """``[P]`` rounding step of each coordinate predicate: ``10^(⌊log10 scale_c⌋ − digits)``."""
+    scale = net.predicates.scale[net.predicates.coords]
+    return torch.pow(torch.tensor(10.0, dtype=scale.dtype), torch.floor(torch.log10(scale)) - digits)
+
+
+def set_thresholds_(net: TLINet, theta: torch.Tensor, index: int | slice = slice(None)) -> None:
+    """Make coordinate predicates ``index`` represent the real-unit thresholds ``theta`` exactly."""
+    pred = net.predicates
+    c = pred.coords[index]
+    pred.b.data[index] = pred.a[index] * (theta - pred.offset[c]) / pred.scale[c]
 
 
 @torch.no_grad()
@@ -140,9 +150,7 @@ def relax_conjuncts_(
     selected = masks[0][0].nonzero().flatten()
     branches = net.branches(positives, hard=True)  # [N, P], real units
     sign, theta = pred.real_units()
-    c = pred.coords
-    scale, offset = pred.scale[c], pred.offset[c]
-    step = torch.pow(torch.tensor(10.0, dtype=scale.dtype), torch.floor(torch.log10(scale)) - digits)
+    step = threshold_grid(net, digits)
     loosened = 0
     for i in selected.tolist():
         shortfall = -float(torch.quantile(branches[:, i], 1.0 - coverage))
@@ -153,7 +161,7 @@ def relax_conjuncts_(
         rounded = (
             torch.floor(target / step[i]) * step[i] if sign[i] > 0 else torch.ceil(target / step[i]) * step[i]
         )
-        pred.b.data[i] = pred.a[i] * (rounded - offset[i]) / scale[i]
+        set_thresholds_(net, rounded, i)
         loosened += 1
     return loosened
 

@@ -148,10 +148,23 @@ class MujocoSystem(System):
         return fit_dynamics(self.dynamics, data, epochs=epochs, seed=seed)
 
     # ---------------------------------------------------------------- the real simulator
-    def simulate_policy(self, policy: Any, n: int, seed: int, progress: ProgressCallback | None = None):
+    def qstates(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The MuJoCo state ``(qpos [n, nq], qvel [n, nv])`` behind each observation ``[n, obs_dim]``."""
+        raise NotImplementedError
+
+    def simulate_policy(
+        self,
+        policy: Any,
+        n: int,
+        seed: int,
+        progress: ProgressCallback | None = None,
+        initial_observations: np.ndarray | None = None,
+    ):
         """Run an :class:`~stlgan.nn.policy.LSTMPolicy` for ``n`` episodes in the real MuJoCo environment.
 
         The policy reads ``x = (x_ag, x_env)`` taken from each observation and acts in closed loop.
+        ``initial_observations`` ``[n, obs_dim]`` (e.g. the demonstrations' first observations)
+        start the episodes from those states instead of random resets.
 
         Returns:
             ``(episodes, x_ag [n, T+1, n_a], x_env [n, T+1, n_e])``: the
@@ -172,7 +185,10 @@ class MujocoSystem(System):
                 u, hidden[0] = policy.step(x, hidden[0])
             return u.numpy()
 
-        episodes = run_episodes(self.name, act, n, self.horizon, seed, reset=reset, progress=progress)
+        qstates = None if initial_observations is None else self.qstates(initial_observations)
+        episodes = run_episodes(
+            self.name, act, n, self.horizon, seed, reset=reset, initial_qstates=qstates, progress=progress
+        )
         x_ag, x_env = self.split_observation(episodes.observations)
         return episodes, x_ag, x_env
 
@@ -278,6 +294,11 @@ class PendulumSystem(MujocoSystem):
         obs = np.asarray(obs, dtype=np.float64)
         return obs, np.zeros(obs.shape[:-1] + (0,))
 
+    def qstates(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The observation is the state: ``qpos = [p, theta]``, ``qvel = [v, omega]``."""
+        obs = np.asarray(observations, dtype=np.float64)
+        return obs[:, :2], obs[:, 2:4]
+
     def features(self, x_ag_traj: torch.Tensor, x_env_traj: torch.Tensor) -> torch.Tensor:
         """The state itself: ``[p, theta, v, omega]`` ``[B, T+1, 4]``."""
         return x_ag_traj
@@ -323,6 +344,15 @@ class ReacherSystem(MujocoSystem):
         """Observation ``[cos θ1, cos θ2, sin θ1, sin θ2, target_x, target_y, ω1, ω2, d_x, d_y, d_z]``."""
         obs = np.asarray(obs, dtype=np.float64)
         return obs[..., [0, 1, 2, 3, 6, 7]], obs[..., [4, 5]]
+
+    def qstates(self, observations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``qpos = [θ1, θ2, target_x, target_y]`` (angles from their cosines and sines),
+        ``qvel = [ω1, ω2, 0, 0]`` (the target does not move)."""
+        obs = np.asarray(observations, dtype=np.float64)
+        theta = np.arctan2(obs[:, 2:4], obs[:, 0:2])
+        qpos = np.concatenate([theta, obs[:, 4:6]], axis=1)
+        qvel = np.concatenate([obs[:, 6:8], np.zeros((len(obs), 2))], axis=1)
+        return qpos, qvel
 
     def observations(self, demos: Any) -> np.ndarray:
         """The 11-D observations ``[N, T+1, 11]`` rebuilt from the states and the ``d_x, d_y`` features.

@@ -6,10 +6,17 @@ runs the adversarial loop (:func:`stlgan.train.adversarial.run_adversarial`) thr
 between rounds runs the current policy in the *real* simulator, adds those transitions to the
 model's data and refits it (warm start), so the model learns the states the policy actually
 visits, not only the expert's. The loop resumes from its run folder each round, so its usual
-guarantees (atomic iterations, best-policy selection by DTW score) hold unchanged.
+guarantees (atomic iterations, resume) hold unchanged.
+
+Selection in the simulator: the loop's own DTW score compares rollouts of the *learned* model
+with the demonstrations, and a policy can look expert-like there while the model is wrong about
+the states it reaches. At the end every iteration's policy is therefore run in the real simulator
+from the first states of ``selection_episodes`` demonstrations, and ``best/`` becomes the
+iteration whose real trajectories are closest to the demonstrations by DTW,
+``−Σ_i DTW(x^{i,π}_real, x^i)``. No reward is used to choose (the rewards are logged beside it).
 
 The run folder gains ``dynamics.pt`` (the final model, an ``stlgan.dynamics`` bundle) and
-``dynamics.json`` (the fit metrics of every round).
+``dynamics.json`` (the fit metrics of every round and the simulator selection).
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from stlgan import runs
 from stlgan.errors import StlganError
 
 
@@ -33,6 +41,7 @@ def run_with_learned_dynamics(
     iterations_per_round: int | None = None,
     real_rollouts: int = 200,
     dynamics_epochs: int = 30,
+    selection_episodes: int = 200,
     data_path: str | None = None,
     progress: Any = None,
 ) -> dict[str, Any]:
@@ -49,11 +58,15 @@ def run_with_learned_dynamics(
         iterations_per_round: adversarial iterations per round (default: ``config.iterations``).
         real_rollouts: real-simulator episodes of the current policy added after each round.
         dynamics_epochs: epochs of each dynamics fit.
+        selection_episodes: demonstrations whose first states start the real-simulator
+            selection of ``best/`` (0: keep the loop's own selection on the learned model).
         data_path: the demonstrations file, recorded in the run (see ``run_adversarial``).
         progress: passed to ``run_adversarial``.
 
     Returns:
-        ``run_adversarial``'s result, plus ``"dynamics"``: the fit metrics of every round.
+        ``run_adversarial``'s result (``best_iteration`` and ``best`` as chosen in the simulator
+        when ``selection_episodes > 0``), plus ``"dynamics"``: the fit metrics of every round, and
+        ``"simulator_selection"``: each iteration's real-simulator DTW score and reward.
     """
     from stlgan.artifacts import atomic_write_json
     from stlgan.nn.dynamics import Transitions, save_dynamics
@@ -65,6 +78,8 @@ def run_with_learned_dynamics(
         raise StlganError(f"system {system.name!r} has known dynamics; use the adversarial loop directly")
     if rounds < 1:
         raise StlganError(f"rounds must be a positive integer, got {rounds}")
+    if selection_episodes < 0:
+        raise StlganError(f"selection_episodes must be 0 or more, got {selection_episodes}")
     config = config or AdversarialConfig()
     per_round = int(iterations_per_round or config.iterations)
     run_path = Path(run_dir)
@@ -101,5 +116,43 @@ def run_with_learned_dynamics(
                 **metrics,
             }
         )
-    atomic_write_json(run_path / "dynamics.json", {"fits": fits})
-    return {**result, "dynamics": fits}
+    selection: list[dict[str, Any]] = []
+    if selection_episodes:
+        selection = _select_in_simulator(system, demos, run_path, result["metrics"], selection_episodes, seed)
+        best = runs.sync_best(run_path, selection, SIMULATOR_KEY)
+        result = {**result, "best_iteration": best, "best": result["metrics"][best]}
+    atomic_write_json(run_path / "dynamics.json", {"fits": fits, "simulator_selection": selection})
+    return {**result, "dynamics": fits, "simulator_selection": selection}
+
+
+#: the record field the simulator selection maximises
+SIMULATOR_KEY = "simulator_dtw_score"
+
+
+def _select_in_simulator(
+    system: Any, demos: Any, run_path: Path, records: list[dict[str, Any]], n: int, seed: int
+) -> list[dict[str, Any]]:
+    """Each iteration's real-simulator DTW score from the first states of ``n`` demonstrations."""
+    from stlgan.evaluate import dtw_score
+    from stlgan.nn.policy import load_policy
+
+    expert = np.flatnonzero(np.asarray(demos.labels) == 1)[:n]
+    if expert.size == 0:
+        raise StlganError("selecting in the simulator needs expert demonstrations (label 1)")
+    start_obs = system.observations(demos)[expert, 0]
+    expert_ag = np.asarray(demos.states, dtype=np.float64)[expert, :, : system.n_agent]
+    selection = []
+    for record in records:
+        k = int(record["iteration"])
+        policy, _ = load_policy(runs.iteration_dir(run_path, k) / "policy.pt")
+        episodes, x_ag, _ = system.simulate_policy(
+            policy, expert.size, seed=int(seed) * 1000 + 999, initial_observations=start_obs
+        )
+        selection.append(
+            {
+                "iteration": k,
+                SIMULATOR_KEY: dtw_score(x_ag, expert_ag),
+                "simulator_reward_mean": float(np.mean(episodes.returns)),  # logged, not used
+            }
+        )
+    return selection

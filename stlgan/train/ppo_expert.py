@@ -316,6 +316,7 @@ def run_episodes(
     seed: int,
     *,
     reset: Callable[[], None] | None = None,
+    initial_qstates: tuple[np.ndarray, np.ndarray] | None = None,
     progress: Progress | None = None,
 ) -> Episodes:
     """Run ``n`` episodes of ``horizon`` steps in the real MuJoCo environment, batched.
@@ -328,10 +329,19 @@ def run_episodes(
         horizon: steps per episode ``T``.
         seed: base seed of the resets.
         reset: called once before the first step (to reset a recurrent actor).
+        initial_qstates: ``(qpos [n, nq], qvel [n, nv])``: start episode ``i`` from this MuJoCo
+            state instead of the reset's random one (e.g. a demonstration's first state).
         progress: called with ``(steps_done, horizon)``.
     """
     envs = [make_env(system_name) for _ in range(n)]
     obs0 = np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(envs)])
+    if initial_qstates is not None:
+        qpos, qvel = (np.asarray(q, dtype=np.float64) for q in initial_qstates)
+        if len(qpos) != n or len(qvel) != n:
+            raise StlganError(f"initial_qstates: expected {n} states, got {len(qpos)} and {len(qvel)}")
+        for i, env in enumerate(envs):
+            env.unwrapped.set_state(qpos[i], qvel[i])
+            obs0[i] = env.unwrapped._get_obs()  # the observation of the state just set
     obs_dim = obs0.shape[1]
     m = envs[0].action_space.shape[0]
     observations = np.zeros((n, horizon + 1, obs_dim))

@@ -237,3 +237,26 @@ def test_evaluate_policy_runs_mujoco_systems_in_the_simulator_and_reports_reward
     rewards, feats, _ = pendulum.evaluate_in_simulator(policy, 3, 0)
     upright = np.all(np.abs(feats[:, :, 1]) < 0.2, axis=1)
     assert np.array_equal(rewards == 50.0, upright)
+
+
+@pytest.mark.parametrize("system", [PendulumSystem(), ReacherSystem()], ids=lambda s: s.name)
+def test_episodes_can_start_from_given_observations(extra, system):
+    """Episodes started from recorded first observations replay them (used to pair a policy's
+    real trajectories with the demonstrations for selection)."""
+    from stlgan.nn.policy import LSTMPolicy
+    from stlgan.train.ppo_expert import run_episodes
+
+    gen = np.random.default_rng(1)
+    m = system.n_controls
+    recorded = run_episodes(system.name, lambda o, _t: gen.uniform(-1, 1, (o.shape[0], m)), 3, 50, seed=11)
+    first = recorded.observations[:, 10]  # states no reset would produce
+    policy = LSTMPolicy(system.n_features, system.control_low, system.control_high, hidden_size=8)
+    episodes, _, _ = system.simulate_policy(policy, 3, seed=0, initial_observations=first)
+    # (the reacher's recorded d_x, d_y lag one sub-step, ~1e-6, behind the state just set)
+    assert np.allclose(episodes.observations[:, 0], first, atol=1e-4)
+    elsewhere, _, _ = system.simulate_policy(policy, 3, seed=0)
+    assert not np.allclose(elsewhere.observations[:, 0], first)
+    with pytest.raises(StlganError, match="expected 3 states"):
+        run_episodes(
+            system.name, lambda o, _t: np.zeros((3, m)), 3, 5, seed=0, initial_qstates=(first[:2], first[:2])
+        )

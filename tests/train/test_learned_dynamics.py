@@ -49,6 +49,13 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
     fits = json.loads((run / "dynamics.json").read_text())["fits"]
     assert [f["round"] for f in fits] == [0, 1]
     assert 0 < fits[1]["real_transitions"] <= 3 * 50 and fits[1]["transitions"] > fits[0]["transitions"]
+    # best/ is the iteration whose real-simulator trajectories are closest to the demonstrations
+    selection = json.loads((run / "dynamics.json").read_text())["simulator_selection"]
+    assert [s["iteration"] for s in selection] == [0, 1]
+    scores = [s["simulator_dtw_score"] for s in selection]
+    assert all(score < 0 for score in scores)
+    assert result["best_iteration"] == int(np.argmax(scores))
+    assert json.loads((run / "best" / "best.json").read_text())["iteration"] == result["best_iteration"]
     model, meta = load_dynamics(run / "dynamics.pt")
     assert meta["system"] == "mujoco-pendulum" and model.n_states == 4
 

@@ -4,8 +4,9 @@ For each system: the cached PPO expert's 1000 demonstrations (generated with see
 ``--demos``), then for each seed
 
 - **ours**: the adversarial loop through the learned dynamics
-  (:func:`stlgan.train.learned_dynamics.run_with_learned_dynamics`), its best policy evaluated
-  in the real simulator;
+  (:func:`stlgan.train.learned_dynamics.run_with_learned_dynamics`), its best policy (by DTW of
+  real-simulator trajectories to the demonstrations; no reward is used) evaluated in the real
+  simulator;
 - **GAIL**: :func:`stlgan.train.gail.train_gail` on the same demonstrations;
 - **expert**: the PPO expert itself;
 
@@ -95,6 +96,8 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
                     rounds=args.rounds,
                     real_rollouts=args.real_rollouts,
                     dynamics_epochs=args.dynamics_epochs,
+                    selection_episodes=args.selection_episodes,
+                    exploration_episodes=args.exploration_episodes,
                 )
                 best = result["best_iteration"]
                 policy, _ = load_policy(iteration_dir(Path(tmp) / "run", best) / "policy.pt")
@@ -107,6 +110,7 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
                 "best_iteration": best,
                 "train_seconds": round(train_seconds, 1),
                 "dynamics": result["dynamics"],
+                "simulator_selection": result["simulator_selection"],
             }
             pooled["ours"] += rewards.tolist()
         if "gail" in args.methods:
@@ -155,6 +159,19 @@ def main() -> None:
     parser.add_argument("--rollouts", type=int, default=500, help="negatives added per iteration")
     parser.add_argument("--real-rollouts", type=int, default=200)
     parser.add_argument("--dynamics-epochs", type=int, default=30)
+    parser.add_argument(
+        "--exploration-episodes",
+        type=int,
+        default=200,
+        help="random-control real episodes in every dynamics fit",
+    )
+    parser.add_argument(
+        "--selection-episodes",
+        type=int,
+        default=200,
+        help="choose the best iteration by real-simulator DTW from this many demonstrations' "
+        "first states (0: the loop's DTW through the learned model)",
+    )
     parser.add_argument(
         "--gail-steps", type=int, default=None, help="default: stlgan.train.gail.GAIL_TIMESTEPS"
     )

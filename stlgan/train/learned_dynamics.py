@@ -8,6 +8,12 @@ model's data and refits it (warm start), so the model learns the states the poli
 visits, not only the expert's. The loop resumes from its run folder each round, so its usual
 guarantees (atomic iterations, resume) hold unchanged.
 
+Exploration data: the expert's demonstrations cover only the small actions and states the
+expert uses, so a model fitted on them alone is free to be wrong elsewhere, and a policy trained
+through it can exploit that (e.g. saturated torques the model wrongly predicts to help). The
+first fit therefore also sees ``exploration_episodes`` real episodes under uniformly random
+controls (the same kind of episodes as the loop's random negatives).
+
 Selection in the simulator: the loop's own DTW score compares rollouts of the *learned* model
 with the demonstrations, and a policy can look expert-like there while the model is wrong about
 the states it reaches. At the end every iteration's policy is therefore run in the real simulator
@@ -27,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from stlgan import runs
+from stlgan.envs.mujoco import episode_lengths
 from stlgan.errors import StlganError
 
 
@@ -41,6 +48,7 @@ def run_with_learned_dynamics(
     iterations_per_round: int | None = None,
     real_rollouts: int = 200,
     dynamics_epochs: int = 30,
+    exploration_episodes: int = 200,
     selection_episodes: int = 200,
     data_path: str | None = None,
     progress: Any = None,
@@ -58,6 +66,7 @@ def run_with_learned_dynamics(
         iterations_per_round: adversarial iterations per round (default: ``config.iterations``).
         real_rollouts: real-simulator episodes of the current policy added after each round.
         dynamics_epochs: epochs of each dynamics fit.
+        exploration_episodes: real episodes under uniformly random controls added to every fit.
         selection_episodes: demonstrations whose first states start the real-simulator
             selection of ``best/`` (0: keep the loop's own selection on the learned model).
         data_path: the demonstrations file, recorded in the run (see ``run_adversarial``).
@@ -78,15 +87,22 @@ def run_with_learned_dynamics(
         raise StlganError(f"system {system.name!r} has known dynamics; use the adversarial loop directly")
     if rounds < 1:
         raise StlganError(f"rounds must be a positive integer, got {rounds}")
-    if selection_episodes < 0:
-        raise StlganError(f"selection_episodes must be 0 or more, got {selection_episodes}")
+    for name, value in (("exploration", exploration_episodes), ("selection", selection_episodes)):
+        if value < 0:
+            raise StlganError(f"{name}_episodes must be 0 or more, got {value}")
     config = config or AdversarialConfig()
     per_round = int(iterations_per_round or config.iterations)
     run_path = Path(run_dir)
-    fits = [
-        {"round": 0, "real_transitions": 0, **system.fit_dynamics(demos, epochs=dynamics_epochs, seed=seed)}
-    ]
     extra: Transitions | None = None
+    if exploration_episodes:
+        random_episodes = system.negatives(exploration_episodes, np.random.default_rng([int(seed), 7]))
+        extra = Transitions.from_trajectories(
+            random_episodes.states[:, :, : system.n_agent],
+            random_episodes.actions,
+            episode_lengths(random_episodes),
+        )
+    first = system.fit_dynamics(demos, epochs=dynamics_epochs, seed=seed, extra=extra)
+    fits = [{"round": 0, "real_transitions": 0 if extra is None else len(extra), **first}]
     result: dict[str, Any] = {}
     for r in range(rounds):
         result = run_adversarial(

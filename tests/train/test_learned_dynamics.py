@@ -43,12 +43,24 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
     )
     run = tmp_path / "run"
     result = run_with_learned_dynamics(
-        system, demos, run, config=config, seed=0, rounds=2, real_rollouts=3, dynamics_epochs=1
+        system,
+        demos,
+        run,
+        config=config,
+        seed=0,
+        rounds=2,
+        real_rollouts=3,
+        dynamics_epochs=1,
+        exploration_episodes=2,
+        selection_episodes=4,
     )
     assert result["iterations"] == 2
     fits = json.loads((run / "dynamics.json").read_text())["fits"]
     assert [f["round"] for f in fits] == [0, 1]
-    assert 0 < fits[1]["real_transitions"] <= 3 * 50 and fits[1]["transitions"] > fits[0]["transitions"]
+    # the first fit already sees the random-control episodes (a falling pole: short episodes)
+    assert 0 < fits[0]["real_transitions"] <= 2 * 50
+    added = fits[1]["real_transitions"] - fits[0]["real_transitions"]
+    assert 0 < added <= 3 * 50 and fits[1]["transitions"] == fits[0]["transitions"] + added
     # best/ is the iteration whose real-simulator trajectories are closest to the demonstrations
     selection = json.loads((run / "dynamics.json").read_text())["simulator_selection"]
     assert [s["iteration"] for s in selection] == [0, 1]

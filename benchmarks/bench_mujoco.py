@@ -72,7 +72,11 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
     config = AdversarialConfig(
         iterations=args.iterations,
         inference={"epochs": args.tlinet_epochs},
-        policy={"steps": args.policy_steps, "batch_size": args.batch_size},
+        policy={
+            "steps": args.policy_steps,
+            "batch_size": args.batch_size,
+            "control_weight": args.control_weight,
+        },
         rollouts_per_iteration=args.rollouts,
         random_negatives=args.rollouts,
         **LOOPS[args.loop],
@@ -156,6 +160,7 @@ def main() -> None:
     parser.add_argument("--tlinet-epochs", type=int, default=100)
     parser.add_argument("--policy-steps", type=int, default=150)
     parser.add_argument("--batch-size", type=int, default=128)
+    parser.add_argument("--control-weight", type=float, default=0.0, help="policy.control_weight")
     parser.add_argument("--rollouts", type=int, default=500, help="negatives added per iteration")
     parser.add_argument("--real-rollouts", type=int, default=200)
     parser.add_argument("--dynamics-epochs", type=int, default=30)

@@ -58,6 +58,12 @@ class PolicyConfig:
             the learned or given formulas' (1): a rule a person adds is a requirement, and where
             it conflicts with a learned conjunct (reach 28 m by t = 32 under a tightened speed
             limit) the rule must win. The ``mean`` objective ignores it.
+        control_weight: weight ``w_u`` of a control-effort penalty added to the loss,
+            ``w_u · mean_{j,t} Σ_i (u_i / ū_i)²`` with ``ū_i = max(|low_i|, |high_i|)`` (unit-free).
+            Robustness is indifferent to *how* a formula is satisfied; the least-effort policy
+            is the usual tie-breaker of STL control synthesis, and on systems whose cost counts
+            effort (the MuJoCo reacher) it stops the policy from jerking. 0 (default): the
+            paper's objective, robustness only.
     """
 
     steps: int = 300
@@ -71,6 +77,7 @@ class PolicyConfig:
     eval_every: int = 25
     eval_size: int = 256
     rule_weight: float = 10.0
+    control_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -91,6 +98,12 @@ class PolicyConfig:
             or self.rule_weight <= 0
         ):
             raise ConfigError(f"policy.rule_weight must be a positive number, got {self.rule_weight!r}")
+        if (
+            isinstance(self.control_weight, bool)
+            or not isinstance(self.control_weight, (int, float))
+            or self.control_weight < 0
+        ):
+            raise ConfigError(f"policy.control_weight must be a number >= 0, got {self.control_weight!r}")
         if not isinstance(self.margin, (int, float)) or self.margin < 0:
             raise ConfigError(f"policy.margin must be a number >= 0, got {self.margin!r}")
 
@@ -371,14 +384,20 @@ def _train(
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.lr)
     validation = sample_starts(system, config.eval_size, rng, env_pool)
     weights = objective.weights(config.rule_weight).to(device)
+    control_scale = torch.as_tensor(
+        np.maximum(np.abs(system.control_low), np.abs(system.control_high)), dtype=torch.float32
+    ).to(device)
     best_state, best_key, best_step = None, (-math.inf, -math.inf), 0
     loss_value = float("nan")
     rob_mean = float("nan")
     for step in range(1, config.steps + 1):
         starts = sample_starts(system, config.batch_size, rng, env_pool)
-        _, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
+        _, actions, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
         rob = objective(feats)
         loss = policy_loss(rob, config.objective, config.margin, weights)
+        if config.control_weight:
+            effort = (actions / control_scale.to(actions)).square().sum(dim=-1).mean()
+            loss = loss + config.control_weight * effort
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         if config.grad_clip > 0:

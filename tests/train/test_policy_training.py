@@ -81,6 +81,24 @@ def test_a_heavier_rule_wins_a_conflict_with_a_learned_conjunct():
     assert kept[10.0] > kept[0.1] + 0.3
 
 
+def test_the_control_weight_trades_effort_for_nothing_once_the_formula_holds():
+    # The formula holds for any policy (the robot stays in the room), so with a control weight
+    # the loss is pure effort and the policy learns to barely act; without it, nothing pulls.
+    system = get_system("navigation")
+    objective = build_objective(system, formulas=[parse("G[0,24] (p_y > -100)")])
+    starts = sample_starts(system, 32, np.random.default_rng(4))
+    effort = {}
+    for weight in (0.0, 1.0):
+        cfg = PolicyConfig(**{**TINY.to_dict(), "steps": 20, "control_weight": weight})
+        policy, metrics = train_policy(system, objective, config=cfg, seed=2)
+        with torch.no_grad():
+            actions = rollout(system, policy, starts.x_ag0, starts.env_traj)[1]
+        scale = torch.as_tensor(np.maximum(abs(system.control_low), abs(system.control_high)))
+        effort[weight] = float((actions / scale).square().sum(-1).mean())
+        assert metrics["satisfaction"] == 1.0
+    assert effort[1.0] < 0.5 * effort[0.0]
+
+
 def test_objective_refuses_unknown_signals_and_windows_starting_past_the_end():
     system = get_system("navigation")
     with pytest.raises(SignalError, match="v_eg.*p_x, p_y, d_g1, d_g2, d_o"):
@@ -132,3 +150,5 @@ def test_config_rejects_unknown_keys_and_bad_values():
         PolicyConfig(steps=0)
     with pytest.raises(ConfigError, match="rule_weight"):
         PolicyConfig(rule_weight=0)
+    with pytest.raises(ConfigError, match="control_weight"):
+        PolicyConfig(control_weight=-1)

@@ -120,12 +120,30 @@ def relax_conjuncts_(
 ) -> int:
     """Loosen the thresholds of a conjunction's branches until each accepts ``coverage`` of the positives.
 
+    :func:`fit_conjuncts_` without tightening; returns the number of branches loosened.
+    """
+    return fit_conjuncts_(net, positives, masks, coverage, digits, tighten=False)[0]
+
+
+def fit_conjuncts_(
+    net: TLINet,
+    positives: torch.Tensor,
+    masks: Sequence[torch.Tensor] | None = None,
+    coverage: float = 1.0,
+    digits: int = 2,
+    *,
+    tighten: bool = False,
+) -> tuple[int, int]:
+    """Move each threshold of a conjunction's branches so that it accepts ``coverage`` of the positives.
+
     Applies to a network that decodes to a conjunction of temporal branches (one Boolean layer of
-    one ∧ module, coordinate predicates); anything else is left as it is (returns 0). A branch
-    ``O_[a,b] (s·(y_c − θ) > 0)`` has exact robustness ``r`` that moves one-for-one with ``θ``,
-    so ``θ ← θ − s·δ`` with ``δ = −quantile_{1−coverage}(r over the positives)`` (when that is > 0)
-    makes it accept that share; the new θ is rounded outwards on the grid of
-    :func:`snap_thresholds_`, so the rounding never takes the acceptance back.
+    one ∧ module, coordinate predicates); anything else is left as it is (returns ``(0, 0)``). A
+    branch ``O_[a,b] (s·(y_c − θ) > 0)`` has exact robustness ``r`` that moves one-for-one with
+    ``θ``, so ``θ ← θ + s·q`` with ``q = quantile_{1−coverage}(r over the positives)`` makes it
+    accept that share. ``q < 0`` (the branch rejects too many) loosens it; ``q > 0`` (it accepts
+    more, with room to spare) tightens it onto the positives' envelope, only with ``tighten``.
+    The new θ is rounded outwards on the grid of :func:`snap_thresholds_`, so the rounding never
+    takes the acceptance back.
 
     Args:
         net: the network (changed in place).
@@ -133,9 +151,11 @@ def relax_conjuncts_(
         masks: the decoded operand selections (default ``p ≥ 0.5``).
         coverage: the share of positives every selected branch must accept, in (0, 1].
         digits: the rounding grid (as :func:`snap_thresholds_`).
+        tighten: also move thresholds inwards (a TLINet margin-maximising threshold sits halfway
+            between positives and negatives; tightened, the formula says what the expert does).
 
     Returns:
-        The number of branches loosened.
+        ``(loosened, tightened)``: how many branches moved each way.
     """
     pred = net.predicates
     masks = net.hard_masks() if masks is None else masks
@@ -146,24 +166,27 @@ def relax_conjuncts_(
         or bool(net.boolean[0].disjunction_mask()[0])
         or positives.shape[0] == 0
     ):
-        return 0
+        return 0, 0
     selected = masks[0][0].nonzero().flatten()
-    branches = net.branches(positives, hard=True)  # [N, P], real units
+    with torch.no_grad():
+        branches = net.branches(positives, hard=True)  # [N, P], real units
     sign, theta = pred.real_units()
     step = threshold_grid(net, digits)
-    loosened = 0
+    moved = [0, 0]
     for i in selected.tolist():
-        shortfall = -float(torch.quantile(branches[:, i], 1.0 - coverage))
-        if shortfall <= 0:
+        spare = float(torch.quantile(branches[:, i], 1.0 - coverage))
+        if spare == 0 or (spare > 0 and not tighten):
             continue
-        target = theta[i] - sign[i] * shortfall
+        target = theta[i] + sign[i] * spare
         # outwards: down for "y > θ", up for "y < θ"
         rounded = (
             torch.floor(target / step[i]) * step[i] if sign[i] > 0 else torch.ceil(target / step[i]) * step[i]
         )
+        if spare > 0 and bool(rounded == theta[i]):
+            continue  # within one rounding step already
         set_thresholds_(net, rounded, i)
-        loosened += 1
-    return loosened
+        moved[spare > 0] += 1
+    return moved[0], moved[1]
 
 
 def decode_intervals(net: TLINet) -> list[list[Interval]]:

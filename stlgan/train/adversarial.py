@@ -87,6 +87,12 @@ class AdversarialConfig:
             formula until it accepts this share of the positives (conjunction-shaped networks
             only), so that accumulated conjuncts do not reject ever more of the expert's
             demonstrations; None keeps the trained thresholds.
+        tighten_conjuncts: with ``conjunct_coverage``, also tighten the conjuncts that accept more
+            than that share onto the demonstrations' envelope. TLINet puts a threshold halfway
+            between positives and negatives, so a formula can be far looser than what the expert
+            does (a fingertip "within 0.1 of the target" when the expert gets within 0.01), and a
+            policy that satisfies it need not be expert-like; tightened, the formula says what
+            the expert does.
         selection: which iteration ``best/`` holds: ``"dtw"`` (the paper: the highest DTW score)
             or ``"last"`` (the latest; natural with ``accumulate_formulas``, where the
             specification only tightens).
@@ -107,6 +113,7 @@ class AdversarialConfig:
     # ``accumulate_formulas: false, selection: dtw, policy_objective: network``.
     accumulate_formulas: bool = True
     conjunct_coverage: float | None = None
+    tighten_conjuncts: bool = False
     selection: str = "last"
     policy_objective: str = "formula"
 
@@ -129,7 +136,7 @@ class AdversarialConfig:
                 raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {getattr(self, name)!r}")
         if not isinstance(self.inference, dict):
             raise ConfigError("inference: expected a mapping of TLINet config keys")
-        for name in ("warm_start_inference", "accumulate_formulas"):
+        for name in ("warm_start_inference", "accumulate_formulas", "tighten_conjuncts"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not isinstance(self.rules, list) or not all(isinstance(r, str) for r in self.rules):
@@ -355,6 +362,7 @@ def run_adversarial(
             tuple(system.feature_names),
             rules=frozen,
             conjunct_coverage=config.conjunct_coverage,
+            tighten_conjuncts=config.tighten_conjuncts,
             seed=derived_seed(seed, k, 2),
             progress=_phase_reporter(report, k, "inference"),
         )
@@ -494,6 +502,7 @@ def _train_inference(
     *,
     rules: list[Any],
     conjunct_coverage: float | None,
+    tighten_conjuncts: bool,
     seed: int,
     progress: Callable[..., None] | None,
 ) -> tuple[Any, dict[str, Any]]:
@@ -507,6 +516,7 @@ def _train_inference(
         feature_names,
         rules=rules,
         conjunct_coverage=conjunct_coverage,
+        tighten_conjuncts=tighten_conjuncts,
         seed=seed,
         progress=progress,
     )

@@ -28,7 +28,7 @@ import torch
 
 from stlgan.errors import SchemaError, StlganError
 from stlgan.nn.config import TLINetConfig, default_config
-from stlgan.nn.decode import greedy_prune, misclassified, relax_conjuncts_, snap_thresholds_
+from stlgan.nn.decode import fit_conjuncts_, greedy_prune, misclassified, snap_thresholds_
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.tlinet import TLINet
 
@@ -145,6 +145,7 @@ def train_inference(
     prune: bool = True,
     round_thresholds: bool = True,
     conjunct_coverage: float | None = None,
+    tighten_conjuncts: bool = False,
 ) -> tuple[InferenceModel, dict[str, Any]]:
     """Train TLINet (∧ frozen rules) to separate positive from negative trajectories.
 
@@ -166,7 +167,9 @@ def train_inference(
             (:func:`~stlgan.nn.decode.snap_thresholds_`) before pruning and scoring.
         conjunct_coverage: after pruning, loosen each conjunct of a conjunction-shaped network
             until it accepts this share of the training positives
-            (:func:`~stlgan.nn.decode.relax_conjuncts_`); None leaves the thresholds as trained.
+            (:func:`~stlgan.nn.decode.fit_conjuncts_`); None leaves the thresholds as trained.
+        tighten_conjuncts: with ``conjunct_coverage``, also tighten the conjuncts that accept more
+            than that share, onto the positives' envelope (metrics ``loosened``, ``tightened``).
 
     Returns:
         ``(model, metrics)``: metrics holds ``train_mcr``, ``val_mcr`` (None without validation
@@ -303,12 +306,15 @@ def train_inference(
         model.decode_masks = greedy_prune(
             net, x_train, y_train, net.hard_masks(), extra=model.rule_robustness(x_train)
         )
-    loosened = 0
+    loosened = tightened = 0
     if conjunct_coverage is not None:
-        loosened = relax_conjuncts_(net, x_train[y_train > 0], model.decode_masks, conjunct_coverage)
+        loosened, tightened = fit_conjuncts_(
+            net, x_train[y_train > 0], model.decode_masks, conjunct_coverage, tighten=tighten_conjuncts
+        )
     metrics = evaluate_formula(model, x_train, y_train, x_val, y_val)
     metrics.update(
         loosened=loosened,
+        tightened=tightened,
         epochs=epochs,
         best_epoch=best[1],
         epsilon=float(net.epsilon.detach()),

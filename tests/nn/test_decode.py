@@ -213,6 +213,25 @@ def test_relaxed_conjuncts_accept_the_positives_and_stay_exactly_decodable(rng):
     assert relax_conjuncts_(net, positives, coverage=1.0) == 0  # already accepts them all
 
 
+def test_tightened_conjuncts_hug_the_positives_envelope(rng):
+    from stlgan.nn.decode import fit_conjuncts_
+
+    net = TLINet(default_config(2, 10, temporal=[TemporalLayerConfig(tau=1.0)]))
+    with torch.no_grad():
+        net.predicates.b.copy_(torch.tensor([1.0, -2.0, 0.5, -0.25], dtype=torch.float64))
+    # G[0,5](x > 1) ∧ F[3,9](y < 0.25) on positives far inside both: x ≈ 3, y ≈ −1
+    _set_network(net, [(0, 5), (1, 2), (2, 8), (3, 9)], [0.0, 0.0, 1.0, 1.0], [[1.0, 0.0, 0.0, 1.0]], [0.0])
+    positives = torch.as_tensor(rng.normal(loc=[3.0, -1.0], scale=0.1, size=(400, 11, 2)))
+    assert fit_conjuncts_(net, positives, coverage=0.95) == (0, 0)  # loosening only: nothing to do
+    assert fit_conjuncts_(net, positives, coverage=0.95, tighten=True) == (0, 2)
+    always, eventually = decode_tlinet(net, ("x", "y")).operands
+    assert 2.5 < always.child.bound < 3.0 and -1.2 < eventually.child.bound < -0.9
+    for conjunct in (always, eventually):
+        accepted = (robustness(conjunct, positives.numpy(), ("x", "y")) > 0).mean()
+        assert 0.95 <= accepted < 0.995  # the envelope, rounded outwards
+    assert fit_conjuncts_(net, positives, coverage=0.95, tighten=True) == (0, 0)  # a fixed point
+
+
 def test_relaxing_leaves_a_disjunction_alone(rng):
     from stlgan.nn.decode import relax_conjuncts_
 

@@ -49,6 +49,15 @@ def generate(
         bool,
         typer.Option("--retrain", help="MuJoCo systems: train a new PPO expert, replacing the cached one."),
     ] = False,
+    train_more: Annotated[
+        int | None,
+        typer.Option(
+            "--train-more",
+            metavar="STEPS",
+            help="MuJoCo systems: continue training the cached PPO expert for STEPS more steps "
+            "(its weights and observation statistics), replacing it in the cache.",
+        ),
+    ] = None,
 ) -> None:
     """Generate demonstrations of a case-study system (reproducible; written atomically)."""
     from stlgan.envs import get_system
@@ -58,8 +67,11 @@ def generate(
     if hasattr(system, "cache_dir"):  # the MuJoCo systems' PPO expert cache (stlgan.train.ppo_expert)
         system.cache_dir = None if cache is None else str(cache)
         system.retrain = retrain  # type: ignore[attr-defined]
-    elif cache is not None or retrain:
-        raise fail(f"--cache and --retrain apply to the MuJoCo systems only, not {system.name}")
+        if train_more is not None and train_more < 1:
+            raise fail(f"--train-more must be a positive number of steps, got {train_more}")
+        system.train_more = train_more  # type: ignore[attr-defined]
+    elif cache is not None or retrain or train_more is not None:
+        raise fail(f"--cache, --retrain and --train-more apply to the MuJoCo systems only, not {system.name}")
     size = DEFAULT_SIZES.get(system.name, 100) if n is None else n
     with _progress(f"generating {system.name}") as update:
         demos = generate_demonstrations(system, size, negatives=negatives, seed=seed, progress=update)

@@ -80,6 +80,7 @@ class MujocoSystem(System):
             None (fit one with :meth:`fit_dynamics` before rolling out).
         cache_dir: the PPO expert cache (default :func:`stlgan.train.ppo_expert.default_cache_dir`).
         retrain: train a new PPO expert (replacing the cached one) the next time :meth:`expert` runs.
+            (:attr:`train_more`, when set, continues training the expert that many steps then.)
     """
 
     horizon = HORIZON
@@ -89,6 +90,7 @@ class MujocoSystem(System):
         self.dynamics = dynamics
         self.cache_dir = cache_dir
         self.retrain = retrain
+        self.train_more: int | None = None  # continue the cached expert this many steps, once
 
     def params(self) -> dict[str, Any]:
         return {**super().params(), "gym_id": self.gym_id, "dynamics": "learned"}
@@ -243,8 +245,10 @@ class MujocoSystem(System):
         from stlgan.train.ppo_expert import expert_episodes, get_expert
 
         n = check_count(n)
-        expert, trained = get_expert(self.name, cache_dir=self.cache_dir, retrain=self.retrain)
-        self.retrain = False  # retrain once, not on every call
+        expert, trained = get_expert(
+            self.name, cache_dir=self.cache_dir, retrain=self.retrain, train_more=self.train_more
+        )
+        self.retrain, self.train_more = False, None  # train once, not on every call
         episodes = expert_episodes(
             expert, n, self.horizon, seed=int(rng.integers(2**31 - n)), progress=progress
         )

@@ -208,12 +208,14 @@ class PPOExpert:
 
 
 # ---------------------------------------------------------------------- training
-def new_ppo(system_name: str, venv: Any, seed: int) -> Any:
-    """An untrained SB3 ``PPO`` on ``venv`` with the system's expert settings (seeds ``venv`` too)."""
+def new_ppo(system_name: str, venv: Any, seed: int, net_arch: tuple[int, ...] | None = None) -> Any:
+    """An untrained SB3 ``PPO`` on ``venv`` with the system's expert settings (seeds ``venv`` too);
+    ``net_arch`` overrides the settings' hidden layer sizes."""
     require_extra("stable_baselines3")
     from stable_baselines3 import PPO
 
     settings = EXPERT_SETTINGS[system_name]
+    arch = list(settings.net_arch if net_arch is None else net_arch)
     venv.seed(seed)
     return PPO(
         "MlpPolicy",
@@ -221,7 +223,7 @@ def new_ppo(system_name: str, venv: Any, seed: int) -> Any:
         seed=seed,
         verbose=0,
         device="cpu",
-        policy_kwargs={"net_arch": dict(pi=list(settings.net_arch), vf=list(settings.net_arch))},
+        policy_kwargs={"net_arch": dict(pi=arch, vf=arch)},
         **settings.ppo,
     )
 
@@ -232,6 +234,7 @@ def train_expert(
     timesteps: int | None = None,
     seed: int = 0,
     progress: Progress | None = None,
+    start_from: PPOExpert | None = None,
 ) -> PPOExpert:
     """Train a PPO expert on the real MuJoCo environment of ``system_name``.
 
@@ -243,6 +246,9 @@ def train_expert(
         timesteps: training steps (default: :data:`EXPERT_SETTINGS`).
         seed: seeds PPO and the environment.
         progress: called with ``(steps_done, timesteps)`` as training advances.
+        start_from: continue training this expert (its policy and value weights and its
+            observation statistics) for ``timesteps`` more steps; the reward statistics and
+            Adam's moments start afresh.
     """
     require_extra("stable_baselines3")
     from stable_baselines3.common.callbacks import BaseCallback
@@ -267,19 +273,35 @@ def train_expert(
         norm_reward=True,
         gamma=settings.ppo.get("gamma", 0.99),
     )
-    model = new_ppo(system_name, venv, seed)
+    if start_from is not None and start_from.system_name != system_name:
+        raise StlganError(f"cannot continue a {start_from.system_name} expert as {system_name}")
+    net_arch = settings.net_arch if start_from is None else start_from.net_arch
+    model = new_ppo(system_name, venv, seed, net_arch)
+    trained_before = 0
+    if start_from is not None:
+        import torch
+
+        model.policy.load_state_dict(start_from.policy.state_dict())
+        trained_before = int(start_from.info.get("timesteps", 0))
+        obs_stats: Any = venv.obs_rms
+        obs_stats.mean = start_from.obs_mean.copy()
+        obs_stats.var = start_from.obs_var.copy()
+        obs_stats.count = float(max(trained_before, 1))
+        torch.manual_seed(seed)
     model.learn(total_timesteps=total, callback=_Report())
     obs_rms: Any = venv.obs_rms  # one RunningMeanStd for a Box observation
     if progress is not None:
         progress(total, total)
-    expert = PPOExpert(
-        system_name,
-        model.policy.state_dict(),
-        obs_rms.mean,
-        obs_rms.var,
-        settings.net_arch,
-        {"timesteps": total, "seed": seed, "train_seconds": round(time.perf_counter() - started, 1)},
-    )
+    done = int(model.num_timesteps)  # whole rollouts: at least the ``total`` asked for
+    info: dict[str, Any] = {
+        "timesteps": trained_before + done,
+        "seed": seed,
+        "train_seconds": round(time.perf_counter() - started, 1),
+    }
+    if start_from is not None:
+        info["train_seconds"] += float(start_from.info.get("train_seconds", 0.0))
+        info["continued"] = [*start_from.info.get("continued", []), done]
+    expert = PPOExpert(system_name, model.policy.state_dict(), obs_rms.mean, obs_rms.var, net_arch, info)
     venv.close()
     return expert
 
@@ -458,8 +480,12 @@ def get_expert(
     timesteps: int | None = None,
     seed: int = 0,
     progress: Progress | None = None,
+    train_more: int | None = None,
 ) -> tuple[PPOExpert, bool]:
     """Load the cached expert, or train (and cache) one when there is none or ``retrain`` is set.
+
+    ``train_more`` continues training the cached expert (or the new one, with ``retrain``) for
+    that many more steps and replaces it in the cache.
 
     Returns:
         ``(expert, trained)``: ``trained`` tells whether PPO ran now.
@@ -467,12 +493,26 @@ def get_expert(
     Raises:
         ArtifactError: the cached expert is corrupt and ``retrain`` is not set.
     """
-    if not retrain:
-        cached = load_cached_expert(system_name, cache_dir)
-        if cached is not None:
-            return cached, False
-    expert = train_expert(system_name, timesteps=timesteps, seed=seed, progress=progress)
+    if train_more is not None and train_more < 1:
+        raise StlganError(f"--train-more must be a positive number of steps, got {train_more}")
+    cached = None if retrain else load_cached_expert(system_name, cache_dir)
+    if cached is not None and train_more is None:
+        return cached, False
+    if cached is None:
+        cached = train_expert(system_name, timesteps=timesteps, seed=seed, progress=progress)
+        if train_more is None:
+            return _evaluated_and_stored(cached, seed, cache_dir), True
+    expert = train_expert(
+        system_name, timesteps=train_more, seed=seed + 1, progress=progress, start_from=cached
+    )
+    return _evaluated_and_stored(expert, seed, cache_dir), True
+
+
+def _evaluated_and_stored(
+    expert: PPOExpert, seed: int, cache_dir: str | os.PathLike[str] | None
+) -> PPOExpert:
+    """Record a 20-episode evaluation return in ``expert.info`` and write it into the cache."""
     evaluation = expert_episodes(expert, 20, 50, seed=10_000 + seed)
     expert.info["eval_return_mean"] = float(evaluation.returns.mean())
     store_expert(expert, cache_dir)
-    return expert, True
+    return expert

@@ -55,6 +55,34 @@ def test_a_corrupt_cached_expert_is_refused_and_names_retrain(cli, cached_expert
 def test_cache_options_are_refused_for_other_systems(cli, tmp_path):
     result = cli("generate", "navigation", "-n", "2", "--retrain", "-o", str(tmp_path / "d.npz"))
     assert result.exit_code == 2 and "MuJoCo systems only" in result.stderr
+    result = cli("generate", "navigation", "-n", "2", "--train-more", "5", "-o", str(tmp_path / "d.npz"))
+    assert result.exit_code == 2 and "MuJoCo systems only" in result.stderr
+
+
+def test_train_more_continues_the_cached_expert_and_replaces_it(cli, cached_expert, tmp_path):
+    from stlgan.train.ppo_expert import load_cached_expert
+
+    before = load_cached_expert("mujoco-pendulum", cached_expert)
+    out = tmp_path / "demos.npz"
+    args = ("generate", "mujoco-pendulum", "-n", "2", "--cache", str(cached_expert), "-o", str(out))
+    result = cli(*args, "--train-more", "64")
+    assert result.exit_code == 0, result.stderr
+    manifest = json.loads((cached_expert / "mujoco-pendulum.json").read_text())
+    (more,) = manifest["continued"]  # whole PPO rollouts: at least the 64 steps asked for
+    assert more >= 64 and manifest["timesteps"] == before.info["timesteps"] + more
+    from stlgan.data import load_demonstrations
+
+    assert load_demonstrations(out).meta["expert"]["trained_now"] is True
+    after = load_cached_expert("mujoco-pendulum", cached_expert)  # the checksum matches
+    # continued from the cached weights and statistics, not from scratch
+    assert not np.array_equal(after.obs_mean, before.obs_mean)
+    changed = [
+        not np.allclose(a.detach().numpy(), b.detach().numpy())
+        for a, b in zip(after.policy.state_dict().values(), before.policy.state_dict().values(), strict=True)
+    ]
+    assert any(changed)
+    bad = cli(*args, "--train-more", "0")
+    assert bad.exit_code == 2 and "--train-more must be a positive" in bad.stderr
 
 
 def test_evaluate_reports_the_environment_reward(cli, tmp_path):

@@ -298,7 +298,8 @@ def train_expert(
         "seed": seed,
         "train_seconds": round(time.perf_counter() - started, 1),
     }
-    if start_from is not None:
+    if start_from is not None:  # the first training's seed; each continuation's steps
+        info["seed"] = start_from.info.get("seed", seed)
         info["train_seconds"] += float(start_from.info.get("train_seconds", 0.0))
         info["continued"] = [*start_from.info.get("continued", []), done]
     expert = PPOExpert(system_name, model.policy.state_dict(), obs_rms.mean, obs_rms.var, net_arch, info)

@@ -70,6 +70,7 @@ def test_train_more_continues_the_cached_expert_and_replaces_it(cli, cached_expe
     manifest = json.loads((cached_expert / "mujoco-pendulum.json").read_text())
     (more,) = manifest["continued"]  # whole PPO rollouts: at least the 64 steps asked for
     assert more >= 64 and manifest["timesteps"] == before.info["timesteps"] + more
+    assert manifest["seed"] == before.info["seed"]
     from stlgan.data import load_demonstrations
 
     assert load_demonstrations(out).meta["expert"]["trained_now"] is True

@@ -18,8 +18,9 @@ Selection in the simulator: the loop's own DTW score compares rollouts of the *l
 with the demonstrations, and a policy can look expert-like there while the model is wrong about
 the states it reaches. At the end every iteration's policy is therefore run in the real simulator
 from the first states of ``selection_episodes`` demonstrations, and ``best/`` becomes the
-iteration whose real trajectories are closest to the demonstrations by DTW,
-``−Σ_i DTW(x^{i,π}_real, x^i)``. No reward is used to choose (the rewards are logged beside it).
+iteration whose real trajectories are closest to the demonstrations by DTW over the features,
+each scaled by its spread in the demonstrations, ``−Σ_i DTW(y^{i,π}_real / σ, y^i / σ)``.
+No reward is used to choose (the rewards are logged beside it).
 
 The run folder gains ``dynamics.pt`` (the final model, an ``stlgan.dynamics`` bundle) and
 ``dynamics.json`` (the fit metrics of every round and the simulator selection).
@@ -31,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from stlgan import runs
 from stlgan.envs.mujoco import episode_lengths
@@ -148,7 +150,13 @@ SIMULATOR_KEY = "simulator_dtw_score"
 def _select_in_simulator(
     system: Any, demos: Any, run_path: Path, records: list[dict[str, Any]], n: int, seed: int
 ) -> list[dict[str, Any]]:
-    """Each iteration's real-simulator DTW score from the first states of ``n`` demonstrations."""
+    """Each iteration's real-simulator DTW score from the first states of ``n`` demonstrations.
+
+    The score compares *features* (the signals the formulas are about), each column divided by
+    its spread in the demonstrations: the agent state alone cannot tell whether the reacher's
+    fingertip is at the target (the target is environment state), and unscaled, the joint
+    velocities (rad/s) would outweigh everything else.
+    """
     from stlgan.evaluate import dtw_score
     from stlgan.nn.policy import load_policy
 
@@ -156,18 +164,23 @@ def _select_in_simulator(
     if expert.size == 0:
         raise StlganError("selecting in the simulator needs expert demonstrations (label 1)")
     start_obs = system.observations(demos)[expert, 0]
-    expert_ag = np.asarray(demos.states, dtype=np.float64)[expert, :, : system.n_agent]
+    all_feats = np.asarray(demos.features, dtype=np.float64)
+    scale = all_feats.reshape(-1, all_feats.shape[-1]).std(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    expert_feats = all_feats[expert] / scale
     selection = []
     for record in records:
         k = int(record["iteration"])
         policy, _ = load_policy(runs.iteration_dir(run_path, k) / "policy.pt")
-        episodes, x_ag, _ = system.simulate_policy(
+        episodes, x_ag, x_env = system.simulate_policy(
             policy, expert.size, seed=int(seed) * 1000 + 999, initial_observations=start_obs
         )
+        with torch.no_grad():
+            feats = system.features(torch.as_tensor(x_ag), torch.as_tensor(x_env)).numpy()
         selection.append(
             {
                 "iteration": k,
-                SIMULATOR_KEY: dtw_score(x_ag, expert_ag),
+                SIMULATOR_KEY: dtw_score(feats / scale, expert_feats),
                 "simulator_reward_mean": float(np.mean(episodes.returns)),  # logged, not used
             }
         )

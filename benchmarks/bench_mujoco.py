@@ -15,9 +15,12 @@ prints the table (mean ± std over all episodes of all seeds, as the paper pools
 initialisations), the per-seed means, every learned formula and the wall time of each run, and
 writes them as JSON (``--json-out``).
 
-Example (the run recorded in docs/benchmarks.md)::
+Example (docs/benchmarks.md records the exact commands of each table, one process per seed for
+the reacher)::
 
-    nice python benchmarks/bench_mujoco.py --systems mujoco-pendulum mujoco-reacher --seeds 0 1 2
+    python benchmarks/bench_mujoco.py --systems mujoco-pendulum --seeds 0 1 2 --iterations 2 --rounds 2
+    python benchmarks/bench_mujoco.py --systems mujoco-reacher --seeds 0 --loop accumulate \
+        --iterations 3 --rounds 2 --control-weight 1
 """
 
 from __future__ import annotations

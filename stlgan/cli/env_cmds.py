@@ -67,8 +67,6 @@ def generate(
     if hasattr(system, "cache_dir"):  # the MuJoCo systems' PPO expert cache (stlgan.train.ppo_expert)
         system.cache_dir = None if cache is None else str(cache)
         system.retrain = retrain  # type: ignore[attr-defined]
-        if train_more is not None and train_more < 1:
-            raise fail(f"--train-more must be a positive number of steps, got {train_more}")
         system.train_more = train_more  # type: ignore[attr-defined]
     elif cache is not None or retrain or train_more is not None:
         raise fail(f"--cache, --retrain and --train-more apply to the MuJoCo systems only, not {system.name}")

@@ -119,6 +119,18 @@ class MujocoSystem(System):
             )
         return self.dynamics(x_ag, u)
 
+    def transitions(self, demos: Any):
+        """The agent-state :class:`~stlgan.nn.dynamics.Transitions` of ``demos`` (states and actions;
+        padding after an early termination, recorded in ``meta["lengths"]``, is skipped)."""
+        from stlgan.nn.dynamics import Transitions
+
+        if demos.actions is None:
+            raise SchemaError(f"fitting the {self.name} dynamics needs demonstrations with actions")
+        self._check_states(demos)
+        return Transitions.from_trajectories(
+            demos.states[:, :, : self.n_agent], demos.actions, episode_lengths(demos)
+        )
+
     def fit_dynamics(
         self, demos: Any, *, epochs: int = 30, seed: int = 0, extra: Any = None
     ) -> dict[str, float]:
@@ -134,14 +146,9 @@ class MujocoSystem(System):
         Returns:
             the fit's metrics (``train_mse``, ``val_mse``, ``transitions``).
         """
-        from stlgan.nn.dynamics import DynamicsModel, Transitions, fit_dynamics
+        from stlgan.nn.dynamics import DynamicsModel, fit_dynamics
 
-        if demos.actions is None:
-            raise SchemaError(f"fitting the {self.name} dynamics needs demonstrations with actions")
-        self._check_states(demos)
-        data = Transitions.from_trajectories(
-            demos.states[:, :, : self.n_agent], demos.actions, episode_lengths(demos)
-        )
+        data = self.transitions(demos)
         if extra is not None:
             data = data.concat(extra)
         if self.dynamics is None:

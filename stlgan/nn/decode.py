@@ -110,7 +110,6 @@ def set_thresholds_(net: TLINet, theta: torch.Tensor, index: int | slice = slice
     pred.b.data[index] = pred.a[index] * (theta - pred.offset[c]) / pred.scale[c]
 
 
-@torch.no_grad()
 def relax_conjuncts_(
     net: TLINet,
     positives: torch.Tensor,
@@ -125,6 +124,7 @@ def relax_conjuncts_(
     return fit_conjuncts_(net, positives, masks, coverage, digits, tighten=False)[0]
 
 
+@torch.no_grad()
 def fit_conjuncts_(
     net: TLINet,
     positives: torch.Tensor,
@@ -168,8 +168,7 @@ def fit_conjuncts_(
     ):
         return 0, 0
     selected = masks[0][0].nonzero().flatten()
-    with torch.no_grad():
-        branches = net.branches(positives, hard=True)  # [N, P], real units
+    branches = net.branches(positives, hard=True)  # [N, P], real units
     sign, theta = pred.real_units()
     step = threshold_grid(net, digits)
     moved = [0, 0]

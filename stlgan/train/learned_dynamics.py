@@ -35,7 +35,6 @@ import numpy as np
 import torch
 
 from stlgan import runs
-from stlgan.envs.mujoco import episode_lengths
 from stlgan.errors import StlganError
 
 
@@ -97,11 +96,8 @@ def run_with_learned_dynamics(
     run_path = Path(run_dir)
     extra: Transitions | None = None
     if exploration_episodes:
-        random_episodes = system.negatives(exploration_episodes, np.random.default_rng([int(seed), 7]))
-        extra = Transitions.from_trajectories(
-            random_episodes.states[:, :, : system.n_agent],
-            random_episodes.actions,
-            episode_lengths(random_episodes),
+        extra = system.transitions(
+            system.negatives(exploration_episodes, np.random.default_rng([int(seed), 7]))
         )
     first = system.fit_dynamics(demos, epochs=dynamics_epochs, seed=seed, extra=extra)
     fits = [{"round": 0, "real_transitions": 0 if extra is None else len(extra), **first}]

@@ -90,22 +90,18 @@ class PolicyConfig:
                 raise ConfigError(f"policy.{name} must be a positive integer, got {value!r}")
         if self.eval_every < 0:
             raise ConfigError(f"policy.eval_every must be >= 0, got {self.eval_every!r}")
-        if not (isinstance(self.lr, (int, float)) and self.lr > 0):
-            raise ConfigError(f"policy.lr must be a positive number, got {self.lr!r}")
-        if (
-            isinstance(self.rule_weight, bool)
-            or not isinstance(self.rule_weight, (int, float))
-            or self.rule_weight <= 0
+        # (name, whether 0 is allowed): real numbers, booleans refused
+        for name, zero_ok in (
+            ("lr", False),
+            ("rule_weight", False),
+            ("control_weight", True),
+            ("margin", True),
         ):
-            raise ConfigError(f"policy.rule_weight must be a positive number, got {self.rule_weight!r}")
-        if (
-            isinstance(self.control_weight, bool)
-            or not isinstance(self.control_weight, (int, float))
-            or self.control_weight < 0
-        ):
-            raise ConfigError(f"policy.control_weight must be a number >= 0, got {self.control_weight!r}")
-        if not isinstance(self.margin, (int, float)) or self.margin < 0:
-            raise ConfigError(f"policy.margin must be a number >= 0, got {self.margin!r}")
+            value = getattr(self, name)
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not number or value < 0 or (value == 0 and not zero_ok):
+                wanted = "a number >= 0" if zero_ok else "a positive number"
+                raise ConfigError(f"policy.{name} must be {wanted}, got {value!r}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None, where: str = "policy") -> PolicyConfig:

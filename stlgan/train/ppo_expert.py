@@ -279,15 +279,12 @@ def train_expert(
     model = new_ppo(system_name, venv, seed, net_arch)
     trained_before = 0
     if start_from is not None:
-        import torch
-
         model.policy.load_state_dict(start_from.policy.state_dict())
         trained_before = int(start_from.info.get("timesteps", 0))
         obs_stats: Any = venv.obs_rms
         obs_stats.mean = start_from.obs_mean.copy()
         obs_stats.var = start_from.obs_var.copy()
         obs_stats.count = float(max(trained_before, 1))
-        torch.manual_seed(seed)
     model.learn(total_timesteps=total, callback=_Report())
     obs_rms: Any = venv.obs_rms  # one RunningMeanStd for a Box observation
     if progress is not None:

@@ -105,10 +105,10 @@ def train_gail(
     settings = EXPERT_SETTINGS[system.name]
     torch.manual_seed(seed)
     started = time.perf_counter()
-    venv = DummyVecEnv([lambda: make_env(system.name)])
+    venv = DummyVecEnv([lambda: make_env(system.name)] * settings.n_envs)
     learner = new_ppo(system.name, venv, seed)
     reward_net = BasicRewardNet(venv.observation_space, venv.action_space, normalize_input_layer=RunningNorm)
-    n_steps = int(settings.ppo.get("n_steps", 2048))
+    n_steps = int(settings.ppo.get("n_steps", 2048)) * settings.n_envs  # one PPO rollout
     obs_dim = int(np.prod(venv.observation_space.shape or (1,)))
     with tempfile.TemporaryDirectory(prefix="stlgan-gail-") as log_dir:
         trainer = GAIL(

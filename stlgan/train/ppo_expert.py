@@ -52,34 +52,43 @@ class ExpertSettings:
         timesteps: environment steps of PPO training.
         ppo: keyword arguments of ``stable_baselines3.PPO`` (hyperparameters).
         net_arch: hidden layer sizes of the policy and value networks.
+        n_envs: environments stepped side by side (one process); a PPO rollout is
+            ``n_steps · n_envs`` steps.
     """
 
     timesteps: int
     ppo: dict[str, Any] = field(default_factory=dict)
     net_arch: tuple[int, ...] = (64, 64)
+    n_envs: int = 1
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable, for the expert's manifest."""
+        return {**self.ppo, "net_arch": list(self.net_arch), "n_envs": self.n_envs}
 
 
-#: Per-system PPO settings. Reacher uses the tuned hyperparameters of the RL Baselines3 Zoo
-#: (small batches, short discount horizon gamma = 0.9, which suits its 50-step episodes).
+#: Per-system PPO settings. The reacher's: 8 environments side by side, rollouts of 2048 steps
+#: in minibatches of 256, 10 epochs, γ = 0.95 (its 50-step episodes want a short horizon). On
+#: this machine they reach about −4.1 in 300 000 steps (95 s on one core), where the RL
+#: Baselines3 Zoo's (one environment, minibatches of 32) stopped at −4.6 after 2 million
+#: (docs/benchmarks.md).
 EXPERT_SETTINGS: dict[str, ExpertSettings] = {
     "mujoco-pendulum": ExpertSettings(
         timesteps=60_000,
         ppo={"n_steps": 1024, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4, "gamma": 0.99},
     ),
     "mujoco-reacher": ExpertSettings(
-        timesteps=800_000,
+        timesteps=1_000_000,
         ppo={
-            "n_steps": 512,
-            "batch_size": 32,
-            "n_epochs": 5,
-            "learning_rate": 1.04e-4,
-            "gamma": 0.9,
-            "gae_lambda": 1.0,
-            "clip_range": 0.3,
-            "ent_coef": 7.5e-8,
-            "vf_coef": 0.95,
-            "max_grad_norm": 0.9,
+            "n_steps": 256,
+            "batch_size": 256,
+            "n_epochs": 10,
+            "learning_rate": 3e-4,
+            "gamma": 0.95,
+            "gae_lambda": 0.95,
+            "clip_range": 0.2,
         },
+        net_arch=(128, 128),
+        n_envs=8,
     ),
 }
 
@@ -262,13 +271,14 @@ def train_expert(
 
     class _Report(BaseCallback):
         def _on_step(self) -> bool:
-            if progress is not None and self.num_timesteps % 1000 == 0:
+            # every ~1000 steps, whatever the number of environments stepped per call
+            if progress is not None and self.n_calls % max(1, 1000 // settings.n_envs) == 0:
                 progress(self.num_timesteps, total)
             return True
 
     started = time.perf_counter()
     venv = VecNormalize(
-        DummyVecEnv([lambda: make_env(system_name)]),
+        DummyVecEnv([lambda: make_env(system_name)] * settings.n_envs),
         norm_obs=True,
         norm_reward=True,
         gamma=settings.ppo.get("gamma", 0.99),
@@ -293,6 +303,7 @@ def train_expert(
     info: dict[str, Any] = {
         "timesteps": trained_before + done,
         "seed": seed,
+        "settings": settings.to_dict(),
         "train_seconds": round(time.perf_counter() - started, 1),
     }
     if start_from is not None:  # the first training's seed; each continuation's steps

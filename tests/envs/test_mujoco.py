@@ -188,6 +188,25 @@ def test_expert_cache_round_trip_corruption_and_retrain(extra, tiny_settings, tm
         load_cached_expert("mujoco-pendulum", tmp_path)
 
 
+def test_expert_trains_on_several_environments_and_records_its_settings(extra, monkeypatch):
+    from stlgan.train.ppo_expert import train_expert
+
+    use_tiny_ppo(monkeypatch, n_envs=3)
+    seen = []
+    expert = train_expert("mujoco-reacher", timesteps=100, progress=lambda d, t: seen.append((d, t)))
+    # whole rollouts of 64 steps in each of the 3 environments: at least the 100 asked for
+    assert expert.info["timesteps"] == 192
+    assert expert.info["settings"] == {
+        "n_steps": 64,
+        "batch_size": 32,
+        "n_epochs": 1,
+        "net_arch": [8],
+        "n_envs": 3,
+    }
+    assert seen[-1] == (100, 100)
+    assert expert.act(np.zeros((2, 11))).shape == (2, 2)
+
+
 def test_expert_demonstrations_and_policy_in_the_real_simulator(extra, tiny_settings, tmp_path, rng):
     from stlgan.nn.policy import LSTMPolicy
     from stlgan.train.rollout import rollout

@@ -77,3 +77,13 @@ def test_tiny_gail_run_gives_a_policy_that_acts_in_the_box(monkeypatch, rng):
     assert actions.shape == (6, 1) and np.all(np.abs(actions) <= 3.0)
     episodes = ppo_expert.expert_episodes(policy, 2, 10, seed=0)
     assert episodes.returns.shape == (2,) and np.all(episodes.returns <= 10)
+
+
+def test_gail_generator_steps_count_every_environment(monkeypatch, rng):
+    pytest.importorskip("imitation")
+    pytest.importorskip("gymnasium")
+    use_tiny_ppo(monkeypatch, n_envs=2)
+    system, demos = _pendulum_demos(rng, [50, 50])
+    _, metrics = train_gail(system, demos, timesteps=300, seed=0)
+    # rounds of one generator rollout, 64 steps in each of the 2 environments
+    assert metrics["timesteps"] == 256

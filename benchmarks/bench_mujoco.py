@@ -79,7 +79,11 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
             "steps": args.policy_steps,
             "batch_size": args.batch_size,
             "control_weight": args.control_weight,
+            "objective": args.objective,
+            "margin": args.margin,
         },
+        conjunct_coverage=args.conjunct_coverage,
+        tighten_conjuncts=args.tighten_conjuncts,
         rollouts_per_iteration=args.rollouts,
         random_negatives=args.rollouts,
         **LOOPS[args.loop],
@@ -164,6 +168,10 @@ def main() -> None:
     parser.add_argument("--policy-steps", type=int, default=150)
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--control-weight", type=float, default=0.0, help="policy.control_weight")
+    parser.add_argument("--objective", choices=["hinge", "mean"], default="hinge", help="policy.objective")
+    parser.add_argument("--margin", type=float, default=0.1, help="policy.margin (hinge)")
+    parser.add_argument("--conjunct-coverage", type=float, default=None, help="conjunct_coverage")
+    parser.add_argument("--tighten-conjuncts", action="store_true", help="tighten_conjuncts")
     parser.add_argument("--rollouts", type=int, default=500, help="negatives added per iteration")
     parser.add_argument("--real-rollouts", type=int, default=200)
     parser.add_argument("--dynamics-epochs", type=int, default=30)

@@ -98,10 +98,11 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
             started = time.perf_counter()
             fresh = get_system(name)  # its own dynamics model per seed
             with tempfile.TemporaryDirectory(prefix="bench-mujoco-") as tmp:
+                run_dir = Path(args.runs_dir or tmp) / f"{name}-seed{seed}"
                 result = run_with_learned_dynamics(
                     fresh,
                     demos,
-                    Path(tmp) / "run",
+                    run_dir,
                     config=config,
                     seed=seed,
                     rounds=args.rounds,
@@ -111,7 +112,7 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
                     exploration_episodes=args.exploration_episodes,
                 )
                 best = result["best_iteration"]
-                policy, _ = load_policy(iteration_dir(Path(tmp) / "run", best) / "policy.pt")
+                policy, _ = load_policy(iteration_dir(run_dir, best) / "policy.pt")
             train_seconds = time.perf_counter() - started
             rewards, _, _ = fresh.evaluate_in_simulator(policy, args.episodes, eval_seed)
             row["ours"] = {
@@ -190,6 +191,9 @@ def main() -> None:
     )
     parser.add_argument(
         "--gail-steps", type=int, default=None, help="default: stlgan.train.gail.GAIL_TIMESTEPS"
+    )
+    parser.add_argument(
+        "--runs-dir", default=None, help="keep ours' run folders here (default: a temporary folder)"
     )
     parser.add_argument("--json-out", default=None)
     args = parser.parse_args()

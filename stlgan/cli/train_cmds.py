@@ -89,19 +89,17 @@ def _load_policy_for(path: Path, system: Any) -> tuple[Any, dict[str, Any], Path
     """A policy file (or a run folder's best policy) that fits ``system``'s states and controls."""
     from stlgan.nn.policy import load_policy
     from stlgan.runs import resolve_policy_path
+    from stlgan.train.rollout import check_policy_fits
 
     resolved = resolve_policy_path(path)
     policy, meta = load_policy(resolved)
     states = meta.get("state_names")
-    if (
-        states is not None
-        and tuple(states) != tuple(system.state_names)
-        or policy.n_controls != len(system.control_low)
-    ):
+    if states is not None and tuple(states) != tuple(system.state_names):
         raise ArtifactError(
             f"{resolved}: a policy for the {meta.get('system', 'unknown')} system (states {states}), "
             f"not usable with {system.name} (states {list(system.state_names)})"
         )
+    check_policy_fits(policy, system, str(resolved))
     return policy, meta, resolved
 
 

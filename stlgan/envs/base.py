@@ -67,6 +67,18 @@ class System:
         return tuple(self.agent_state_names) + tuple(self.env_state_names)
 
     @property
+    def policy_input_names(self) -> tuple[str, ...]:
+        """What a policy reads at every step (default: the state, agent then environment)."""
+        return self.state_names
+
+    def policy_input(self, x_ag: torch.Tensor, x_env: torch.Tensor) -> torch.Tensor:
+        """A policy's input ``[..., len(policy_input_names)]`` from states ``[..., n_a]`` and
+        ``[..., n_e]`` (default: the two concatenated). A system whose task is about a quantity
+        the state holds only implicitly (the reacher's fingertip offset) adds it here, so the
+        policy need not learn to compute it."""
+        return torch.cat([x_ag, x_env.to(x_ag.dtype)], dim=-1)
+
+    @property
     def n_agent(self) -> int:
         return len(self.agent_state_names)
 

@@ -171,7 +171,8 @@ class MujocoSystem(System):
     ):
         """Run an :class:`~stlgan.nn.policy.LSTMPolicy` for ``n`` episodes in the real MuJoCo environment.
 
-        The policy reads ``x = (x_ag, x_env)`` taken from each observation and acts in closed loop.
+        The policy reads :meth:`policy_input` of the state taken from each observation and acts
+        in closed loop.
         ``initial_observations`` ``[n, obs_dim]`` (e.g. the demonstrations' first observations)
         start the episodes from those states instead of random resets.
 
@@ -189,7 +190,7 @@ class MujocoSystem(System):
 
         def act(obs: np.ndarray, _t: int) -> np.ndarray:
             x_ag, x_env = self.split_observation(obs)
-            x = torch.as_tensor(np.concatenate([x_ag, x_env], axis=-1), dtype=policy.low.dtype)
+            x = self.policy_input(torch.as_tensor(x_ag), torch.as_tensor(x_env)).to(policy.low.dtype)
             with torch.no_grad():
                 u, hidden[0] = policy.step(x, hidden[0])
             return u.numpy()
@@ -380,18 +381,35 @@ class ReacherSystem(MujocoSystem):
         return np.concatenate([x_ag[..., :4], x_env, x_ag[..., 4:], d, zeros], axis=-1).astype(np.float64)
 
     def features(self, x_ag_traj: torch.Tensor, x_env_traj: torch.Tensor) -> torch.Tensor:
-        """``[cos_th1, cos_th2, sin_th1, sin_th2, omega1, omega2, d_x, d_y]`` ``[B, T+1, 8]``.
+        """``[cos_th1, cos_th2, sin_th1, sin_th2, omega1, omega2, d_x, d_y]`` ``[B, T+1, 8]``
+        (:meth:`fingertip_offset` for ``d``)."""
+        return torch.cat([x_ag_traj, self.fingertip_offset(x_ag_traj, x_env_traj)], dim=-1)
 
-        ``d = fingertip − target`` with the fingertip from the arm's kinematics,
-        ``cos(θ1+θ2) = c1 c2 − s1 s2`` and ``sin(θ1+θ2) = s1 c2 + c1 s2``.
+    @property
+    def policy_input_names(self) -> tuple[str, ...]:
+        """The state and the fingertip offset ``d_x, d_y``: what gymnasium's observation (and so
+        the PPO expert) gives, less the constant ``d_z``."""
+        return self.state_names + ("d_x", "d_y")
+
+    def policy_input(self, x_ag: torch.Tensor, x_env: torch.Tensor) -> torch.Tensor:
+        """``[x_ag, x_env, d_x, d_y]`` ``[..., 10]``: the offset is the arm's kinematics of the state,
+        which a small LSTM would otherwise have to learn before it can aim precisely."""
+        x_env = x_env.to(x_ag.dtype)
+        return torch.cat([x_ag, x_env, self.fingertip_offset(x_ag, x_env)], dim=-1)
+
+    @staticmethod
+    def fingertip_offset(x_ag: torch.Tensor, x_env: torch.Tensor) -> torch.Tensor:
+        """``d = fingertip − target`` ``[..., 2]`` from agent states ``[..., 6]`` and targets ``[..., 2]``.
+
+        The fingertip from the arm's kinematics, ``cos(θ1+θ2) = c1 c2 − s1 s2`` and
+        ``sin(θ1+θ2) = s1 c2 + c1 s2``.
         """
-        c1, c2, s1, s2 = x_ag_traj[..., 0], x_ag_traj[..., 1], x_ag_traj[..., 2], x_ag_traj[..., 3]
+        c1, c2, s1, s2 = x_ag[..., 0], x_ag[..., 1], x_ag[..., 2], x_ag[..., 3]
         l1, l2 = REACHER_LINKS
         tip_x = l1 * c1 + l2 * (c1 * c2 - s1 * s2)
         tip_y = l1 * s1 + l2 * (s1 * c2 + c1 * s2)
-        d_x = tip_x - x_env_traj[..., 0].to(x_ag_traj.dtype)
-        d_y = tip_y - x_env_traj[..., 1].to(x_ag_traj.dtype)
-        return torch.cat([x_ag_traj, d_x.unsqueeze(-1), d_y.unsqueeze(-1)], dim=-1)
+        target = x_env.to(x_ag.dtype)
+        return torch.stack([tip_x - target[..., 0], tip_y - target[..., 1]], dim=-1)
 
     def sample_initial_agent(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """gymnasium's reset: angles uniform on ``[−0.1, 0.1]``, velocities on ``[−0.005, 0.005]``."""

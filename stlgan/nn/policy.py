@@ -1,9 +1,10 @@
 """The LSTM control policy ``u(t) = π(x^{0:t})`` with its output squashed into the control box.
 
-The policy reads the full state ``x = (x_ag, x_env)`` at every step, normalised with a mean and a
-standard deviation stored in the policy (so a saved policy carries its own input scaling), feeds it
-through a stack of LSTM layers and a linear head, and maps the head's output ``z`` into the box
-``U = [low, high]`` with
+The policy reads the full state ``x = (x_ag, x_env)`` at every step (as the system's
+``policy_input`` gives it: the state, or the state and quantities derived from it), normalised
+with a mean and a standard deviation stored in the policy (so a saved policy carries its own
+input scaling), feeds it through a stack of LSTM layers and a linear head, and maps the head's
+output ``z`` into the box ``U = [low, high]`` with
 
     u = low + (high − low) · (tanh(z) + 1) / 2,
 

@@ -22,7 +22,7 @@ import torch
 from stlgan.errors import ConfigError, SchemaError
 from stlgan.nn.policy import LSTMPolicy
 from stlgan.train.policy import config_from_dict
-from stlgan.train.rollout import policy_input_size, split_states
+from stlgan.train.rollout import policy_input_size, policy_inputs, split_states
 
 #: ``progress(done, total, metrics)``: called after every epoch.
 BCProgress = Callable[[int, int, dict[str, float]], None]
@@ -98,7 +98,8 @@ def train_bc(
             f"the demonstrations' actions have {actions.shape[-1]} components, the {system.name} system "
             f"has {len(system.control_low)} controls"
         )
-    states = np.concatenate([x_ag, x_env], axis=-1)[:, :-1].astype(np.float32)  # x(0..T-1) → u(0..T-1)
+    # x(0..T-1) → u(0..T-1), as the policy reads them
+    states = policy_inputs(system, np.concatenate([x_ag, x_env], axis=-1)[:, :-1]).numpy()
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     policy = LSTMPolicy(

@@ -30,7 +30,14 @@ from torch import nn
 
 from stlgan.errors import ConfigError, SignalError
 from stlgan.nn.policy import LSTMPolicy
-from stlgan.train.rollout import Starts, policy_input_size, random_rollout, rollout, sample_starts
+from stlgan.train.rollout import (
+    Starts,
+    policy_input_size,
+    policy_inputs,
+    random_rollout,
+    rollout,
+    sample_starts,
+)
 
 #: ``progress(done, total, metrics)``: called after every optimisation step.
 PolicyProgress = Callable[[int, int, dict[str, float]], None]
@@ -294,7 +301,8 @@ def policy_loss(
 def new_policy(
     system: Any, config: PolicyConfig, rng: np.random.Generator, states: np.ndarray | None = None
 ) -> LSTMPolicy:
-    """A fresh policy for ``system`` whose input scaling fits ``states`` ``[..., n_a + n_e]``.
+    """A fresh policy for ``system`` whose input scaling fits the policy inputs of ``states``
+    ``[..., n_a + n_e]``.
 
     Without states, the scaling is fitted to random-policy rollouts of the system (they cover the
     reachable region roughly; the scaling only conditions the LSTM's inputs).
@@ -310,7 +318,7 @@ def new_policy(
         starts = sample_starts(system, 256, rng)
         x_ag, _ = random_rollout(system, starts, rng)
         states = np.concatenate([x_ag, starts.env_traj], axis=-1)
-    policy.set_normalisation(torch.as_tensor(np.asarray(states), dtype=torch.float32))
+    policy.set_normalisation(policy_inputs(system, states))
     return policy
 
 

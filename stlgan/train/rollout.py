@@ -70,7 +70,7 @@ def rollout(
     states = [x0]
     actions = []
     for t in range(horizon):
-        u, hidden = policy.step(torch.cat([states[-1], env[:, t]], dim=-1), hidden)
+        u, hidden = policy.step(system.policy_input(states[-1], env[:, t]), hidden)
         actions.append(u)
         states.append(system.step(states[-1], u).to(DTYPE))
     x_ag_traj = torch.stack(states, dim=1)
@@ -101,8 +101,30 @@ def random_rollout(system: Any, starts: Starts, rng: np.random.Generator) -> tup
 
 
 def policy_input_size(system: Any) -> int:
-    """Size of the policy's input ``x = (x_ag, x_env)``."""
-    return len(system.agent_state_names) + len(system.env_state_names)
+    """Size of the policy's input (:meth:`~stlgan.envs.base.System.policy_input`)."""
+    return len(system.policy_input_names)
+
+
+def policy_inputs(system: Any, states: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """The policy inputs ``[..., len(policy_input_names)]`` of states ``[..., n_a + n_e]`` (float32)."""
+    states = torch.as_tensor(np.asarray(states), dtype=torch.float32)
+    return system.policy_input(states[..., : system.n_agent], states[..., system.n_agent :])
+
+
+def check_policy_fits(policy: Any, system: Any, where: str) -> None:
+    """Refuse a policy whose input or control sizes are not ``system``'s.
+
+    Raises:
+        ArtifactError: naming ``where`` (the file), what the policy reads and what the system gives.
+    """
+    from stlgan.errors import ArtifactError
+
+    if policy.n_inputs != policy_input_size(system) or policy.n_controls != len(system.control_low):
+        raise ArtifactError(
+            f"{where}: the policy reads {policy.n_inputs} inputs and gives {policy.n_controls} controls; "
+            f"{system.name} policies read {policy_input_size(system)} "
+            f"({', '.join(system.policy_input_names)}) and give {len(system.control_low)}"
+        )
 
 
 def split_states(system: Any, demos: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ from stlgan.envs.mujoco import (
     require_extra,
 )
 from stlgan.errors import ArtifactError, StlganError
+from stlgan.train.rollout import check_policy_fits, policy_input_size
 from tests.mujoco_support import use_tiny_ppo
 
 
@@ -95,6 +96,23 @@ def test_reacher_features_are_the_arm_kinematics():
         tip = reacher_fingertip(*theta[i])
         assert np.allclose(feats[i, 0, 6:], np.array(tip) - target[i, 0])
         assert np.allclose(feats[i, 0, :6], x_ag[i, 0])
+
+
+def test_reacher_policy_reads_the_state_and_the_fingertip_offset(rng):
+    reacher = ReacherSystem()
+    x_ag = torch.as_tensor(reacher.sample_initial_agent(5, rng))
+    x_env = torch.as_tensor(reacher.sample_environment(5, rng)[:, 0])
+    inputs = reacher.policy_input(x_ag, x_env)
+    assert reacher.policy_input_names[-2:] == ("d_x", "d_y") and inputs.shape == (5, 10)
+    assert policy_input_size(reacher) == 10
+    assert torch.equal(inputs[:, :8], torch.cat([x_ag, x_env], dim=-1))
+    feats = reacher.features(x_ag[:, None], x_env[:, None])[:, 0]
+    assert torch.allclose(inputs[:, 8:], feats[:, 6:8])
+    # a policy that reads only the state is refused, naming what it lacks
+    from stlgan.nn.policy import LSTMPolicy
+
+    with pytest.raises(ArtifactError, match=r"p.pt: the policy reads 8 inputs.*read 10 .*d_x, d_y"):
+        check_policy_fits(LSTMPolicy(8, reacher.control_low, reacher.control_high), reacher, "p.pt")
 
 
 def test_samplers_follow_gymnasium_reset(rng):
@@ -219,7 +237,7 @@ def test_expert_demonstrations_and_policy_in_the_real_simulator(extra, tiny_sett
     assert np.abs(demos.actions).max() <= 1.0
 
     reacher.fit_dynamics(demos, epochs=2)
-    policy = LSTMPolicy(8, reacher.control_low, reacher.control_high, hidden_size=8, num_layers=1)
+    policy = LSTMPolicy(10, reacher.control_low, reacher.control_high, hidden_size=8, num_layers=1)
     x_ag, actions, feats = rollout(
         reacher, policy, reacher.agent_initial_from_demos(demos), reacher.env_from_demos(demos)
     )
@@ -269,7 +287,7 @@ def test_episodes_can_start_from_given_observations(extra, system):
     m = system.n_controls
     recorded = run_episodes(system.name, lambda o, _t: gen.uniform(-1, 1, (o.shape[0], m)), 3, 50, seed=11)
     first = recorded.observations[:, 10]  # states no reset would produce
-    policy = LSTMPolicy(system.n_features, system.control_low, system.control_high, hidden_size=8)
+    policy = LSTMPolicy(policy_input_size(system), system.control_low, system.control_high, hidden_size=8)
     episodes, _, _ = system.simulate_policy(policy, 3, seed=0, initial_observations=first)
     # (the reacher's recorded d_x, d_y lag one sub-step, ~1e-6, behind the state just set)
     assert np.allclose(episodes.observations[:, 0], first, atol=1e-4)

@@ -114,6 +114,17 @@ def test_train_bc_and_a_policy_for_another_system_is_refused(capsys, workdir, tm
     assert code == 0, err  # the same states and controls: a navigation policy runs in the OOD layout
 
 
+def test_a_policy_reading_other_inputs_is_refused(capsys, tmp_path):
+    from stlgan.nn.policy import LSTMPolicy, save_policy
+
+    system = get_system("navigation")
+    wrong = LSTMPolicy(len(system.state_names) + 1, system.control_low, system.control_high, hidden_size=4)
+    save_policy(tmp_path / "p.pt", wrong, {"system": "navigation"})
+    code, _, err = run(capsys, "evaluate", str(tmp_path / "p.pt"), "--env", "navigation", "-n", "5")
+    assert code == 2 and "Traceback" not in err
+    assert f"the policy reads {len(system.state_names) + 1} inputs" in err
+
+
 def test_adversarial_killed_mid_run_resumes_then_its_folder_serves_as_model_and_policy(
     cli, capsys, workdir, tmp_path
 ):

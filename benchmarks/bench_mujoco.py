@@ -20,7 +20,7 @@ the reacher)::
 
     python benchmarks/bench_mujoco.py --systems mujoco-pendulum --seeds 0 1 2 --iterations 2 --rounds 2
     python benchmarks/bench_mujoco.py --systems mujoco-reacher --seeds 0 --loop accumulate \
-        --iterations 3 --rounds 2 --control-weight 1
+        --iterations 1 --rounds 8 --policy-steps 300 --control-weight 1 --objective mean
 """
 
 from __future__ import annotations

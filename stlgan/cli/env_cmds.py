@@ -170,13 +170,9 @@ def _policy_rollouts(system: Any, policy_path: Path, demos: Any, rows: dict[str,
 
         if get_system(trained_for).state_names != system.state_names:
             raise fail(f"{policy_path}: the policy was trained for {trained_for!r}, not for {system.name!r}")
-    from stlgan.errors import ArtifactError
     from stlgan.train.rollout import check_policy_fits
 
-    try:
-        check_policy_fits(policy, system, str(policy_path))
-    except ArtifactError as exc:
-        raise fail(str(exc)) from None
+    check_policy_fits(policy, system, str(policy_path))  # an ArtifactError: exit 2 at the boundary
     index = np.concatenate(list(rows.values()))
     states = np.zeros(demos.states.shape[:2] + (system.n_agent,))
     with torch.no_grad():

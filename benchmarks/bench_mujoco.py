@@ -81,6 +81,7 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
             "control_weight": args.control_weight,
             "objective": args.objective,
             "margin": args.margin,
+            "expert_quantile": args.expert_quantile,
         },
         conjunct_coverage=args.conjunct_coverage,
         tighten_conjuncts=args.tighten_conjuncts,
@@ -169,7 +170,10 @@ def main() -> None:
     parser.add_argument("--policy-steps", type=int, default=150)
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--control-weight", type=float, default=0.0, help="policy.control_weight")
-    parser.add_argument("--objective", choices=["hinge", "mean"], default="hinge", help="policy.objective")
+    parser.add_argument(
+        "--objective", choices=["hinge", "mean", "expert"], default="hinge", help="policy.objective"
+    )
+    parser.add_argument("--expert-quantile", type=float, default=0.5, help="policy.expert_quantile")
     parser.add_argument("--margin", type=float, default=0.1, help="policy.margin (hinge)")
     parser.add_argument("--conjunct-coverage", type=float, default=None, help="conjunct_coverage")
     parser.add_argument("--tighten-conjuncts", action="store_true", help="tighten_conjuncts")

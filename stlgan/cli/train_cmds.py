@@ -103,6 +103,29 @@ def _load_policy_for(path: Path, system: Any) -> tuple[Any, dict[str, Any], Path
     return policy, meta, resolved
 
 
+def _demonstrations_for(system: Any, path: Path) -> tuple[Any, Any, Any]:
+    """``(env_pool, states, positive_features)`` of a demonstrations file of ``system``.
+
+    The environment trajectories to sample from, the states to fit a new policy's input scaling
+    to, and the positives' features that calibrate ``policy.objective: expert``.
+    """
+    import numpy as np
+
+    from stlgan.data import load_demonstrations
+    from stlgan.errors import SchemaError
+    from stlgan.train.rollout import split_states
+
+    demos = load_demonstrations(path)
+    if tuple(demos.feature_names) != tuple(system.feature_names):
+        raise SchemaError(
+            f"{path}: the demonstrations' features are {list(demos.feature_names)}, the {system.name} "
+            f"system's are {list(system.feature_names)}"
+        )
+    ag, env_pool = split_states(system, demos)
+    positives = np.asarray(demos.positives().features, dtype=np.float64)
+    return env_pool, np.concatenate([ag, env_pool], axis=-1), positives if positives.shape[0] else None
+
+
 def _load_model(path: Path) -> Any:
     from stlgan.nn.inference_model import InferenceModel
     from stlgan.runs import resolve_model_path
@@ -193,15 +216,9 @@ def train_policy_cmd(
         raise fail("give at least one objective: --model MODEL, --formula FILE or --add FORMULA")
     objective = build_objective(system, models=models, formulas=formulas, rules=rules)
     cfg = _policy_config(config)
-    env_pool = states = None
+    env_pool = states = reference = None
     if data is not None:
-        import numpy as np
-
-        from stlgan.data import load_demonstrations
-        from stlgan.train.rollout import split_states
-
-        ag, env_pool = split_states(system, load_demonstrations(data))
-        states = np.concatenate([ag, env_pool], axis=-1)
+        env_pool, states, reference = _demonstrations_for(system, data)
     with _progress("training policy") as update:
         policy, metrics = train_policy(
             system,
@@ -210,6 +227,7 @@ def train_policy_cmd(
             seed=seed,
             env_pool=env_pool,
             normalisation_states=states,
+            reference_features=reference,
             progress=_policy_progress(update),
             device=device,
         )
@@ -309,6 +327,10 @@ def finetune_cmd(
         list[Path] | None, typer.Option("--model", help="Inference model (default: the run folder's best).")
     ] = None,
     config: ConfigOpt = None,
+    data: Annotated[
+        Path | None,
+        typer.Option("--data", help="Demonstrations that calibrate policy.objective expert (its positives)."),
+    ] = None,
     output: Annotated[
         Path, typer.Option("-o", "--output", help="Output folder (or a .pt policy file).")
     ] = Path("finetuned"),
@@ -335,12 +357,14 @@ def finetune_cmd(
         raise fail("give the objective: --formula FILE or --add FORMULA (or a run folder with a model)")
     models = [_load_model(p) for p in model_paths]
     objective = build_objective(system, models=models, formulas=formulas, rules=rules)
+    reference = None if data is None else _demonstrations_for(system, data)[2]
     with _progress("fine-tuning policy") as update:
         tuned, metrics = finetune_policy(
             system,
             policy,
             objective,
             config=_policy_config(config),
+            reference_features=reference,
             seed=seed,
             progress=_policy_progress(update),
             device=device,

@@ -383,6 +383,7 @@ def run_adversarial(
             seed=derived_seed(seed, k, 3),
             env_pool=expert_env,
             normalisation_states=normalisation,
+            reference_features=pos_features,
             progress=_phase_reporter(report, k, "policy"),
             device=device,
         )

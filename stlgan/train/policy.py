@@ -13,6 +13,17 @@ formulas (:class:`~stlgan.nn.compile.CompiledFormula`), or both (``φ_θ ∧ φ_
   satisfies every conjunct by ``margin`` stops pulling on the policy, so the batch's effort goes to
   the rollouts that still fail (the mean loss keeps over-optimising the easy ones and lets a few
   hard ones fail), and each conjunct gets its own gradient instead of only the current minimum.
+- ``"expert"``: ``mean_k mean_j ReLU(τ_k − r̃_k(y^j)) / s_k`` with the targets and scales
+  calibrated on the demonstrations (:func:`expert_targets`): ``τ_k = max(q_p(r̃_k(y^expert)), 0)``,
+  the robustness the typical demonstration has on conjunct ``k`` (``p = expert_quantile``), and
+  ``s_k`` its interquartile range there. A formula says *what* to satisfy; the demonstrations say
+  *how well* the expert satisfies each part. Robustness alone is indifferent to that: a loose box
+  ``G[18,50] (d_x < 0.085)`` is satisfied just as well by a fingertip that arrives late as by the
+  expert's, and a policy maximising the minimum robustness sits in the middle of the box, not
+  where the expert is. Pulled to the expert's own margins, each conjunct in units of its own
+  spread, the policy does what the expert does within the formula (docs/training.md). The
+  targets never go below 0, so a conjunct the demonstrations violate (an edited speed limit) is
+  still required.
 """
 
 from __future__ import annotations
@@ -42,7 +53,7 @@ from stlgan.train.rollout import (
 #: ``progress(done, total, metrics)``: called after every optimisation step.
 PolicyProgress = Callable[[int, int, dict[str, float]], None]
 
-OBJECTIVES = ("hinge", "mean")
+OBJECTIVES = ("hinge", "mean", "expert")
 
 
 @dataclass
@@ -53,8 +64,11 @@ class PolicyConfig:
         steps: Adam steps (each on a freshly sampled batch of rollouts).
         batch_size: rollouts per step.
         lr: Adam learning rate.
-        objective: ``"hinge"`` or ``"mean"`` (see the module docstring).
+        objective: ``"hinge"``, ``"mean"`` or ``"expert"`` (see the module docstring;
+            ``expert`` needs the demonstrations' features, ``reference_features``).
         margin: the hinge's target robustness.
+        expert_quantile: the ``expert`` objective's target on each conjunct: this quantile of
+            the demonstrations' robustness on it (0.5: the typical demonstration's).
         grad_clip: maximum gradient norm (0 = no clipping).
         hidden_size: LSTM units per layer for a new policy (paper: 64).
         num_layers: LSTM layers for a new policy (paper: 3).
@@ -78,6 +92,7 @@ class PolicyConfig:
     lr: float = 3e-3
     objective: str = "hinge"
     margin: float = 0.1
+    expert_quantile: float = 0.5
     grad_clip: float = 1.0
     hidden_size: int = 64
     num_layers: int = 3
@@ -109,6 +124,9 @@ class PolicyConfig:
             if not number or value < 0 or (value == 0 and not zero_ok):
                 wanted = "a number >= 0" if zero_ok else "a positive number"
                 raise ConfigError(f"policy.{name} must be {wanted}, got {value!r}")
+        quantile = self.expert_quantile
+        if isinstance(quantile, bool) or not isinstance(quantile, (int, float)) or not 0 <= quantile <= 1:
+            raise ConfigError(f"policy.expert_quantile must be a number in [0, 1], got {quantile!r}")
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None, where: str = "policy") -> PolicyConfig:
@@ -283,15 +301,60 @@ class NetworkPart(nn.Module):
         return tlinet(tlinet.check_signals(signals))
 
 
+@dataclass(frozen=True)
+class ExpertTargets:
+    """The ``expert`` objective's calibration: per-conjunct targets ``τ`` and scales ``s``, ``[K]``."""
+
+    targets: torch.Tensor
+    scales: torch.Tensor
+
+
+def expert_targets(
+    objective: Objective, reference_features: np.ndarray, quantile: float = 0.5
+) -> ExpertTargets:
+    """Calibrate the ``expert`` objective on demonstrations' features ``[N, T+1, D]``.
+
+    ``τ_k = max(q_quantile(r̃_k), 0)`` and ``s_k = max(IQR(r̃_k), 0.01·median|r̃_k|, 1e-6)`` over the
+    demonstrations, where ``r̃_k`` is the objective's own (smooth) robustness of conjunct ``k``, so
+    the targets are in the units the loss compares. The floor keeps a conjunct that every
+    demonstration satisfies by the same amount (a constant signal) from dominating the loss.
+    """
+    features = torch.as_tensor(np.asarray(reference_features, dtype=np.float32))
+    if features.ndim != 3 or features.shape[0] == 0:
+        raise SignalError(
+            f"expert targets need demonstrations' features [N, T+1, D], got shape {tuple(features.shape)}"
+        )
+    with torch.no_grad(), objective.frozen():
+        robustness = objective(features).double()  # [K, N]
+    probabilities = torch.tensor([0.25, float(quantile), 0.75], dtype=torch.float64)
+    levels = torch.quantile(robustness, probabilities, dim=1)  # [3, K]
+    floor = (0.01 * robustness.abs().median(dim=1).values).clamp_min(1e-6)
+    scales = torch.maximum(levels[2] - levels[0], floor)
+    return ExpertTargets(targets=levels[1].clamp_min(0.0).float(), scales=scales.float())
+
+
 def policy_loss(
-    robustness: torch.Tensor, objective: str, margin: float, weights: torch.Tensor | None = None
+    robustness: torch.Tensor,
+    objective: str,
+    margin: float,
+    weights: torch.Tensor | None = None,
+    expert: ExpertTargets | None = None,
 ) -> torch.Tensor:
     """The loss to minimise from per-conjunct robustness ``[K, B]`` (see the module docstring).
 
-    ``weights`` ``[K]`` scale the hinge terms (default 1 each); the mean objective ignores them.
+    ``weights`` ``[K]`` scale the hinge and expert terms (default 1 each); the mean objective
+    ignores them. ``expert`` (from :func:`expert_targets`) is required by the expert objective.
     """
     if objective == "mean":
         return -robustness.min(dim=0).values.mean()
+    if objective == "expert":
+        if expert is None:
+            raise ConfigError("policy.objective expert needs targets calibrated on demonstrations")
+        gaps = torch.relu(expert.targets.to(robustness)[:, None] - robustness)
+        terms = (gaps / expert.scales.to(robustness)[:, None]).mean(dim=1)
+        if weights is not None:
+            terms = terms * weights.to(terms)
+        return terms.mean()
     terms = torch.relu(margin - robustness).mean(dim=1)
     if weights is not None:
         terms = terms * weights.to(terms)
@@ -322,12 +385,37 @@ def new_policy(
     return policy
 
 
-def _score(objective: Objective, system: Any, policy: LSTMPolicy, starts: Starts) -> tuple[float, float]:
-    """(share of rollouts satisfying every conjunct, mean min-robustness) on fixed starts."""
+def _control_effort(actions: torch.Tensor, system: Any) -> torch.Tensor:
+    """``mean_{j,t} Σ_i (u_i / ū_i)²`` with ``ū_i = max(|low_i|, |high_i|)`` (unit-free)."""
+    scale = np.maximum(np.abs(system.control_low), np.abs(system.control_high))
+    scale = torch.as_tensor(scale, dtype=actions.dtype, device=actions.device)
+    return (actions / scale).square().sum(dim=-1).mean()
+
+
+def _score(
+    objective: Objective,
+    system: Any,
+    policy: LSTMPolicy,
+    starts: Starts,
+    expert: ExpertTargets | None = None,
+    control_weight: float = 0.0,
+) -> tuple[float, ...]:
+    """The validation key on fixed starts, higher is better.
+
+    ``(share of rollouts satisfying every conjunct, mean min-robustness)``; with ``expert``
+    targets, the expert objective's own loss (with its control term, negated) comes first, since
+    satisfaction is not what that objective trades for.
+    """
     with torch.no_grad():
-        _, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
-        rob = objective(feats).min(dim=0).values
-    return float((rob > 0).float().mean()), float(rob.mean())
+        _, actions, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
+        per_conjunct = objective(feats)
+        rob = per_conjunct.min(dim=0).values
+        key = (float((rob > 0).float().mean()), float(rob.mean()))
+        if expert is not None:
+            loss = policy_loss(per_conjunct, "expert", 0.0, expert=expert)
+            loss = loss + control_weight * _control_effort(actions, system)
+            key = (-float(loss), *key)
+    return key
 
 
 def train_policy(
@@ -339,6 +427,7 @@ def train_policy(
     seed: int = 0,
     env_pool: np.ndarray | None = None,
     normalisation_states: np.ndarray | None = None,
+    reference_features: np.ndarray | None = None,
     progress: PolicyProgress | None = None,
     device: str = "cpu",
 ) -> tuple[LSTMPolicy, dict[str, Any]]:
@@ -353,6 +442,8 @@ def train_policy(
         env_pool: environment trajectories ``[N, T+1, n_e]`` to resample from (the data's);
             None → the system's generator.
         normalisation_states: states ``[..., n]`` to fit a new policy's input scaling to.
+        reference_features: the demonstrations' features ``[N, T+1, D]`` that calibrate the
+            ``expert`` objective (required by it, unused by the others).
         progress: called after every step with ``(step, steps, metrics)``.
         device: ``"cpu"`` or ``"cuda"``.
 
@@ -362,6 +453,14 @@ def train_policy(
         is the share of validation rollouts with positive smooth robustness.
     """
     config = config or PolicyConfig()
+    expert = None
+    if config.objective == "expert":
+        if reference_features is None:
+            raise ConfigError(
+                "policy.objective expert calibrates each conjunct on demonstrations: give them "
+                "(--data DEMOS), or use objective hinge or mean"
+            )
+        expert = expert_targets(objective, reference_features, config.expert_quantile)
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     if policy is None:
@@ -369,7 +468,7 @@ def train_policy(
     else:
         policy = copy.deepcopy(policy)
     with objective.frozen():
-        return _train(system, objective, config, policy, rng, env_pool, progress, device)
+        return _train(system, objective, config, policy, rng, env_pool, progress, device, expert)
 
 
 def _train(
@@ -381,6 +480,7 @@ def _train(
     env_pool: np.ndarray | None,
     progress: PolicyProgress | None,
     device: str,
+    expert: ExpertTargets | None = None,
 ) -> tuple[LSTMPolicy, dict[str, Any]]:
     """The optimisation loop of :func:`train_policy` (objective already frozen)."""
     policy.to(device).train()
@@ -388,20 +488,16 @@ def _train(
     optimiser = torch.optim.Adam(policy.parameters(), lr=config.lr)
     validation = sample_starts(system, config.eval_size, rng, env_pool)
     weights = objective.weights(config.rule_weight).to(device)
-    control_scale = torch.as_tensor(
-        np.maximum(np.abs(system.control_low), np.abs(system.control_high)), dtype=torch.float32
-    ).to(device)
-    best_state, best_key, best_step = None, (-math.inf, -math.inf), 0
+    best_state, best_key, best_step = None, (-math.inf,) * 3, 0
     loss_value = float("nan")
     rob_mean = float("nan")
     for step in range(1, config.steps + 1):
         starts = sample_starts(system, config.batch_size, rng, env_pool)
         _, actions, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
         rob = objective(feats)
-        loss = policy_loss(rob, config.objective, config.margin, weights)
+        loss = policy_loss(rob, config.objective, config.margin, weights, expert)
         if config.control_weight:
-            effort = (actions / control_scale.to(actions)).square().sum(dim=-1).mean()
-            loss = loss + config.control_weight * effort
+            loss = loss + config.control_weight * _control_effort(actions, system)
         optimiser.zero_grad(set_to_none=True)
         loss.backward()
         if config.grad_clip > 0:
@@ -410,7 +506,7 @@ def _train(
         loss_value = float(loss.detach())
         rob_mean = float(rob.detach().min(dim=0).values.mean())
         if config.eval_every and (step % config.eval_every == 0 or step == config.steps):
-            key = _score(objective, system, policy, validation)
+            key = _score(objective, system, policy, validation, expert, config.control_weight)
             if key > best_key:
                 best_key, best_step = key, step
                 best_state = copy.deepcopy(policy.state_dict())

@@ -101,6 +101,29 @@ def test_bad_inputs_exit_2_with_one_clear_line(capsys, workdir, tmp_path):
     assert code == 2 and "missing.npz" in err
 
 
+def test_the_expert_objective_is_calibrated_on_data_and_refused_without(capsys, workdir, tmp_path):
+    expert_cfg = tmp_path / "expert.yaml"
+    expert_cfg.write_text(yaml.safe_dump({**TINY_POLICY, "objective": "expert"}))
+    demos, out = str(workdir / "nav.npz"), tmp_path / "p.pt"
+    goal = ("--add", "F[0,24] (p_x > 2)", "-c", str(expert_cfg))
+    code, _, err = run(capsys, "train-policy", "--env", "navigation", *goal, "-o", str(out))
+    assert code == 2 and "--data" in err and "Traceback" not in err
+    assert not out.exists()
+    code, _, err = run(capsys, "train-policy", "--env", "driving", "--add", "G[0,57] (v_eg <= 10)",
+                       "-c", str(expert_cfg), "--data", demos, "-o", str(out))  # fmt: skip
+    assert code == 2 and "nav.npz" in err and not out.exists()
+    code, _, err = run(capsys, "train-policy", "--env", "navigation", *goal, "--data", demos, "-o", str(out))
+    assert code == 0, err
+    tuned = tmp_path / "tuned.pt"
+    code, _, err = run(capsys, "finetune", str(out), "--env", "navigation-ood", *goal, "-o", str(tuned))
+    assert code == 2 and "--data" in err and not tuned.exists()
+    code, _, err = run(
+        capsys, "finetune", str(out), "--env", "navigation-ood", *goal, "--data", demos, "-o", str(tuned)
+    )
+    assert code == 0, err
+    assert tuned.is_file()
+
+
 def test_train_bc_and_a_policy_for_another_system_is_refused(capsys, workdir, tmp_path):
     out = tmp_path / "bc.pt"
     demos = str(workdir / "nav.npz")

@@ -9,7 +9,14 @@ import torch
 from stlgan.envs import get_system
 from stlgan.errors import ConfigError, EvaluationError, SignalError
 from stlgan.formula import parse
-from stlgan.train.policy import PolicyConfig, build_objective, policy_loss, train_policy
+from stlgan.train.policy import (
+    ExpertTargets,
+    PolicyConfig,
+    build_objective,
+    expert_targets,
+    policy_loss,
+    train_policy,
+)
 from stlgan.train.rollout import rollout, sample_starts
 
 torch.set_num_threads(1)  # tiny tensors: threads only add contention on a shared machine
@@ -34,6 +41,62 @@ def test_weights_scale_the_hinge_terms():
     assert float(policy_loss(rob, "mean", 0.1, torch.tensor([1.0, 10.0]))) == pytest.approx(
         float(policy_loss(rob, "mean", 0.1))
     )
+
+
+def test_expert_loss_counts_the_shortfall_from_each_target_in_units_of_its_spread():
+    rob = torch.tensor([[0.5, -0.2, 0.05], [1.0, 3.0, -1.0]])
+    expert = ExpertTargets(targets=torch.tensor([0.2, 0.0]), scales=torch.tensor([0.1, 2.0]))
+    shortfall = [(0.0 + 0.4 + 0.15) / 0.1 / 3, (0.0 + 0.0 + 1.0) / 2.0 / 3]
+    assert float(policy_loss(rob, "expert", 0.1, expert=expert)) == pytest.approx(sum(shortfall) / 2)
+    weighted = policy_loss(rob, "expert", 0.1, torch.tensor([1.0, 10.0]), expert)
+    assert float(weighted) == pytest.approx((shortfall[0] + 10 * shortfall[1]) / 2)
+    at_targets = torch.tensor([[0.2, 0.9], [0.0, 5.0]])
+    assert float(policy_loss(at_targets, "expert", 0.1, expert=expert)) == 0.0
+    with pytest.raises(ConfigError, match="calibrated"):
+        policy_loss(rob, "expert", 0.1)
+
+
+def test_expert_targets_are_the_demonstrations_typical_robustness_and_never_below_zero():
+    system = get_system("navigation")
+    objective = build_objective(system, formulas=[parse("G[0,24] (p_x < 5) & G[0,24] (p_y < -100)")])
+    features = np.zeros((9, system.horizon + 1, len(system.feature_names)))
+    features[..., 0] = np.arange(9)[:, None] * 0.5  # p_x = 0, 0.5, ..., 4: robustness 5 ... 1
+    calibrated = expert_targets(objective, features)
+    # the median margin (3) and its interquartile range (4 - 2); the violated conjunct is
+    # still required (target 0), its spread floored at 1% of its typical magnitude
+    torch.testing.assert_close(calibrated.targets, torch.tensor([3.0, 0.0]))
+    torch.testing.assert_close(calibrated.scales, torch.tensor([2.0, 1.0]))
+    torch.testing.assert_close(expert_targets(objective, features, 0.25).targets, torch.tensor([2.0, 0.0]))
+    with pytest.raises(SignalError, match=r"\[N, T\+1, D\]"):
+        expert_targets(objective, features[0])
+
+
+def test_the_expert_objective_pulls_the_policy_to_the_demonstrations_margin():
+    # A demonstration that gets to p_y = 3 satisfies F[0,24] (p_y > 0.5) by 2.5. The hinge stops
+    # pulling at its 0.1 margin; the expert objective keeps pulling to the demonstrations' 2.5.
+    system = get_system("navigation")
+    objective = build_objective(system, formulas=[parse("F[0,24] (p_y > 0.5)")])
+    reference = np.zeros((8, system.horizon + 1, len(system.feature_names)))
+    reference[:, 12:, 1] = 3.0
+    starts = sample_starts(system, 64, np.random.default_rng(7))
+    as_good_as_the_demonstrations = {}
+    for kind in ("hinge", "expert"):
+        cfg = PolicyConfig(**{**TINY.to_dict(), "steps": 40, "objective": kind})
+        policy, metrics = train_policy(system, objective, config=cfg, seed=3, reference_features=reference)
+        with torch.no_grad():
+            rob = objective(rollout(system, policy, starts.x_ag0, starts.env_traj)[2])[0]
+        assert metrics["satisfaction"] == 1.0
+        as_good_as_the_demonstrations[kind] = float((rob >= 2.5).float().mean())
+    assert as_good_as_the_demonstrations["hinge"] < 0.5
+    assert as_good_as_the_demonstrations["expert"] > 0.9
+
+
+def test_the_expert_objective_needs_demonstrations():
+    system = get_system("navigation")
+    objective = build_objective(system, formulas=[parse("F[0,24] (p_x > 3)")])
+    cfg = PolicyConfig(**{**TINY.to_dict(), "objective": "expert"})
+    with pytest.raises(ConfigError, match="demonstrations.*--data"):
+        train_policy(system, objective, config=cfg, seed=0)
 
 
 def test_formulas_split_into_conjuncts_and_rules_are_flagged():
@@ -152,3 +215,6 @@ def test_config_rejects_unknown_keys_and_bad_values():
         PolicyConfig(rule_weight=0)
     with pytest.raises(ConfigError, match="control_weight"):
         PolicyConfig(control_weight=-1)
+    for bad in (1.5, -0.1, True, "half"):
+        with pytest.raises(ConfigError, match="expert_quantile"):
+            PolicyConfig(expert_quantile=bad)

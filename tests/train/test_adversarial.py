@@ -236,5 +236,7 @@ def test_example_configs_load():
     assert not paper.accumulate_formulas and paper.selection == "dtw" and paper.policy_objective == "network"
     driving = load_adversarial_config(root / "adversarial_driving.yaml")
     assert len(driving.tlinet_config(4, 57).boolean) == 2 and driving.rules
+    reacher = load_adversarial_config(root / "adversarial_reacher.yaml")
+    assert reacher.policy_config().objective == "expert" and reacher.policy_config().control_weight == 10
     PolicyConfig.from_dict(yaml.safe_load((root / "policy.yaml").read_text()))
     BCConfig.from_dict(yaml.safe_load((root / "bc.yaml").read_text()))

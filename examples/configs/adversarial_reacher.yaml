@@ -1,7 +1,7 @@
 # The adversarial loop on the MuJoCo reacher (paper §5.2), as benchmarks/bench_mujoco.py runs it
-# (docs/mujoco.md; the benchmark also refits the dynamics after every iteration and chooses the
-# best iteration in the simulator, see stlgan.train.learned_dynamics.run_with_learned_dynamics).
-# `stlgan adversarial reacher.npz --env mujoco-reacher -c examples/configs/adversarial_reacher.yaml -o runs/reacher`
+# (docs/mujoco.md). With --refit-every 1 the dynamics are refitted on the policy's real rollouts
+# after every iteration, as in the benchmark; best/ is chosen in the real simulator.
+# `stlgan adversarial reacher.npz --env mujoco-reacher -c examples/configs/adversarial_reacher.yaml --refit-every 1 -o runs/reacher`
 iterations: 8
 accumulate_formulas: true   # every iteration's formula stays, frozen: the specification only tightens
 selection: last

@@ -253,15 +253,61 @@ def adversarial_cmd(
     add: AddOpt = None,
     seed: SeedOpt = 0,
     resume: Annotated[bool, typer.Option("--resume", help="Continue the run in the folder.")] = False,
+    refit_every: Annotated[
+        int | None,
+        typer.Option(
+            "--refit-every",
+            help="Learned dynamics: refit the model on the policy's real rollouts every K iterations "
+            "(default: never).",
+        ),
+    ] = None,
+    real_rollouts: Annotated[
+        int | None, typer.Option("--real-rollouts", help="Learned dynamics: real episodes per refit [100].")
+    ] = None,
+    exploration_episodes: Annotated[
+        int | None,
+        typer.Option(
+            "--exploration-episodes", help="Learned dynamics: random-control episodes in every fit [200]."
+        ),
+    ] = None,
+    selection_episodes: Annotated[
+        int | None,
+        typer.Option(
+            "--selection-episodes",
+            help="Learned dynamics: choose best/ by real-simulator DTW from this many demonstrations' "
+            "first states (0: on the learned model) [200].",
+        ),
+    ] = None,
+    dynamics_epochs: Annotated[
+        int | None, typer.Option("--dynamics-epochs", help="Learned dynamics: epochs of each fit [30].")
+    ] = None,
     device: DeviceOpt = "cpu",
     as_json: JsonOpt = False,
 ) -> None:
-    """The generative adversarial loop: infer a formula, train a policy, repeat (best kept)."""
+    """The generative adversarial loop: infer a formula, train a policy, repeat (best kept).
+
+    On a system with learned dynamics (mujoco-*) it is the whole method: the model is fitted on
+    the demonstrations and random-control episodes, refitted on the policy's real rollouts every
+    --refit-every iterations, and best/ is chosen in the real simulator.
+    """
     from stlgan.data import load_demonstrations
     from stlgan.train.adversarial import AdversarialConfig, load_adversarial_config
 
     system = _system(env)
     device = _check_device(device)
+    learned = hasattr(system, "fit_dynamics") and hasattr(system, "simulate_policy")
+    dynamics_options = {
+        "--refit-every": refit_every,
+        "--real-rollouts": real_rollouts,
+        "--exploration-episodes": exploration_episodes,
+        "--selection-episodes": selection_episodes,
+        "--dynamics-epochs": dynamics_epochs,
+    }
+    given = [name for name, value in dynamics_options.items() if value is not None]
+    if given and not learned:
+        raise fail(f"{', '.join(given)}: only for systems with learned dynamics (mujoco-*), not {env}")
+    if given and resume:
+        raise fail(f"{', '.join(given)} on --resume: the run keeps its own settings")
     demos = load_demonstrations(demos_path)
     cfg = load_adversarial_config(config) if config is not None else (None if resume else AdversarialConfig())
     if add:
@@ -271,7 +317,31 @@ def adversarial_cmd(
         cfg.rules = [*cfg.rules, *add]
     if cfg is not None and iterations is not None:
         cfg.iterations = iterations
-    result = _run_loop(system, demos, output, cfg, seed, resume, iterations, str(demos_path), device)
+    if learned:
+        if resume and iterations is not None:
+            raise fail("--iterations on --resume: a run with learned dynamics keeps its rounds")
+        total = None if cfg is None else cfg.iterations
+        per_round = refit_every or total
+        if total is not None and (per_round < 1 or total % per_round):
+            raise fail(f"--refit-every {refit_every}: must be a positive divisor of the {total} iterations")
+        result = _run_learned_dynamics(
+            system,
+            demos,
+            output,
+            cfg,
+            seed=seed,
+            resume=resume,
+            rounds=None if total is None else total // per_round,
+            iterations_per_round=per_round,
+            real_rollouts=100 if real_rollouts is None else real_rollouts,
+            exploration_episodes=200 if exploration_episodes is None else exploration_episodes,
+            selection_episodes=200 if selection_episodes is None else selection_episodes,
+            dynamics_epochs=30 if dynamics_epochs is None else dynamics_epochs,
+            data_path=str(demos_path),
+            device=device,
+        )
+    else:
+        result = _run_loop(system, demos, output, cfg, seed, resume, iterations, str(demos_path), device)
     if as_json:
         _print_json({k: v for k, v in result.items()})
     else:
@@ -284,24 +354,36 @@ def adversarial_cmd(
             print(best["formula"])
 
 
+#: progress labels of the learned-dynamics phases (the loop's own are "iteration i/n: phase")
+DRIVER_PHASES = {"dynamics": "fitting the dynamics", "selection": "choosing best/ in the simulator"}
+
+
+def _loop_progress(update: Any) -> Any:
+    """The adversarial loop's progress events as a progress bar (and, off a terminal, log lines)."""
+
+    def on_event(event: dict[str, Any]) -> None:
+        phase = event["phase"]
+        step = f"iteration {event['iteration'] + 1}/{event['iterations']}: {phase}"
+        label = DRIVER_PHASES.get(phase, step)
+        update(event.get("done", 0), event.get("total", 1), label)
+        if phase == "done" and not sys.stderr.isatty():
+            r = event["record"]
+            _note(
+                f"iteration {r['iteration']}: dtw score {r['dtw_score']:.1f}"
+                + (f", success {r['success_rate']:.1%}" if "success_rate" in r else "")
+                + (f", mcr {r['train_mcr']:.3f}" if r.get("train_mcr") is not None else "")
+                + f" ({r['seconds']:.0f} s)"
+            )
+        elif phase in DRIVER_PHASES and not sys.stderr.isatty():
+            _note(DRIVER_PHASES[phase])
+
+    return on_event
+
+
 def _run_loop(system, demos, output, cfg, seed, resume, iterations, data_path, device) -> dict[str, Any]:
     from stlgan.train.adversarial import run_adversarial
 
     with _progress("adversarial") as update:
-
-        def on_event(event: dict[str, Any]) -> None:
-            phase = event["phase"]
-            label = f"iteration {event['iteration'] + 1}/{event['iterations']}: {phase}"
-            update(event.get("done", 0), event.get("total", 1), label)
-            if phase == "done" and not sys.stderr.isatty():
-                r = event["record"]
-                _note(
-                    f"iteration {r['iteration']}: dtw score {r['dtw_score']:.1f}"
-                    + (f", success {r['success_rate']:.1%}" if "success_rate" in r else "")
-                    + (f", mcr {r['train_mcr']:.3f}" if r.get("train_mcr") is not None else "")
-                    + f" ({r['seconds']:.0f} s)"
-                )
-
         return run_adversarial(
             system,
             demos,
@@ -311,8 +393,17 @@ def _run_loop(system, demos, output, cfg, seed, resume, iterations, data_path, d
             resume=resume,
             iterations=iterations,
             data_path=data_path,
-            progress=on_event,
+            progress=_loop_progress(update),
             device=device,
+        )
+
+
+def _run_learned_dynamics(system, demos, output, cfg, *, rounds, **options: Any) -> dict[str, Any]:
+    from stlgan.train.learned_dynamics import run_with_learned_dynamics
+
+    with _progress("adversarial") as update:
+        return run_with_learned_dynamics(
+            system, demos, output, config=cfg, rounds=rounds or 1, progress=_loop_progress(update), **options
         )
 
 

@@ -219,6 +219,7 @@ def run_adversarial(
     data_path: str | None = None,
     progress: AdversarialProgress | None = None,
     device: str = "cpu",
+    run_info: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the adversarial loop, writing everything to ``run_dir``.
 
@@ -234,6 +235,8 @@ def run_adversarial(
             the hash must match).
         progress: called as the work advances.
         device: ``"cpu"`` or ``"cuda"`` for policy training.
+        run_info: more keys for ``run.json`` (a driver's own settings); on resume the run's
+            keys are kept and these update them.
 
     Returns:
         ``{"run_dir", "iterations", "best_iteration", "best": metrics of the best iteration,
@@ -300,6 +303,8 @@ def run_adversarial(
     runs.write_run(
         run_path,
         {
+            **{k: v for k, v in info.items() if k != "format"},
+            **(run_info or {}),
             "kind": RUN_KIND,
             "env": system.name,
             "seed": seed,

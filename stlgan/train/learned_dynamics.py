@@ -35,7 +35,18 @@ import numpy as np
 import torch
 
 from stlgan import runs
-from stlgan.errors import StlganError
+from stlgan.errors import ArtifactError, StlganError
+
+#: run.json's key for the procedure's own settings, so that a resumed run uses the same ones
+RUN_INFO_KEY = "learned_dynamics"
+SETTINGS = (
+    "rounds",
+    "iterations_per_round",
+    "real_rollouts",
+    "dynamics_epochs",
+    "exploration_episodes",
+    "selection_episodes",
+)
 
 
 def run_with_learned_dynamics(
@@ -51,17 +62,20 @@ def run_with_learned_dynamics(
     dynamics_epochs: int = 30,
     exploration_episodes: int = 200,
     selection_episodes: int = 200,
+    resume: bool = False,
     data_path: str | None = None,
     progress: Any = None,
+    device: str = "cpu",
 ) -> dict[str, Any]:
     """Fit the dynamics, then alternate adversarial iterations and refits on real rollouts.
 
     Args:
         system: a system with ``fit_dynamics`` and ``simulate_policy`` (the MuJoCo systems).
         demos: its demonstrations (with states and actions).
-        run_dir: the adversarial run folder to create.
-        config: an :class:`~stlgan.train.adversarial.AdversarialConfig` (default settings if None).
-        seed: the run's seed.
+        run_dir: the adversarial run folder to create (or, with ``resume``, to continue).
+        config: an :class:`~stlgan.train.adversarial.AdversarialConfig` (default settings if None;
+            on resume: None to reuse the run's).
+        seed: the run's seed (on resume: taken from the run).
         rounds: rounds of (adversarial iterations, then a dynamics refit); the last round does
             not refit.
         iterations_per_round: adversarial iterations per round (default: ``config.iterations``).
@@ -70,8 +84,14 @@ def run_with_learned_dynamics(
         exploration_episodes: real episodes under uniformly random controls added to every fit.
         selection_episodes: demonstrations whose first states start the real-simulator
             selection of ``best/`` (0: keep the loop's own selection on the learned model).
+        resume: continue the run in ``run_dir``. Its settings (``dynamics.json``) are used; the
+            fits of the complete rounds are replayed (the real rollouts of their saved policies
+            and the refits are deterministic from the seed on the CPU), so a resumed run trains
+            through the same models as an uninterrupted one.
         data_path: the demonstrations file, recorded in the run (see ``run_adversarial``).
-        progress: passed to ``run_adversarial``.
+        progress: passed to ``run_adversarial``; also gets ``{"phase": "dynamics"}`` before each
+            fit and ``{"phase": "selection"}`` before the selection in the simulator.
+        device: passed to ``run_adversarial``.
 
     Returns:
         ``run_adversarial``'s result (``best_iteration`` and ``best`` as chosen in the simulator
@@ -86,42 +106,86 @@ def run_with_learned_dynamics(
 
     if not hasattr(system, "fit_dynamics") or not hasattr(system, "simulate_policy"):
         raise StlganError(f"system {system.name!r} has known dynamics; use the adversarial loop directly")
-    if rounds < 1:
-        raise StlganError(f"rounds must be a positive integer, got {rounds}")
-    for name, value in (("exploration", exploration_episodes), ("selection", selection_episodes)):
-        if value < 0:
-            raise StlganError(f"{name}_episodes must be 0 or more, got {value}")
-    config = config or AdversarialConfig()
-    per_round = int(iterations_per_round or config.iterations)
     run_path = Path(run_dir)
-    extra: Transitions | None = None
-    if exploration_episodes:
-        extra = system.transitions(
-            system.negatives(exploration_episodes, np.random.default_rng([int(seed), 7]))
+    if resume:
+        info = runs.read_run(run_path)
+        settings, seed = info.get(RUN_INFO_KEY), int(info["seed"])
+        if not isinstance(settings, dict) or set(settings) != set(SETTINGS):
+            raise ArtifactError(
+                f"{run_path}: not a run with learned dynamics (run.json has no {RUN_INFO_KEY} settings: "
+                "a run of the loop alone, or of an older stlgan); start a new run"
+            )
+    else:
+        config = config or AdversarialConfig()
+        settings = {
+            "rounds": rounds,
+            "iterations_per_round": int(iterations_per_round or config.iterations),
+            "real_rollouts": real_rollouts,
+            "dynamics_epochs": dynamics_epochs,
+            "exploration_episodes": exploration_episodes,
+            "selection_episodes": selection_episodes,
+        }
+    _check_settings(settings)
+    rounds, per_round = settings["rounds"], settings["iterations_per_round"]
+    done = len(runs.read_metrics(run_path)) if resume else 0
+
+    def write_record(fits: list[dict[str, Any]], selection: list[dict[str, Any]]) -> None:
+        atomic_write_json(
+            run_path / "dynamics.json", {"settings": settings, "fits": fits, "simulator_selection": selection}
         )
-    first = system.fit_dynamics(demos, epochs=dynamics_epochs, seed=seed, extra=extra)
+
+    def report(phase: str, iteration: int) -> None:
+        if progress is not None:
+            progress(
+                {
+                    "iteration": iteration,
+                    "iterations": rounds * per_round,
+                    "phase": phase,
+                    "done": 0,
+                    "total": 1,
+                }
+            )
+
+    extra: Transitions | None = None
+    if settings["exploration_episodes"]:
+        extra = system.transitions(
+            system.negatives(settings["exploration_episodes"], np.random.default_rng([int(seed), 7]))
+        )
+    report("dynamics", min(done, rounds * per_round - 1))
+    first = system.fit_dynamics(demos, epochs=settings["dynamics_epochs"], seed=seed, extra=extra)
     fits = [{"round": 0, "real_transitions": 0 if extra is None else len(extra), **first}]
     result: dict[str, Any] = {}
+    first_call = True  # the caller's config goes to the first call (on resume: checked against the run's)
     for r in range(rounds):
-        result = run_adversarial(
-            system,
-            demos,
-            run_path,
-            config=config if r == 0 else None,
-            seed=seed,
-            resume=r > 0,
-            iterations=per_round * (r + 1),
-            data_path=data_path,
-            progress=progress,
-        )
-        save_dynamics(run_path / "dynamics.pt", system.dynamics, {"system": system.name, "round": r})
+        end = per_round * (r + 1)
+        if done < end or r == rounds - 1:  # complete rounds are only replayed (their refits below)
+            result = run_adversarial(
+                system,
+                demos,
+                run_path,
+                config=config if first_call else None,
+                seed=seed,
+                resume=resume,
+                iterations=end,
+                data_path=data_path,
+                progress=progress,
+                device=device,
+                run_info={RUN_INFO_KEY: settings},
+            )
+            resume, first_call = True, False
+            save_dynamics(run_path / "dynamics.pt", system.dynamics, {"system": system.name, "round": r})
         if r == rounds - 1:
             break
-        policy, _ = load_policy(iteration_dir(run_path, result["iterations"] - 1) / "policy.pt")
-        episodes, x_ag, _ = system.simulate_policy(policy, real_rollouts, seed=int(seed) * 1000 + r)
+        report("dynamics", end - 1)
+        policy, _ = load_policy(iteration_dir(run_path, end - 1) / "policy.pt")
+        episodes, x_ag, _ = system.simulate_policy(
+            policy, settings["real_rollouts"], seed=int(seed) * 1000 + r
+        )
         new = Transitions.from_trajectories(x_ag, episodes.actions, episodes.lengths)
         extra = new if extra is None else extra.concat(new)
-        metrics = system.fit_dynamics(demos, epochs=dynamics_epochs, seed=seed + r + 1, extra=extra)
+        metrics = system.fit_dynamics(
+            demos, epochs=settings["dynamics_epochs"], seed=seed + r + 1, extra=extra
+        )
         fits.append(
             {
                 "round": r + 1,
@@ -130,13 +194,28 @@ def run_with_learned_dynamics(
                 **metrics,
             }
         )
+        write_record(fits, [])
     selection: list[dict[str, Any]] = []
-    if selection_episodes:
-        selection = _select_in_simulator(system, demos, run_path, result["metrics"], selection_episodes, seed)
+    if settings["selection_episodes"]:
+        report("selection", rounds * per_round - 1)
+        selection = _select_in_simulator(
+            system, demos, run_path, result["metrics"], settings["selection_episodes"], seed
+        )
         best = runs.sync_best(run_path, selection, SIMULATOR_KEY)
         result = {**result, "best_iteration": best, "best": result["metrics"][best]}
-    atomic_write_json(run_path / "dynamics.json", {"fits": fits, "simulator_selection": selection})
+    write_record(fits, selection)
     return {**result, "dynamics": fits, "simulator_selection": selection}
+
+
+def _check_settings(settings: dict[str, Any]) -> None:
+    for name in ("rounds", "iterations_per_round", "real_rollouts", "dynamics_epochs"):
+        value = settings[name]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise StlganError(f"{name} must be a positive integer, got {value!r}")
+    for name in ("exploration_episodes", "selection_episodes"):
+        value = settings[name]
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise StlganError(f"{name} must be 0 or more, got {value!r}")
 
 
 #: the record field the simulator selection maximises

@@ -109,3 +109,55 @@ def test_evaluate_reports_the_environment_reward(cli, tmp_path):
     assert 1.0 <= report["reward_mean"] <= 50.0 and report["reward_std"] >= 0.0 and report["n"] == 3
     text = cli(*args, "-n", "2")
     assert text.exit_code == 0 and "reward:" in text.stdout
+
+
+def test_adversarial_on_learned_dynamics_refits_selects_in_the_simulator_and_resumes(
+    cli, monkeypatch, tmp_path
+):
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("stable_baselines3")
+    import yaml
+
+    from stlgan.data import save_demonstrations
+    from stlgan.envs.mujoco import PendulumSystem
+
+    use_tiny_ppo(monkeypatch)
+    demos = tmp_path / "demos.npz"
+    save_demonstrations(
+        demos, PendulumSystem(cache_dir=str(tmp_path / "cache")).expert(6, np.random.default_rng(0))
+    )
+    config = tmp_path / "tiny.yaml"
+    config.write_text(
+        yaml.safe_dump(
+            {
+                "iterations": 2,
+                "inference": {"epochs": 2, "eval_every": 1, "val_split": 0.5},
+                "policy": {"steps": 2, "batch_size": 4, "hidden_size": 8, "num_layers": 1, "eval_every": 0},
+            }
+        )
+    )
+    run = tmp_path / "run"
+    small = ("--real-rollouts", "2", "--exploration-episodes", "2", "--selection-episodes", "3")
+    base = ("adversarial", str(demos), "--env", "mujoco-pendulum", "-o", str(run), "-c", str(config))
+    result = cli(*base, "--refit-every", "1", *small, "--dynamics-epochs", "1", "--json")
+    assert result.exit_code == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert [f["round"] for f in report["dynamics"]] == [0, 1]  # one refit between the 2 iterations
+    scores = [s["simulator_dtw_score"] for s in report["simulator_selection"]]
+    assert len(scores) == 2 and report["best_iteration"] == int(np.argmax(scores))
+    assert json.loads((run / "best" / "best.json").read_text())["iteration"] == report["best_iteration"]
+    again = cli("adversarial", str(demos), "--env", "mujoco-pendulum", "-o", str(run), "--resume", "--json")
+    assert again.exit_code == 0, again.stderr
+    assert json.loads(again.stdout)["simulator_selection"] == report["simulator_selection"]
+    # bad combinations: one clear line each, exit 2
+    for args, message in (
+        (("-o", str(run), "--resume", "--real-rollouts", "5"), "keeps its own settings"),
+        (("-o", str(tmp_path / "other"), "--refit-every", "3"), "divisor of the 2 iterations"),
+    ):
+        refused = cli("adversarial", str(demos), "--env", "mujoco-pendulum", "-c", str(config), *args)
+        assert refused.exit_code == 2 and message in refused.stderr and "Traceback" not in refused.stderr
+    assert not (tmp_path / "other").exists()
+    nav = cli(
+        "adversarial", str(demos), "--env", "navigation", "-o", str(tmp_path / "nav"), "--refit-every", "1"
+    )
+    assert nav.exit_code == 2 and "only for systems with learned dynamics" in nav.stderr

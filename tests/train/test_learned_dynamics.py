@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from stlgan.envs.mujoco import PendulumSystem
-from stlgan.errors import StlganError
+from stlgan.errors import ArtifactError, StlganError
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
 from tests.mujoco_support import use_tiny_ppo
 
@@ -70,6 +70,74 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
     assert json.loads((run / "best" / "best.json").read_text())["iteration"] == result["best_iteration"]
     model, meta = load_dynamics(run / "dynamics.pt")
     assert meta["system"] == "mujoco-pendulum" and model.n_states == 4
+
+
+def _tiny_config():
+    from stlgan.train.adversarial import AdversarialConfig
+
+    return AdversarialConfig(
+        iterations=1,
+        inference={"epochs": 2, "eval_every": 1, "val_split": 0.5},
+        policy={
+            "steps": 2,
+            "batch_size": 4,
+            "hidden_size": 8,
+            "num_layers": 1,
+            "eval_every": 0,
+            "eval_size": 4,
+        },
+    )
+
+
+def test_an_interrupted_run_resumes_through_the_same_models(tmp_path, monkeypatch):
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("stable_baselines3")
+    use_tiny_ppo(monkeypatch)
+    cache = str(tmp_path / "cache")
+    demos = PendulumSystem(cache_dir=cache).expert(10, np.random.default_rng(0))
+    settings = dict(
+        rounds=2, real_rollouts=3, dynamics_epochs=1, exploration_episodes=2, selection_episodes=4
+    )
+
+    class Interrupted(Exception):
+        pass
+
+    fits_seen = []
+
+    def stop_at_the_refit(event):
+        if event["phase"] == "dynamics":
+            fits_seen.append(event["iteration"])
+            if len(fits_seen) == 2:  # the first fit went by; stop before the refit
+                raise Interrupted
+
+    whole = run_with_learned_dynamics(
+        PendulumSystem(cache_dir=cache), demos, tmp_path / "whole", config=_tiny_config(), seed=3, **settings
+    )
+    cut = tmp_path / "cut"
+    with pytest.raises(Interrupted):
+        run_with_learned_dynamics(
+            PendulumSystem(cache_dir=cache), demos, cut, config=_tiny_config(), seed=3,
+            progress=stop_at_the_refit, **settings,
+        )  # fmt: skip
+    assert (cut / "metrics.jsonl").read_text().count("\n") == 1 and not (cut / "iter_001").exists()
+    with pytest.raises(ArtifactError, match="--resume"):
+        run_with_learned_dynamics(
+            PendulumSystem(cache_dir=cache), demos, cut, config=_tiny_config(), **settings
+        )
+    # resumed with other settings: the run's own (run.json) are used
+    resumed = run_with_learned_dynamics(PendulumSystem(cache_dir=cache), demos, cut, resume=True, rounds=5)
+    assert resumed["iterations"] == 2
+    drop = ("seconds", "train_seconds")
+    for a, b in zip(whole["metrics"], resumed["metrics"], strict=True):
+        assert {k: v for k, v in a.items() if k not in drop} == {k: v for k, v in b.items() if k not in drop}
+    assert [f["train_mse"] for f in whole["dynamics"]] == [f["train_mse"] for f in resumed["dynamics"]]
+    assert whole["simulator_selection"] == resumed["simulator_selection"]
+    assert json.loads((cut / "run.json").read_text())["learned_dynamics"]["rounds"] == 2
+    plain = tmp_path / "plain"  # a run folder without the procedure's settings
+    plain.mkdir()
+    (plain / "run.json").write_text((cut / "run.json").read_text().replace("learned_dynamics", "other"))
+    with pytest.raises(ArtifactError, match="not a run with learned dynamics"):
+        run_with_learned_dynamics(PendulumSystem(cache_dir=cache), demos, plain, resume=True)
 
 
 def test_the_adversarial_loop_fits_unknown_dynamics_from_the_demonstrations_first(tmp_path, rng):

@@ -13,23 +13,10 @@ from stlgan.train.learned_dynamics import run_with_learned_dynamics
 from tests.mujoco_support import use_tiny_ppo
 
 
-def test_systems_with_known_dynamics_are_refused(tmp_path):
-    from stlgan.envs import get_system
-
-    with pytest.raises(StlganError, match="known dynamics"):
-        run_with_learned_dynamics(get_system("navigation"), None, tmp_path / "run")
-
-
-def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
-    pytest.importorskip("gymnasium")
-    pytest.importorskip("stable_baselines3")
-    from stlgan.nn.dynamics import load_dynamics
+def _tiny_config():
     from stlgan.train.adversarial import AdversarialConfig
 
-    use_tiny_ppo(monkeypatch)
-    system = PendulumSystem(cache_dir=str(tmp_path / "cache"))
-    demos = system.expert(10, np.random.default_rng(0))
-    config = AdversarialConfig(
+    return AdversarialConfig(
         iterations=1,
         inference={"epochs": 2, "eval_every": 1, "val_split": 0.5},
         policy={
@@ -41,6 +28,24 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
             "eval_size": 4,
         },
     )
+
+
+def test_systems_with_known_dynamics_are_refused(tmp_path):
+    from stlgan.envs import get_system
+
+    with pytest.raises(StlganError, match="known dynamics"):
+        run_with_learned_dynamics(get_system("navigation"), None, tmp_path / "run")
+
+
+def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("stable_baselines3")
+    from stlgan.nn.dynamics import load_dynamics
+
+    use_tiny_ppo(monkeypatch)
+    system = PendulumSystem(cache_dir=str(tmp_path / "cache"))
+    demos = system.expert(10, np.random.default_rng(0))
+    config = _tiny_config()
     run = tmp_path / "run"
     result = run_with_learned_dynamics(
         system,
@@ -70,23 +75,6 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
     assert json.loads((run / "best" / "best.json").read_text())["iteration"] == result["best_iteration"]
     model, meta = load_dynamics(run / "dynamics.pt")
     assert meta["system"] == "mujoco-pendulum" and model.n_states == 4
-
-
-def _tiny_config():
-    from stlgan.train.adversarial import AdversarialConfig
-
-    return AdversarialConfig(
-        iterations=1,
-        inference={"epochs": 2, "eval_every": 1, "val_split": 0.5},
-        policy={
-            "steps": 2,
-            "batch_size": 4,
-            "hidden_size": 8,
-            "num_layers": 1,
-            "eval_every": 0,
-            "eval_size": 4,
-        },
-    )
 
 
 def test_an_interrupted_run_resumes_through_the_same_models(tmp_path, monkeypatch):

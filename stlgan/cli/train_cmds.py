@@ -304,6 +304,12 @@ def adversarial_cmd(
         "--dynamics-epochs": dynamics_epochs,
     }
     given = [name for name, value in dynamics_options.items() if value is not None]
+    # the ones given, by run_with_learned_dynamics' parameter names (the rest: its defaults)
+    dynamics_settings = {
+        name[2:].replace("-", "_"): value
+        for name, value in dynamics_options.items()
+        if value is not None and name != "--refit-every"
+    }
     if given and not learned:
         raise fail(f"{', '.join(given)}: only for systems with learned dynamics (mujoco-*), not {env}")
     if given and resume:
@@ -333,11 +339,8 @@ def adversarial_cmd(
             resume=resume,
             rounds=None if total is None else total // per_round,
             iterations_per_round=per_round,
-            real_rollouts=100 if real_rollouts is None else real_rollouts,
-            exploration_episodes=200 if exploration_episodes is None else exploration_episodes,
-            selection_episodes=200 if selection_episodes is None else selection_episodes,
-            dynamics_epochs=30 if dynamics_epochs is None else dynamics_epochs,
             data_path=str(demos_path),
+            **dynamics_settings,
             device=device,
         )
     else:

@@ -58,7 +58,7 @@ def run_with_learned_dynamics(
     seed: int = 0,
     rounds: int = 2,
     iterations_per_round: int | None = None,
-    real_rollouts: int = 200,
+    real_rollouts: int = 100,
     dynamics_epochs: int = 30,
     exploration_episodes: int = 200,
     selection_episodes: int = 200,
@@ -84,7 +84,7 @@ def run_with_learned_dynamics(
         exploration_episodes: real episodes under uniformly random controls added to every fit.
         selection_episodes: demonstrations whose first states start the real-simulator
             selection of ``best/`` (0: keep the loop's own selection on the learned model).
-        resume: continue the run in ``run_dir``. Its settings (``dynamics.json``) are used; the
+        resume: continue the run in ``run_dir``. Its settings (``run.json``) are used; the
             fits of the complete rounds are replayed (the real rollouts of their saved policies
             and the refits are deterministic from the seed on the CPU), so a resumed run trains
             through the same models as an uninterrupted one.

@@ -457,8 +457,8 @@ def train_policy(
     if config.objective == "expert":
         if reference_features is None:
             raise ConfigError(
-                "policy.objective expert calibrates each conjunct on demonstrations: give them "
-                "(--data DEMOS), or use objective hinge or mean"
+                "policy.objective expert calibrates each conjunct on demonstrations: give a file "
+                "with positives (--data DEMOS), or use objective hinge or mean"
             )
         expert = expert_targets(objective, reference_features, config.expert_quantile)
     rng = np.random.default_rng(seed)

@@ -1,0 +1,90 @@
+"""Minimisation against labelled data: removal that keeps every classification, then tightening."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stlgan.errors import SchemaError
+from stlgan.formula.minimize import minimize, misclassification_rate
+from stlgan.formula.parser import parse
+from stlgan.formula.robustness import satisfied
+
+NAMES = ("x", "y")
+
+
+def _data(rng: np.random.Generator, n: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Positives: x stays below 1 and y exceeds 2 at some step; negatives break one of the two."""
+    x = rng.uniform(-1.0, 0.8, size=(n, 10))
+    y = rng.uniform(-1.0, 1.0, size=(n, 10))
+    y[np.arange(n), rng.integers(0, 10, size=n)] = rng.uniform(2.5, 3.0, size=n)
+    labels = np.ones(n, dtype=np.int64)
+    bad = rng.permutation(n)[: n // 2]
+    breaks_x, breaks_y = bad[: n // 4], bad[n // 4 :]
+    x[breaks_x, rng.integers(0, 10, size=len(breaks_x))] = 1.5
+    y[breaks_y] = np.minimum(y[breaks_y], 1.0)
+    labels[bad] = -1
+    return np.stack([x, y], axis=-1), labels
+
+
+def test_removes_clauses_that_reject_nothing_and_keeps_the_classification(rng) -> None:
+    signals, labels = _data(rng)
+    # G[0,3] (x < 5) is implied by G (x < 1.2) and goes without looking at the data; the other
+    # three are implied by nothing but reject no trace the first two accept.
+    formula = parse(
+        "G (x < 1.2) & F (y > 2) & G[0,3] (x < 5) & F[0,9] (y > -10) & G (y < 50) & G[0,3] (y < 5)"
+    )
+    result = minimize(formula, signals, NAMES, labels, tighten=False)
+    assert result.mcr_before == 0.0
+    assert result.mcr_after == 0.0
+    assert result.formula == parse("G (x < 1.2) & F (y > 2)")
+    assert {str(f) for f in result.removed} == {"F[0,9] (y > -10)", "G (y < 50)", "G[0,3] (y < 5)"}
+    assert result.size_before.conjuncts == 6 and result.size_after.conjuncts == 2
+
+
+def test_tightening_moves_thresholds_to_the_positives_without_rejecting_one(rng) -> None:
+    signals, labels = _data(rng)
+    formula = parse("G (x < 1.4) & F (y > 1.5)")
+    result = minimize(formula, signals, NAMES, labels)
+    (g, f) = result.formula.operands
+    highest_positive_x = signals[labels == 1, :, 0].max()
+    lowest_positive_peak_y = signals[labels == 1, :, 1].max(axis=1).min()
+    assert highest_positive_x < g.child.bound < 1.4
+    assert 1.5 < f.child.bound < lowest_positive_peak_y
+    assert satisfied(result.formula, signals, NAMES)[labels == 1].all()
+    assert result.mcr_after <= result.mcr_before
+    assert len(result.tightened) == 2
+
+
+def test_tolerance_allows_a_bounded_rise_in_mcr(rng) -> None:
+    signals, labels = _data(rng)
+    formula = parse("G (x < 1.2) & F (y > 2)")
+    strict = minimize(formula, signals, NAMES, labels, tighten=False)
+    assert strict.formula == formula  # each conjunct is the only one rejecting its negatives
+    loose = minimize(formula, signals, NAMES, labels, tolerance=0.3, tighten=False)
+    assert loose.size_after.conjuncts == 1
+    assert loose.mcr_after <= 0.3 + 1e-12
+    assert loose.mcr_after == pytest.approx(misclassification_rate(loose.formula, signals, NAMES, labels))
+
+
+def test_removes_disjuncts_and_conjuncts_inside_a_disjunction(rng) -> None:
+    signals, labels = _data(rng)
+    formula = parse("(G (x < 1.2) & F (y > 2) & G (x < 9)) | (G (x < -5) & F (y > 2))")
+    result = minimize(formula, signals, NAMES, labels, tighten=False)
+    assert result.formula == parse("G (x < 1.2) & F (y > 2)")
+    assert result.mcr_after == result.mcr_before == 0.0
+
+
+@pytest.mark.parametrize(
+    ("labels", "tolerance", "message"),
+    [
+        (np.ones(200, dtype=int), 0.0, "both classes"),
+        (np.ones(3, dtype=int), 0.0, "shape"),
+        (np.full(200, 2), 0.0, "labels must be 1"),
+        (None, float("nan"), "tolerance"),
+    ],
+)
+def test_bad_input_is_refused(rng, labels, tolerance, message) -> None:
+    signals, good = _data(rng)
+    with pytest.raises(SchemaError, match=message):
+        minimize(parse("G (x < 1)"), signals, NAMES, good if labels is None else labels, tolerance=tolerance)

@@ -224,3 +224,51 @@ def _features_figure(plt: Any, demos: Any, rows: dict[str, np.ndarray]) -> Any:
         ax.set_ylabel(feature)
     axes[-1, 0].set_xlabel("step")
     return fig
+
+
+#: The per-iteration curves of a sweep, in panel order, with their axis labels.
+SWEEP_CURVES = (
+    ("success_rate", "success rate"),
+    ("val_mcr", "validation MCR"),
+    ("conjuncts", "conjuncts in the formula"),
+    ("dtw_score", "DTW score (higher: closer to the expert)"),
+)
+
+
+def plot_sweep_curves(curves: dict[str, dict[str, list[list[float]]]], path: str | os.PathLike[str]) -> Path:
+    """Per-iteration curves of a sweep: one panel per metric, one line (mean ± std band) per setting.
+
+    Args:
+        curves: ``{setting label: {metric: [per-seed list of per-iteration values]}}``, as
+            :func:`stlgan.sweep.iteration_curves` returns; seeds of unequal length are cut to
+            the shortest.
+        path: output file, ``.png``, ``.pdf`` or ``.svg``.
+
+    Returns:
+        The path written.
+    """
+    target = check_figure_path(path)
+    if not curves:
+        raise StlganError("no per-iteration metrics to draw (the sweep has no finished adversarial trial)")
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, len(SWEEP_CURVES), figsize=(4.2 * len(SWEEP_CURVES), 3.4))
+    for axis, (metric, ylabel) in zip(axes, SWEEP_CURVES, strict=True):
+        for label, series in curves.items():
+            runs = [values for values in series.get(metric, []) if values]
+            if not runs:
+                continue
+            length = min(len(values) for values in runs)
+            table = np.array([values[:length] for values in runs], dtype=float)
+            mean, std = np.nanmean(table, axis=0), np.nanstd(table, axis=0)
+            steps = np.arange(1, length + 1)
+            axis.plot(steps, mean, marker="o", markersize=3, label=f"{label} ({len(runs)} seeds)")
+            axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        axis.set_xlabel("iteration")
+        axis.set_ylabel(ylabel)
+        axis.grid(alpha=0.3)
+    axes[0].legend(fontsize="small")
+    fig.tight_layout()
+    with atomic_open(target, "wb") as handle:
+        fig.savefig(handle, format=target.suffix.lower().lstrip("."), dpi=150)
+    plt.close(fig)
+    return target

@@ -1,0 +1,118 @@
+"""Commands: sweep — many runs over settings and seeds on Ray; sweep summarise — their table.
+
+``stlgan sweep SWEEP.yaml -o DIR`` (or ``stlgan sweep run …``) runs every trial that is not
+finished yet; ``stlgan sweep summarise DIR`` prints mean ± std per setting. See
+:mod:`stlgan.sweep` and docs/sweeps.md.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from typer.core import TyperGroup
+
+from stlgan.cli.app import app, progress_bar
+
+
+class _RunByDefault(TyperGroup):
+    """``stlgan sweep FILE …`` means ``stlgan sweep run FILE …``."""
+
+    def resolve_command(self, ctx, args):  # type: ignore[no-untyped-def]
+        if args and args[0] not in self.commands and not args[0].startswith("-"):
+            args = ["run", *args]
+        return super().resolve_command(ctx, args)
+
+
+sweep_app = typer.Typer(
+    cls=_RunByDefault,
+    help="Run one command over a grid of settings and seeds on Ray (needs `pip install 'stlgan[ray]'`).",
+    no_args_is_help=True,
+)
+app.add_typer(sweep_app, name="sweep")
+
+
+@sweep_app.command("run")
+def run_cmd(
+    sweep_file: Annotated[
+        Path, typer.Argument(metavar="SWEEP", help="Sweep file (YAML), see docs/sweeps.md.")
+    ],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="DIR", help="Sweep folder (trials go inside).")
+    ],
+    seeds: Annotated[
+        str | None,
+        typer.Option("--seeds", metavar="SEEDS", help="Seeds: a count (6), a range (0-5) or a list (0,2)."),
+    ] = None,
+    overrides: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--set", metavar="KEY=VALUE", help="Dotted config override for every trial (repeatable)."
+        ),
+    ] = None,
+    cpus: Annotated[
+        int | None,
+        typer.Option("--cpus", metavar="N", help="Cap the embedded local Ray at N CPUs (default: all)."),
+    ] = None,
+    address: Annotated[
+        str | None,
+        typer.Option("--address", metavar="ADDRESS", help="Join a Ray cluster: auto, or ray://HOST:PORT."),
+    ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the trial records as one JSON object.")
+    ] = False,
+) -> None:
+    """Run every unfinished trial; finished ones are skipped, interrupted ones resumed."""
+    from stlgan.sweep import load_sweep, run_sweep
+
+    spec = load_sweep(sweep_file, seeds=seeds, overrides=overrides or ())
+    with progress_bar("sweep") as update:
+
+        def report(event) -> None:  # type: ignore[no-untyped-def]
+            took = f" in {event.seconds:.0f} s" if event.seconds is not None else ""
+            line = f"[{event.done}/{event.total}] {event.trial.id}: {event.kind}{took}"
+            print(line + (f" ({event.message})" if event.kind == "failed" else ""), file=sys.stderr)
+            update(event.done, event.total, event.trial.id)
+
+        records = run_sweep(spec, output, cpus=cpus, address=address, on_event=report)
+    failed = [r.get("id") for r in records if r.get("status") != "ok"]
+    if as_json:
+        print(json.dumps({"sweep_dir": str(output), "trials": records}, sort_keys=True))
+    print(
+        f"{len(records) - len(failed)}/{len(records)} trials finished in {output}"
+        + (f"; failed: {', '.join(map(str, failed))}" if failed else "")
+        + f" (table: stlgan sweep summarise {output})",
+        file=sys.stderr,
+    )
+    if failed:
+        raise typer.Exit(1)
+
+
+@sweep_app.command("summarise")
+def summarise_cmd(
+    sweep_dir: Annotated[Path, typer.Argument(metavar="DIR", help="A sweep folder.")],
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the summary as JSON instead of markdown.")
+    ] = False,
+    plot: Annotated[
+        Path | None,
+        typer.Option("--plot", metavar="PNG", help="Also draw per-iteration curves (needs matplotlib)."),
+    ] = None,
+) -> None:
+    """Mean ± std over seeds of every final metric, one row per setting."""
+    from stlgan.sweep import markdown_table, summarise, summary_json
+
+    summaries = summarise(sweep_dir)
+    if as_json:
+        print(json.dumps({"sweep_dir": str(sweep_dir), "settings": summary_json(summaries)}, sort_keys=True))
+    else:
+        print(markdown_table(summaries), end="")
+    if plot is not None:
+        from stlgan.plots import plot_sweep_curves
+        from stlgan.sweep import iteration_curves
+
+        plot_sweep_curves(iteration_curves(sweep_dir), plot)
+        print(f"wrote {plot}", file=sys.stderr)

@@ -1,0 +1,205 @@
+"""The table a paper shows: mean ± std over seeds of each setting's final metrics, and curves."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import statistics
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from stlgan.errors import StlganError
+from stlgan.sweep.spec import SweepError, first_line, setting_label
+
+# --------------------------------------------------------------------------------------------
+# Summary
+
+
+#: Metrics shown first, in this order, when present; any other numeric final metric follows.
+PREFERRED_METRICS = (
+    "success_rate",
+    "ood.success_rate",
+    "conjuncts",
+    "predicates",
+    "val_mcr",
+    "train_mcr",
+    "reward",
+    "dtw_score",
+    "seconds",
+)
+
+
+@dataclass(frozen=True)
+class SettingSummary:
+    """Mean ± std over the seeds of one setting, per final metric."""
+
+    setting: dict[str, Any]
+    label: str
+    seeds: tuple[int, ...]
+    failed: int
+    metrics: dict[str, tuple[float, float, int]]  # name → (mean, std, n)
+
+
+def summarise(sweep_dir: str | os.PathLike[str]) -> list[SettingSummary]:
+    """Group a sweep folder's finished trials by setting; mean ± std (sample std) of each metric.
+
+    Final metrics of a trial: the numbers of its command's ``--json`` result (for
+    ``adversarial``, those of the ``best`` iteration), the size of its formula (``conjuncts``,
+    ``predicates``), its wall time (``seconds``), and the numbers of each follow-up command,
+    prefixed with the follow-up's name (``ood.success_rate``).
+
+    Raises:
+        SweepError: not a sweep folder, or a damaged trial record.
+    """
+    root = Path(sweep_dir)
+    if not (root / "sweep.json").is_file():
+        raise SweepError(
+            f"{root}: not a sweep folder (no sweep.json; run `stlgan sweep FILE -o {root}` first)"
+        )
+    groups: dict[str, dict[str, Any]] = {}
+    for path in sorted((root / "trials").glob("*.json")):
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError, RecursionError) as exc:
+            raise SweepError(f"{path}: damaged trial record ({first_line(exc)})") from None
+        if not isinstance(record, dict) or not isinstance(record.get("setting"), dict):
+            raise SweepError(f"{path}: damaged trial record (no setting)")
+        setting = record["setting"]
+        label = setting_label(list(setting.items()))
+        group = groups.setdefault(label, {"setting": setting, "seeds": [], "failed": 0, "values": {}})
+        if record.get("status") != "ok":
+            group["failed"] += 1
+            continue
+        group["seeds"].append(record.get("seed"))
+        for name, value in final_metrics(record).items():
+            group["values"].setdefault(name, []).append(value)
+    summaries = []
+    for label, group in groups.items():
+        metrics = {name: _mean_std(values) for name, values in group["values"].items()}
+        ordered = {k: metrics[k] for k in PREFERRED_METRICS if k in metrics}
+        ordered.update({k: v for k, v in sorted(metrics.items()) if k not in ordered})
+        summaries.append(
+            SettingSummary(group["setting"], label, tuple(group["seeds"]), group["failed"], ordered)
+        )
+    return summaries
+
+
+def final_metrics(record: Mapping[str, Any]) -> dict[str, float]:
+    """The numeric final metrics of one finished trial record (see :func:`summarise`)."""
+    result = record.get("result") or {}
+    final = result.get("best") if isinstance(result.get("best"), dict) else result
+    metrics = _numbers(final)
+    formula = final.get("formula") if isinstance(final, dict) else None
+    if isinstance(formula, str):
+        metrics.update(_formula_measures(formula))
+    if isinstance(record.get("seconds"), int | float):
+        metrics["seconds"] = float(record["seconds"])
+    for name, output in (record.get("after") or {}).items():
+        metrics.update({f"{name}.{key}": value for key, value in _numbers(output).items()})
+    return metrics
+
+
+def _numbers(values: Any) -> dict[str, float]:
+    if not isinstance(values, dict):
+        return {}
+    skip = {"iteration", "seed", "iterations", "best_iteration"}
+    return {
+        key: float(value)
+        for key, value in values.items()
+        if isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and key not in skip
+        and math.isfinite(float(value))
+    }
+
+
+def _formula_measures(text: str) -> dict[str, float]:
+    from stlgan.formula.parser import parse
+    from stlgan.formula.size import formula_size
+
+    try:
+        size = formula_size(parse(text))
+    except StlganError:
+        return {}
+    return {"conjuncts": float(size.conjuncts), "predicates": float(size.predicates)}
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float, int]:
+    mean = statistics.fmean(values)
+    std = statistics.stdev(values) if len(values) > 1 else 0.0
+    return mean, std, len(values)
+
+
+def markdown_table(summaries: Sequence[SettingSummary]) -> str:
+    """The summary as a markdown table: one row per setting, ``mean ± std`` per metric."""
+    names: list[str] = []
+    for summary in summaries:
+        names += [name for name in summary.metrics if name not in names]
+    header = ["setting", "seeds", *names]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for summary in summaries:
+        seeds = f"{len(summary.seeds)}" + (f" ({summary.failed} failed)" if summary.failed else "")
+        cells = [summary.label, seeds]
+        for name in names:
+            if name in summary.metrics:
+                mean, std, _ = summary.metrics[name]
+                cells.append(f"{_short(mean)} ± {_short(std)}")
+            else:
+                cells.append("")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def summary_json(summaries: Sequence[SettingSummary]) -> list[dict[str, Any]]:
+    return [
+        {
+            "setting": s.setting,
+            "label": s.label,
+            "seeds": list(s.seeds),
+            "failed": s.failed,
+            "metrics": {k: {"mean": m, "std": d, "n": n} for k, (m, d, n) in s.metrics.items()},
+        }
+        for s in summaries
+    ]
+
+
+def iteration_curves(sweep_dir: str | os.PathLike[str]) -> dict[str, dict[str, list[list[float]]]]:
+    """Per setting label, per metric, one list of per-iteration values per seed (adversarial runs).
+
+    Metrics: ``success_rate``, ``val_mcr``, ``dtw_score`` and ``conjuncts`` of each iteration's
+    formula, read from each trial's ``metrics.jsonl``.
+    """
+    from stlgan.runs import read_metrics
+
+    root = Path(sweep_dir)
+    curves: dict[str, dict[str, list[list[float]]]] = {}
+    for path in sorted((root / "trials").glob("*.json")):
+        record = json.loads(path.read_text(encoding="utf-8"))
+        run_dir = root / str(record.get("id", ""))
+        if record.get("status") != "ok" or not (run_dir / "metrics.jsonl").is_file():
+            continue
+        rows = read_metrics(run_dir)
+        label = setting_label(list(record["setting"].items()))
+        series = curves.setdefault(label, {})
+        for name in ("success_rate", "val_mcr", "dtw_score"):
+            series.setdefault(name, []).append([_number_or_nan(r.get(name)) for r in rows])
+        series.setdefault("conjuncts", []).append(
+            [
+                _formula_measures(r["formula"]).get("conjuncts", math.nan)
+                if isinstance(r.get("formula"), str)
+                else math.nan
+                for r in rows
+            ]
+        )
+    return curves
+
+
+def _number_or_nan(value: Any) -> float:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else math.nan
+
+
+def _short(value: float) -> str:
+    return f"{value:.3g}" if abs(value) < 1000 else f"{value:.0f}"

@@ -1,0 +1,284 @@
+"""stlgan sweep: the sweep file, trial planning, the summary, and tiny sweeps on an embedded Ray."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from stlgan.data import save_demonstrations
+from stlgan.envs import get_system
+from stlgan.sweep import (
+    SweepError,
+    final_metrics,
+    load_sweep,
+    markdown_table,
+    parse_seeds,
+    plan_trials,
+    summarise,
+)
+from tests.conftest import run_cli
+
+TINY = {
+    "iterations": 1,
+    "inference": {"epochs": 2, "batch_size": 16},
+    "policy": {
+        "steps": 2,
+        "batch_size": 8,
+        "hidden_size": 8,
+        "num_layers": 1,
+        "eval_every": 0,
+        "eval_size": 8,
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def sweep_folder(tmp_path_factory) -> Path:
+    """Navigation demonstrations, a tiny base config and a 2 settings × 2 seeds sweep file."""
+    root = tmp_path_factory.mktemp("sweep")
+    save_demonstrations(root / "nav.npz", get_system("navigation").expert(12, np.random.default_rng(3)))
+    (root / "tiny.yaml").write_text(yaml.safe_dump(TINY))
+    spec = {
+        "command": "adversarial",
+        "data": "nav.npz",
+        "env": "navigation",
+        "config": "tiny.yaml",
+        "seeds": 2,
+        "grid": {"policy.steps": [2, 3]},
+    }
+    (root / "sweep.yaml").write_text(yaml.safe_dump(spec))
+    return root
+
+
+# ------------------------------------------------------------------------------------------
+# The sweep file and the plan (no Ray needed)
+
+
+def test_seeds_are_counts_ranges_or_lists() -> None:
+    assert parse_seeds(3) == (0, 1, 2)
+    assert parse_seeds("2-4") == (2, 3, 4)
+    assert parse_seeds("0,5") == (0, 5)
+    assert parse_seeds([7, 1]) == (7, 1)
+    for bad in (0, "5-2", [1, 1], True, "x", [-1]):
+        with pytest.raises(SweepError, match="seeds"):
+            parse_seeds(bad)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"comand": "infer"}, "unknown key"),
+        ({"command": "train"}, "command: must be one of"),
+        ({"data": "missing.npz"}, "data: .* does not exist"),
+        ({"grid": {"policy.steps": 3}}, "grid.policy.steps: must be a non-empty list"),
+        ({"env": None}, "env: the adversarial command needs a system"),
+    ],
+)
+def test_bad_sweep_files_are_refused(sweep_folder, tmp_path, change, message) -> None:
+    spec = {**yaml.safe_load((sweep_folder / "sweep.yaml").read_text()), **change}
+    spec["data"] = str(sweep_folder / spec["data"]) if spec.get("data") == "nav.npz" else spec.get("data")
+    spec["config"] = str(sweep_folder / "tiny.yaml")
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(spec))
+    with pytest.raises(SweepError, match=message):
+        load_sweep(tmp_path / "bad.yaml")
+
+
+def test_plan_composes_each_trials_config_and_command_line(sweep_folder, tmp_path) -> None:
+    spec = load_sweep(sweep_folder / "sweep.yaml", overrides=["inference.epochs=1"])
+    trials = plan_trials(spec, tmp_path / "out")
+    assert [t.id for t in trials] == [
+        "policy.steps=2-seed0",
+        "policy.steps=2-seed1",
+        "policy.steps=3-seed0",
+        "policy.steps=3-seed1",
+    ]
+    last = trials[-1]
+    assert last.config["policy"]["steps"] == 3 and last.config["inference"]["epochs"] == 1
+    assert last.config["policy"]["hidden_size"] == 8  # the base config is kept
+    assert last.argv[:4] == ("adversarial", str(sweep_folder / "nav.npz"), "--env", "navigation")
+    assert last.argv[last.argv.index("--seed") : last.argv.index("--seed") + 2] == ("--seed", "1")
+    assert last.run_dir == (tmp_path / "out" / last.id).resolve()
+    assert len({t.fingerprint for t in trials}) == 4
+
+
+def test_final_metrics_and_the_table() -> None:
+    record = {
+        "status": "ok",
+        "seconds": 12.5,
+        "result": {
+            "best": {"success_rate": 0.5, "val_mcr": 0.1, "iteration": 3, "formula": "G (x < 1) & F (y > 2)"}
+        },
+        "after": {"ood": {"success_rate": 0.25, "env": "navigation-ood"}},
+    }
+    assert final_metrics(record) == {
+        "success_rate": 0.5,
+        "val_mcr": 0.1,
+        "conjuncts": 2.0,
+        "predicates": 2.0,
+        "seconds": 12.5,
+        "ood.success_rate": 0.25,
+    }
+
+
+# ------------------------------------------------------------------------------------------
+# Sweeps on one small embedded Ray cluster (2 CPUs), shared by the tests of this module
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    ray = pytest.importorskip("ray")  # the optional extra stlgan[ray]; CI installs it
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level="ERROR")
+    yield
+    ray.shutdown()
+
+
+pytestmark = pytest.mark.xdist_group("ray")
+
+
+def _sweep(*args: str):
+    from stlgan.cli.app import main
+
+    try:
+        main(["sweep", *args])
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    return 0
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(ray_cluster, sweep_folder, tmp_path_factory) -> tuple[Path, str]:
+    """The 2 settings × 2 seeds sweep, run once for the tests that read it."""
+    import contextlib
+    import io
+
+    out = tmp_path_factory.mktemp("finished") / "sweep"
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = _sweep(str(sweep_folder / "sweep.yaml"), "-o", str(out))
+    assert code == 0, err.getvalue()
+    return out, err.getvalue()
+
+
+def test_each_trial_is_an_ordinary_run_folder(finished_sweep) -> None:
+    out, err = finished_sweep
+    assert "4/4 trials finished" in err
+    records = [json.loads(p.read_text()) for p in sorted((out / "trials").glob("*.json"))]
+    assert [r["status"] for r in records] == ["ok"] * 4
+    for record in records:
+        run_dir = out / record["id"]
+        assert (run_dir / "best" / "policy.pt").is_file()
+        assert len((run_dir / "metrics.jsonl").read_text().splitlines()) == 1
+        assert run_cli("extract-formula", str(run_dir)).exit_code == 0
+
+
+def test_running_the_same_sweep_again_trains_nothing(finished_sweep, sweep_folder, capsys) -> None:
+    out, _ = finished_sweep
+    stamps = {p: p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()}
+    assert _sweep("run", str(sweep_folder / "sweep.yaml"), "-o", str(out)) == 0
+    assert capsys.readouterr().err.count("skipped") == 4
+    assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
+    assert set(stamps) == {p for p in out.rglob("*") if p.is_file()}
+
+
+def test_the_summary_is_the_mean_and_std_of_the_trials_metrics(finished_sweep, capsys) -> None:
+    out, _ = finished_sweep
+    records = [json.loads(p.read_text()) for p in sorted((out / "trials").glob("*.json"))]
+    summaries = summarise(out)
+    assert [s.label for s in summaries] == ["policy.steps=2", "policy.steps=3"]
+    for summary in summaries:
+        mine = [r for r in records if r["setting"] == summary.setting]
+        for metric in ("success_rate", "dtw_score", "val_mcr"):
+            values = [r["result"]["best"][metric] for r in mine]
+            mean, std, n = summary.metrics[metric]
+            assert (
+                n == 2
+                and mean == pytest.approx(np.mean(values))
+                and std == pytest.approx(np.std(values, ddof=1))
+            )
+        assert "conjuncts" in summary.metrics and "seconds" in summary.metrics
+    table = markdown_table(summaries)
+    assert table.splitlines()[0].startswith("| setting | seeds | success_rate |")
+    assert _sweep("summarise", str(out), "--json") == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["settings"][0]["metrics"]["success_rate"]["n"] == 2
+    assert _sweep("summarise", str(out), "--plot", str(out.parent / "curves.png")) == 0
+    assert (out.parent / "curves.png").stat().st_size > 0
+
+
+def test_a_trial_matches_the_same_run_started_alone(finished_sweep, sweep_folder, tmp_path) -> None:
+    out, _ = finished_sweep
+    trial = out / "policy.steps=3-seed1"
+    alone = tmp_path / "alone"
+    result = run_cli(
+        "adversarial", str(sweep_folder / "nav.npz"), "--env", "navigation",
+        "-c", str(out / "trials" / "policy.steps=3-seed1.yaml"), "--seed", "1", "-o", str(alone),
+    )  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+
+    def metrics(run_dir: Path) -> list[dict]:
+        return [
+            {k: v for k, v in json.loads(line).items() if k != "seconds"}
+            for line in (run_dir / "metrics.jsonl").open()
+        ]
+
+    assert metrics(trial) == metrics(alone)
+
+
+def test_a_bad_override_fails_every_trial_with_the_commands_message(
+    ray_cluster, sweep_folder, tmp_path, capsys
+) -> None:
+    out = tmp_path / "sweep"
+    code = _sweep(str(sweep_folder / "sweep.yaml"), "-o", str(out), "--seeds", "1", "--set", "policy.stepz=3")
+    assert code == 1
+    records = [json.loads(p.read_text()) for p in (out / "trials").glob("*.json")]
+    assert len(records) == 2 and all(r["status"] == "failed" and r["exit_code"] == 2 for r in records)
+    assert "stepz" in records[0]["error"]
+
+
+def test_a_killed_sweep_finishes_on_rerun_without_training_twice(sweep_folder, tmp_path) -> None:
+    """SIGKILL the whole sweep while the first trials run, then run the same command again."""
+    pytest.importorskip("ray")
+    spec = yaml.safe_load((sweep_folder / "sweep.yaml").read_text())
+    spec.update(data=str(sweep_folder / "nav.npz"), config=str(sweep_folder / "tiny.yaml"), seeds=1)
+    spec["set"] = {"iterations": 2}
+    spec["grid"] = {"policy.steps": [2]}
+    (tmp_path / "long.yaml").write_text(yaml.safe_dump(spec))
+    out = tmp_path / "sweep"
+    argv = [
+        sys.executable,
+        "-m",
+        "stlgan",
+        "sweep",
+        str(tmp_path / "long.yaml"),
+        "-o",
+        str(out),
+        "--cpus",
+        "2",
+    ]
+    env = {**os.environ, "STLGAN_DEBUG": "0"}
+    process = subprocess.Popen(
+        argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    deadline = time.monotonic() + 240
+    metrics = list(out.glob("*/metrics.jsonl"))
+    while time.monotonic() < deadline and not any(p.read_text().strip() for p in metrics):
+        time.sleep(0.5)
+        metrics = list(out.glob("*/metrics.jsonl"))
+    assert process.poll() is None, "the sweep ended before it could be interrupted"
+    os.killpg(process.pid, signal.SIGKILL)
+    process.wait()
+    time.sleep(1.0)
+    completed = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)
+    assert completed.returncode == 0, completed.stderr
+    iterations = [
+        json.loads(line)["iteration"] for line in (out / "policy.steps=2-seed0" / "metrics.jsonl").open()
+    ]
+    assert iterations == [0, 1]  # every iteration once: none trained twice, none missing

@@ -132,6 +132,7 @@ def test_final_metrics_and_the_table() -> None:
 # ------------------------------------------------------------------------------------------
 # Sweeps on one small embedded Ray cluster (2 CPUs), shared by the tests of this module
 
+
 @pytest.fixture(scope="module")
 def ray_cluster():
     ray = pytest.importorskip("ray")  # the optional extra stlgan[ray]; CI installs it

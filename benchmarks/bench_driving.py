@@ -154,7 +154,7 @@ def main() -> None:
     run = run_adversarial(
         system, demos, out / "run", config=cfg, seed=args.seed, data_path=str(out / "demos.npz"),
         resume=(out / "run" / "run.json").is_file(),
-        progress=lambda e: e["phase"] == "done" and print(json.dumps(e["record"]), flush=True),
+        progress=lambda e: e.phase == "done" and print(json.dumps(e.record.to_json()), flush=True),
     )  # fmt: skip
     times["adversarial"] = time.perf_counter() - t
     from stlgan import runs

@@ -6,8 +6,10 @@ Each command parses its options, makes one library call and renders the result; 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -15,7 +17,7 @@ import typer
 
 from stlgan.cli.app import app, fail
 from stlgan.cli.app import progress_bar as _progress
-from stlgan.errors import ArtifactError, ConfigError
+from stlgan.errors import ConfigError
 
 EnvOpt = Annotated[str, typer.Option("--env", help="System name (see `stlgan envs`).")]
 SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed (same seed → same result on the CPU).")]
@@ -87,20 +89,9 @@ def _added_rules(adds: list[str] | None) -> list[Any]:
 
 def _load_policy_for(path: Path, system: Any) -> tuple[Any, dict[str, Any], Path]:
     """A policy file (or a run folder's best policy) that fits ``system``'s states and controls."""
-    from stlgan.nn.policy import load_policy
-    from stlgan.runs import resolve_policy_path
-    from stlgan.train.rollout import check_policy_fits
+    from stlgan.train.finetune import load_policy_for
 
-    resolved = resolve_policy_path(path)
-    policy, meta = load_policy(resolved)
-    states = meta.get("state_names")
-    if states is not None and tuple(states) != tuple(system.state_names):
-        raise ArtifactError(
-            f"{resolved}: a policy for the {meta.get('system', 'unknown')} system (states {states}), "
-            f"not usable with {system.name} (states {list(system.state_names)})"
-        )
-    check_policy_fits(policy, system, str(resolved))
-    return policy, meta, resolved
+    return load_policy_for(path, system)
 
 
 def _demonstrations_for(system: Any, path: Path) -> tuple[Any, Any, Any]:
@@ -134,12 +125,9 @@ def _load_model(path: Path) -> Any:
 
 
 def _policy_meta(system: Any, **extra: Any) -> dict[str, Any]:
-    return {
-        "system": system.name,
-        "state_names": list(system.state_names),
-        "control_names": list(system.control_names),
-        **extra,
-    }
+    from stlgan.train.finetune import policy_meta
+
+    return policy_meta(system, **extra)
 
 
 def _policy_config(path: Path | None) -> Any:
@@ -290,124 +278,135 @@ def adversarial_cmd(
     the demonstrations and random-control episodes, refitted on the policy's real rollouts every
     --refit-every iterations, and best/ is chosen in the real simulator.
     """
-    from stlgan.data import load_demonstrations
-    from stlgan.train.adversarial import AdversarialConfig, load_adversarial_config
+    from stlgan.train.adversarial import load_adversarial_config
+    from stlgan.train.commands import DynamicsOptions, adversarial
 
     system = _system(env)
     device = _check_device(device)
-    learned = hasattr(system, "fit_dynamics") and hasattr(system, "simulate_policy")
-    dynamics_options = {
-        "--refit-every": refit_every,
-        "--real-rollouts": real_rollouts,
-        "--exploration-episodes": exploration_episodes,
-        "--selection-episodes": selection_episodes,
-        "--dynamics-epochs": dynamics_epochs,
-    }
-    given = [name for name, value in dynamics_options.items() if value is not None]
-    # the ones given, by run_with_learned_dynamics' parameter names (the rest: its defaults)
-    dynamics_settings = {
-        name[2:].replace("-", "_"): value
-        for name, value in dynamics_options.items()
-        if value is not None and name != "--refit-every"
-    }
-    if given and not learned:
-        raise fail(f"{', '.join(given)}: only for systems with learned dynamics (mujoco-*), not {env}")
-    if given and resume:
-        raise fail(f"{', '.join(given)} on --resume: the run keeps its own settings")
-    demos = load_demonstrations(demos_path)
-    cfg = load_adversarial_config(config) if config is not None else (None if resume else AdversarialConfig())
-    if add:
-        if cfg is None:
-            raise fail("--add on --resume: the run's rules are fixed; start a new run to add rules")
-        _added_rules(add)  # fail early on a bad formula
-        cfg.rules = [*cfg.rules, *add]
-    if cfg is not None and iterations is not None:
-        cfg.iterations = iterations
-    if learned:
-        if resume and iterations is not None:
-            raise fail("--iterations on --resume: a run with learned dynamics keeps its rounds")
-        total = None if cfg is None else cfg.iterations
-        per_round = refit_every or total
-        if total is not None and (per_round < 1 or total % per_round):
-            raise fail(f"--refit-every {refit_every}: must be a positive divisor of the {total} iterations")
-        result = _run_learned_dynamics(
-            system,
-            demos,
-            output,
-            cfg,
-            seed=seed,
-            resume=resume,
-            rounds=None if total is None else total // per_round,
-            iterations_per_round=per_round,
-            data_path=str(demos_path),
-            **dynamics_settings,
-            device=device,
-        )
-    else:
-        result = _run_loop(system, demos, output, cfg, seed, resume, iterations, str(demos_path), device)
+    cfg = load_adversarial_config(config) if config is not None else None
+    options = DynamicsOptions(
+        refit_every, real_rollouts, exploration_episodes, selection_episodes, dynamics_epochs
+    )
+    with _loop_display() as progress:
+        result = adversarial(
+            system, demos_path, output, config=cfg, iterations=iterations, add=add, seed=seed,
+            resume=resume, dynamics=options, device=device, progress=progress,
+        )  # fmt: skip
     if as_json:
-        _print_json({k: v for k, v in result.items()})
-    else:
-        best = result["best"]
-        _note(
-            f"run folder {output}: {result['iterations']} iterations, "
-            f"best iteration {result['best_iteration']}"
-        )
-        if best is not None:
-            print(best["formula"])
+        _print_json(result)
+        return
+    if result["best_restored"]:
+        _note(f"note: best/ was damaged ({result['best_restored']}); restored from its iteration")
+    _note(_run_summary(output, result))
+    if result["best"] is not None:
+        print(result["best"]["formula"])
 
 
-#: progress labels of the learned-dynamics phases (the loop's own are "iteration i/n: phase")
+#: what each selection means, for the last log line
+SELECTED_BY = {
+    "last": "the last iteration (selection: last, the default; not chosen by score)",
+    "dtw": "the iteration with the highest dtw score (selection: dtw)",
+    "simulator": "the iteration closest to the demonstrations in the real simulator (learned dynamics)",
+}
+#: printed once, before the first iteration's line
+LOOP_LEGEND = (
+    "dtw score: minus the DTW distance from the policy's rollouts to the demonstrations "
+    "(higher is closer, 0 is identical) | success: share of those rollouts satisfying the system's "
+    "true formula | mcr: TLINet's misclassification rate on its training sample (rising as the "
+    "policy's rollouts look more like the expert's: the loop working)"
+)
+#: progress labels of the learned-dynamics phases
 DRIVER_PHASES = {"dynamics": "fitting the dynamics", "selection": "choosing best/ in the simulator"}
+#: where each phase of an iteration starts, and its share of the iteration, for the bar's ETA
+PHASE_SPAN = {"negatives": (0.0, 0.0), "inference": (0.0, 0.4), "policy": (0.4, 0.55), "score": (0.95, 0.05)}
 
 
-def _loop_progress(update: Any) -> Any:
-    """The adversarial loop's progress events as a progress bar (and, off a terminal, log lines)."""
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
 
-    def on_event(event: dict[str, Any]) -> None:
-        phase = event["phase"]
-        step = f"iteration {event['iteration'] + 1}/{event['iterations']}: {phase}"
-        label = DRIVER_PHASES.get(phase, step)
-        update(event.get("done", 0), event.get("total", 1), label)
-        if phase == "done" and not sys.stderr.isatty():
-            r = event["record"]
-            _note(
-                f"iteration {r['iteration']}: dtw score {r['dtw_score']:.1f}"
-                + (f", success {r['success_rate']:.1%}" if "success_rate" in r else "")
-                + (f", mcr {r['train_mcr']:.3f}" if r.get("train_mcr") is not None else "")
-                + f" ({r['seconds']:.0f} s)"
-            )
-        elif phase in DRIVER_PHASES and not sys.stderr.isatty():
-            _note(DRIVER_PHASES[phase])
 
-    return on_event
+def _iteration_label(k: int, n: int) -> str:
+    """Iteration ``k`` as the run folder numbers it (``iter_000`` is 0), and its place in the run."""
+    return f"iteration {k} ({k + 1} of {n})"
+
+
+def _run_summary(output: Path, result: dict[str, Any]) -> str:
+    text = f"run folder {output}: {_plural(result['iterations'], 'iteration')}"
+    if result["best_iteration"] is None:
+        return text
+    why = SELECTED_BY.get(result.get("selected_by", ""), "the selected iteration")
+    return f"{text}; best/ holds iteration {result['best_iteration']}, {why}"
+
+
+def _iteration_line(record: Any, n: int) -> str:
+    return (
+        f"{_iteration_label(record.iteration, n)}: dtw score {record.dtw_score:.1f}"
+        + (f", success {record.success_rate:.1%}" if record.success_rate is not None else "")
+        + (f", mcr {record.train_mcr:.3f}" if record.train_mcr is not None else "")
+        + f" ({record.seconds:.0f} s)"
+    )
+
+
+class _LoopPrinter:
+    """The loop's events as log lines (``log``) and, on a terminal, a bar over the whole run (``update``)."""
+
+    def __init__(self, log: Any, update: Any) -> None:
+        self.log, self.update, self.legend_shown = log, update, False
+
+    def __call__(self, event: Any) -> None:
+        n, k = event.iterations or 1, event.iteration or 0
+        if event.phase == "done":
+            if not self.legend_shown:
+                self.log(LOOP_LEGEND)
+                self.legend_shown = True
+            self.log(_iteration_line(event.record, n))
+        elif event.phase in DRIVER_PHASES:
+            self.log(DRIVER_PHASES[event.phase])
+        if self.update is None:
+            return
+        label = DRIVER_PHASES.get(event.phase, f"{_iteration_label(k, n)}: {event.phase}")
+        start, share = PHASE_SPAN.get(event.phase, (1.0, 0.0))
+        fraction = event.done / event.total if event.total else 0.0
+        info = f"{event.done}/{event.total}" if event.phase in ("inference", "policy") else ""
+        self.update(completed=k + start + share * fraction, total=n, description=label, info=info)
+
+
+@contextlib.contextmanager
+def _loop_display() -> Iterator[Any]:
+    """The loop's progress on stderr: a line per finished iteration and per learned-dynamics phase.
+
+    On a terminal, a bar over the whole run with its ETA sits below those lines (they are printed
+    above it, so they stay when it goes); in pipes and files, only the lines.
+    """
+    if not sys.stderr.isatty():
+        yield _LoopPrinter(_note, None)
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>3.0f}%"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        TextColumn("{task.fields[info]}"),
+        console=Console(stderr=True),
+        transient=True,
+    ) as bar:
+        task = bar.add_task("adversarial", total=None, info="")
+        yield _LoopPrinter(bar.console.print, lambda **fields: bar.update(task, **fields))
 
 
 def _run_loop(system, demos, output, cfg, seed, resume, iterations, data_path, device) -> dict[str, Any]:
     from stlgan.train.adversarial import run_adversarial
 
-    with _progress("adversarial") as update:
+    with _loop_display() as progress:
         return run_adversarial(
-            system,
-            demos,
-            output,
-            config=cfg,
-            seed=seed,
-            resume=resume,
-            iterations=iterations,
-            data_path=data_path,
-            progress=_loop_progress(update),
-            device=device,
-        )
-
-
-def _run_learned_dynamics(system, demos, output, cfg, *, rounds, **options: Any) -> dict[str, Any]:
-    from stlgan.train.learned_dynamics import run_with_learned_dynamics
-
-    with _progress("adversarial") as update:
-        return run_with_learned_dynamics(
-            system, demos, output, config=cfg, rounds=rounds or 1, progress=_loop_progress(update), **options
-        )
+            system, demos, output, config=cfg, seed=seed, resume=resume, iterations=iterations,
+            data_path=data_path, progress=progress, device=device,
+        )  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------- finetune
@@ -433,68 +432,23 @@ def finetune_cmd(
     as_json: JsonOpt = False,
 ) -> None:
     """Continue training a policy on the learned (or edited) formula in another system variant."""
-    from stlgan import runs
-    from stlgan.artifacts import atomic_write_text
-    from stlgan.nn.policy import save_policy
-    from stlgan.train.finetune import finetune_policy
-    from stlgan.train.policy import build_objective
+    from stlgan.train.finetune import run_finetune
 
     system = _system(env)
     device = _check_device(device)
-    policy, meta, resolved = _load_policy_for(source, system)
-    formulas, rules = _formula_files(formula), _added_rules(add)
-    model_paths = list(model or [])
-    if not model_paths and not formula and source.is_dir():
-        # The learned formula of the run: its best inference model (edited formulas replace it).
-        model_paths = [runs.resolve_model_path(source)]
-    if not model_paths and not formulas and not rules:
-        raise fail("give the objective: --formula FILE or --add FORMULA (or a run folder with a model)")
-    models = [_load_model(p) for p in model_paths]
-    objective = build_objective(system, models=models, formulas=formulas, rules=rules)
     reference = None if data is None else _demonstrations_for(system, data)[2]
     with _progress("fine-tuning policy") as update:
-        tuned, metrics = finetune_policy(
-            system,
-            policy,
-            objective,
-            config=_policy_config(config),
-            reference_features=reference,
-            seed=seed,
-            progress=_policy_progress(update),
-            device=device,
-        )
-    text = _objective_text(models, [*formulas, *rules])
-    tuned_meta = _policy_meta(
-        system, objective=text, seed=seed, metrics=metrics, finetuned_from=str(resolved)
-    )
-    if output.suffix == ".pt":
-        save_policy(output, tuned, tuned_meta)
-        written = output
-    else:
-        if output.exists() and not output.is_dir():
-            raise fail(f"{output}: exists and is not a folder")
-        written = output / "policy.pt"
-        save_policy(written, tuned, tuned_meta)
-        atomic_write_text(output / "formula.stl", text + "\n")
-        for i, m in enumerate(models):
-            m.save(output / ("model.pt" if i == 0 else f"model_{i}.pt"), {"system": system.name})
-        runs.write_run(
-            output,
-            {
-                "kind": "finetune",
-                "env": system.name,
-                "seed": seed,
-                "source": str(resolved),
-                "objective": text,
-                "metrics": metrics,
-            },
-        )
+        result = run_finetune(
+            system, source, output, model_paths=list(model or []), formulas=_formula_files(formula),
+            rules=_added_rules(add), config=_policy_config(config), reference_features=reference,
+            seed=seed, progress=_policy_progress(update), device=device,
+        )  # fmt: skip
     if as_json:
-        _print_json({"policy": str(written), "objective": text, **metrics})
+        _print_json(result)
     else:
         _note(
-            f"wrote {written}: satisfaction {metrics['satisfaction']:.1%}, "
-            f"robustness {metrics['robustness_mean']:+.3f}"
+            f"wrote {result['policy']}: satisfaction {result['satisfaction']:.1%}, "
+            f"robustness {result['robustness_mean']:+.3f}"
         )
 
 

@@ -28,35 +28,30 @@ uninterrupted one with the same seed exactly (on the CPU).
 
 from __future__ import annotations
 
-import io
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import torch
-
-from stlgan.artifacts import atomic_write_bytes, atomic_write_text
+from stlgan import runs
 from stlgan.errors import ArtifactError, ConfigError, SchemaError
-from stlgan.train.policy import (
-    PolicyConfig,
-    build_objective,
-    config_from_dict,
-    top_level_conjuncts,
-    train_policy,
-)
-from stlgan.train.rollout import Starts, random_rollout, rollout, sample_starts, split_states
+from stlgan.progress import Progress
+from stlgan.runs import RunFolder
+from stlgan.train.loop import SELECTION_KEYS as LOOP_SELECTION_KEYS
+from stlgan.train.loop import AdversarialLoop, LoopCallback, Selection
+from stlgan.train.policy import PolicyConfig, config_from_dict
+from stlgan.train.seeds import Seeds, derived_seed
 
-#: ``progress(event)`` with ``event = {"iteration", "iterations", "phase", "done", "total", ...}``;
-#: phases: ``"negatives"``, ``"inference"``, ``"policy"``, ``"score"``, ``"done"``.
-AdversarialProgress = Callable[[dict[str, Any]], None]
+#: The loop reports :class:`~stlgan.progress.ProgressEvent` s (phases ``"negatives"``,
+#: ``"inference"``, ``"policy"``, ``"score"``, ``"done"``) to a :class:`~stlgan.progress.Progress`.
+AdversarialProgress = Progress
+__all__ = ["AdversarialLoop", "LoopCallback", "Selection", "derived_seed", "run_adversarial"]
 
 RUN_KIND = "adversarial"
 SELECTIONS = ("dtw", "last")
 #: which record field each selection maximises
-SELECTION_KEYS = {"dtw": "dtw_score", "last": "iteration"}
+SELECTION_KEYS = LOOP_SELECTION_KEYS
 POLICY_OBJECTIVES = ("network", "formula")
 
 
@@ -175,38 +170,7 @@ def load_adversarial_config(path: str | Path) -> AdversarialConfig:
     return AdversarialConfig.from_dict(data or {}, where=str(source))
 
 
-def derived_seed(seed: int, iteration: int, purpose: int) -> int:
-    """A 31-bit seed that depends only on ``(seed, iteration, purpose)``."""
-    return int(np.random.SeedSequence([seed, iteration, purpose]).generate_state(1)[0] & 0x7FFFFFFF)
-
-
-def _save_features(path: Path, features: np.ndarray) -> None:
-    """Write rollout features ``[N, T+1, D]`` as an ``.npz`` atomically (no pickles)."""
-    buffer = io.BytesIO()
-    np.savez(buffer, features=features)
-    atomic_write_bytes(path, buffer.getvalue())
-
-
-def _load_npz(path: Path, name: str) -> np.ndarray:
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            return np.asarray(data[name])
-    except (OSError, KeyError, ValueError) as exc:
-        raise ArtifactError(f"{path}: damaged rollouts file ({exc})") from None
-
-
-def _parse_rules(rules: Sequence[str]) -> list[Any]:
-    from stlgan.formula import parse
-
-    return [parse(text, source=f"rule {i + 1}") for i, text in enumerate(rules)]
-
-
-def _policy_rollouts(system: Any, policy: Any, starts: Starts) -> tuple[np.ndarray, np.ndarray]:
-    with torch.no_grad():
-        x_ag, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
-    return x_ag.double().numpy(), feats.double().numpy()
-
-
+# ----------------------------------------------------------------------------- the entry point
 def run_adversarial(
     system: Any,
     demos: Any,
@@ -217,312 +181,134 @@ def run_adversarial(
     resume: bool = False,
     iterations: int | None = None,
     data_path: str | None = None,
-    progress: AdversarialProgress | None = None,
+    progress: Progress | None = None,
     device: str = "cpu",
     run_info: dict[str, Any] | None = None,
+    callbacks: Sequence[LoopCallback] = (),
+    selection: Selection | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) the adversarial loop, writing everything to ``run_dir``.
+
+    The folder is locked for the whole run (:class:`~stlgan.runs.RunFolder`); a second process
+    on it is refused.
 
     Args:
         system: the system the demonstrations come from.
         demos: :class:`stlgan.data.Demonstrations` with states (positives; negatives optional).
         run_dir: the run folder; must not hold a run unless ``resume``.
-        config: loop settings (on resume: must equal the run's, or be None to reuse them).
+        config: loop settings (on resume: must equal the run's, or be None to reuse them). It is
+            never changed; ``iterations`` overrides its ``iterations``.
         seed: the run's seed (on resume: taken from the run).
         resume: continue the run in ``run_dir`` from its last complete iteration.
         iterations: total iterations (overrides the config; on resume it may extend the run).
         data_path: the demonstrations file, recorded with its SHA-256 in ``run.json`` (on resume
             the hash must match).
-        progress: called as the work advances.
+        progress: called with a :class:`~stlgan.progress.ProgressEvent` as the work advances.
         device: ``"cpu"`` or ``"cuda"`` for policy training.
-        run_info: more keys for ``run.json`` (a driver's own settings); on resume the run's
-            keys are kept and these update them.
+        run_info: more keys for ``run.json``; on resume the run's keys are kept and these
+            update them.
+        callbacks: :class:`LoopCallback` hooks (learned-dynamics refits, ...).
+        selection: the final choice of ``best/`` (default: the config's ``selection``).
 
     Returns:
-        ``{"run_dir", "iterations", "best_iteration", "best": metrics of the best iteration,
-        "metrics": all iterations' metrics}``.
+        :meth:`AdversarialLoop.run`'s result.
 
     Raises:
-        ArtifactError: ``run_dir`` already holds a run (without ``resume``), is not a run (with
-            ``resume``), or its data or config differ from the ones given.
+        ArtifactError: ``run_dir`` already holds a run (without ``resume``), is not a run or a
+            tampered one (with ``resume``), is in use by another process, its data or config
+            differ from the ones given, or a write failed (the run then resumes).
         SchemaError: the demonstrations have no positives or no states, or are of another system.
     """
-    from stlgan import runs
-
-    run_path = Path(run_dir)
-    data_hash = runs.file_sha256(data_path) if data_path is not None else None
-    if resume:
-        info = runs.read_run(run_path)
-        if info.get("kind") != RUN_KIND:
-            raise ArtifactError(f"{run_path}: a {info.get('kind')} folder, not an adversarial run")
-        if info.get("env") != system.name:
-            raise ArtifactError(
-                f"{run_path}: this run is for the {info.get('env')} system, not {system.name}"
-            )
-        if data_hash is not None and info.get("data", {}).get("sha256") not in (None, data_hash):
-            raise ArtifactError(f"{run_path}: the run was trained on other data than {data_path}")
-        stored = AdversarialConfig.from_dict(info["config"], where=f"{run_path}/run.json")
-        if config is not None and config.to_dict() != {**stored.to_dict(), "iterations": config.iterations}:
-            raise ConfigError(f"{run_path}: the config differs from the run's; resume without -c to reuse it")
-        config = stored
-        seed = int(info["seed"])
-    else:
-        if run_path.exists() and (not run_path.is_dir() or any(run_path.iterdir())):
-            raise ArtifactError(f"{run_path}: already exists and is not empty; pass --resume to continue it")
-        config = config or AdversarialConfig()
-        info = {}
-    total = int(iterations if iterations is not None else config.iterations)
-    if total < 1:
-        raise ConfigError(f"iterations must be a positive integer, got {total}")
-    config.iterations = total
-
     positives = demos.positives()
-    n_pos = int(positives.features.shape[0])
-    if n_pos == 0:
+    if int(positives.features.shape[0]) == 0:
         raise SchemaError("the adversarial loop needs positive demonstrations; the file has none")
     if tuple(demos.feature_names) != tuple(system.feature_names):
         raise SchemaError(
             f"the demonstrations' features are {list(demos.feature_names)}, the {system.name} system's "
             f"are {list(system.feature_names)}"
         )
-    if getattr(system, "fit_dynamics", None) is not None and system.dynamics is None:
-        # Unknown dynamics (the MuJoCo systems): learn them from the demonstrations first,
-        # deterministically from the seed, so a resumed run rolls out through the same model.
-        system.fit_dynamics(demos, seed=seed)
-    expert_ag, expert_env = split_states(system, positives)
-    expert_starts = Starts(expert_ag[:, 0], expert_env)
-    pos_features = np.asarray(positives.features, dtype=np.float64)
-    data_negatives = np.asarray(demos.negatives().features, dtype=np.float64)
-    rules = _parse_rules(config.rules)
-    rule_labels = {_ascii(part) for rule in rules for part in top_level_conjuncts(rule)}
-    tlinet_config = config.tlinet_config(len(system.feature_names), int(system.horizon))
-    policy_config = config.policy_config()
-    normalisation = np.concatenate([expert_ag, expert_env], axis=-1)
-
-    run_path.mkdir(parents=True, exist_ok=True)
-    runs.write_run(
-        run_path,
-        {
-            **{k: v for k, v in info.items() if k != "format"},
-            **(run_info or {}),
-            "kind": RUN_KIND,
-            "env": system.name,
-            "seed": seed,
-            "config": config.to_dict(),
-            "data": info.get("data") or {"path": data_path, "sha256": data_hash, "positives": n_pos},
-            "created": info.get("created") or time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        },
-    )
-    records = runs.read_metrics(run_path)
-    runs.remove_incomplete(run_path, len(records))
-    selection_key = SELECTION_KEYS[config.selection]
-    runs.sync_best(run_path, records, selection_key)
-
-    def report(**event: Any) -> None:
-        if progress is not None:
-            progress({"iterations": total, **event})
-
-    # The negative pool: the data's negatives, iteration 0's random rollouts (regenerated
-    # deterministically from the seed), and every complete iteration's policy rollouts.
-    pool = [data_negatives] if data_negatives.shape[0] else []
-    if not pool:
-        report(iteration=0, phase="negatives", done=0, total=1)
-        rng0 = np.random.default_rng(derived_seed(seed, 0, 0))
-        starts = sample_starts(system, config.random_negatives or n_pos, rng0, expert_env)
-        pool.append(random_rollout(system, starts, rng0)[1])
-    for done in records:
-        pool.append(_load_npz(runs.iteration_dir(run_path, done["iteration"]) / "rollouts.npz", "features"))
-
-    model = policy = None
-    if records:
-        from stlgan.nn.inference_model import InferenceModel
-        from stlgan.nn.policy import load_policy
-
-        last = runs.iteration_dir(run_path, len(records) - 1)
-        model = InferenceModel.load(last / "model.pt")
-        policy, _ = load_policy(last / "policy.pt")
-
-    for k in range(len(records), total):
-        started = time.perf_counter()
-        rng = np.random.default_rng(derived_seed(seed, k, 1))
-        negatives = np.concatenate(pool)
-        # Accumulating: the earlier iterations' learned formulas (read back from the metrics, so a
-        # resumed run rebuilds exactly the same rules) join the frozen part.
-        earlier = _parse_rules([r["learned"] for r in records]) if config.accumulate_formulas else []
-        frozen = rules + [part for formula in earlier for part in top_level_conjuncts(formula)]
-        if config.accumulate_formulas and records:
-            chosen, counterexamples = _counterexamples_first(
-                negatives, frozen, tuple(system.feature_names), n_pos, rng
+    data_hash = runs.file_sha256(data_path) if data_path is not None else None
+    run_path = Path(run_dir)
+    folder = RunFolder.resume(run_path, RUN_KIND) if resume else RunFolder.create(run_path)
+    with folder:
+        try:
+            config, seeds, total, info = _settle_run(
+                folder,
+                system,
+                config,
+                seed,
+                iterations,
+                data_path,
+                data_hash,
+                int(positives.features.shape[0]),
             )
-        else:
-            counterexamples = None
-            chosen = rng.choice(negatives.shape[0], size=min(n_pos, negatives.shape[0]), replace=False)
-
-        report(iteration=k, phase="inference", done=0, total=int(tlinet_config.epochs))
-        warm = model is not None and config.warm_start_inference and not config.accumulate_formulas
-        model, inf_metrics = _train_inference(
-            model if warm else tlinet_config,
-            pos_features,
-            negatives[chosen],
-            tuple(system.feature_names),
-            rules=frozen,
-            conjunct_coverage=config.conjunct_coverage,
-            tighten_conjuncts=config.tighten_conjuncts,
-            seed=derived_seed(seed, k, 2),
-            progress=_phase_reporter(report, k, "inference"),
-        )
-        formula = model.decode()
-
-        if config.policy_objective == "formula":
-            objective = build_objective(system, formulas=[formula])
-        else:
-            objective = build_objective(system, models=[model])
-        # Only the config's rules are requirements (weighted by policy.rule_weight); frozen
-        # learned formulas weigh as much as the network's own.
-        objective.is_rule = [label in rule_labels for label in objective.labels]
-        policy, pol_metrics = train_policy(
-            system,
-            objective,
-            config=policy_config,
-            policy=policy,
-            seed=derived_seed(seed, k, 3),
-            env_pool=expert_env,
-            normalisation_states=normalisation,
-            reference_features=pos_features,
-            progress=_phase_reporter(report, k, "policy"),
-            device=device,
-        )
-
-        report(iteration=k, phase="score", done=0, total=1)
-        policy_ag, policy_feats = _policy_rollouts(system, policy, expert_starts)
-        from stlgan.evaluate import dtw_score, evaluate_features
-
-        score = dtw_score(policy_ag, expert_ag)
-        record: dict[str, Any] = {
-            "iteration": k,
-            "formula": _ascii(formula),
-            "learned": _ascii(model.learned_formula()),
-            "train_mcr": _number(inf_metrics.get("train_mcr")),
-            "val_mcr": _number(inf_metrics.get("val_mcr")),
-            "margin": _number(inf_metrics.get("margin")),
-            "negatives": int(chosen.size),
-            "pool": int(negatives.shape[0]),
-            "counterexamples": counterexamples,
-            "policy_robustness": pol_metrics["robustness_mean"],
-            "policy_satisfaction": pol_metrics["satisfaction"],
-            "dtw_score": score,
-        }
-        true_formula = getattr(system, "true_formula", None)
-        if true_formula is not None:
-            summary = evaluate_features(system, true_formula, policy_feats, expert_env)
-            record["success_rate"] = summary["success_rate"]
-            record["true_robustness_mean"] = summary["robustness_mean"]
-            if "situations" in summary:
-                record["situations"] = {n: s["success_rate"] for n, s in summary["situations"].items()}
-
-        fresh_rng = np.random.default_rng(derived_seed(seed, k, 4))
-        fresh = sample_starts(system, config.rollouts_per_iteration or n_pos, fresh_rng, expert_env)
-        new_negatives = _policy_rollouts(system, policy, fresh)[1]
-
-        folder = runs.iteration_dir(run_path, k)
-        folder.mkdir(parents=True, exist_ok=True)
-        from stlgan.nn.policy import save_policy
-
-        meta = {"system": system.name, "iteration": k, "seed": seed, "formula": _ascii(formula)}
-        atomic_write_text(folder / "formula.stl", _ascii(formula) + "\n")
-        model.save(folder / "model.pt", meta)
-        save_policy(folder / "policy.pt", policy, meta)
-        _save_features(folder / "rollouts.npz", new_negatives)
-        record["seconds"] = round(time.perf_counter() - started, 3)
-        runs.append_metrics(run_path, record)  # the completion marker: written last
-        records.append(record)
-        runs.sync_best(run_path, records, selection_key)
-        pool.append(new_negatives)
-        report(iteration=k, phase="done", done=1, total=1, record=record)
-
-    best = runs.best_iteration(records, selection_key)
-    return {
-        "run_dir": str(run_path),
-        "iterations": len(records),
-        "best_iteration": best,
-        "best": records[best] if best is not None else None,
-        "metrics": records,
-    }
+            loop = AdversarialLoop(
+                system,
+                demos,
+                folder,
+                config,
+                seeds=seeds,
+                iterations=total,
+                device=device,
+                progress=progress,
+                callbacks=callbacks,
+                selection=selection,
+            )
+        except BaseException:
+            folder.discard_if_unused()
+            raise
+        hint = f"the complete iterations are kept: continue with --resume -o {run_path}"
+        with runs.writing(run_path, hint):
+            loop.start({**info, **(run_info or {}), **{k: v for k, v in info.items() if k in _FIXED}})
+            return loop.run()
 
 
-def _counterexamples_first(
-    negatives: np.ndarray,
-    frozen: list[Any],
-    feature_names: tuple[str, ...],
-    size: int,
-    rng: np.random.Generator,
-) -> tuple[np.ndarray, int]:
-    """Indices of ``size`` negatives (and how many of the pool are counterexamples).
-
-    Those the ``frozen`` conjunction still accepts come first.
-
-    The accepted ones are the counterexamples the new conjunct has to reject; the rest (already
-    rejected) are a random top-up that keeps TLINet's search from overfitting a handful.
-    """
-    from stlgan.formula.robustness import robustness
-
-    size = min(size, negatives.shape[0])
-    accepted = np.ones(negatives.shape[0], dtype=bool)
-    for rule in frozen:
-        accepted &= robustness(rule, negatives, feature_names) > 0
-    survivors, others = np.flatnonzero(accepted), np.flatnonzero(~accepted)
-    take = rng.permutation(survivors)[:size]
-    rest = rng.choice(others, size=size - take.size, replace=False) if size > take.size else others[:0]
-    return np.sort(np.concatenate([take, rest])), int(survivors.size)
-
-
-def _phase_reporter(report: Callable[..., None], iteration: int, phase: str) -> Callable[..., None]:
-    """A trainer's ``progress(done, total, metrics)`` turned into loop progress events."""
-
-    def callback(done: int, total: int, metrics: dict[str, Any] | None = None, *_: Any) -> None:
-        reserved = ("iteration", "iterations", "phase", "done", "total")
-        extra = {
-            k: v for k, v in (metrics or {}).items() if isinstance(v, (int, float)) and k not in reserved
-        }
-        report(iteration=iteration, phase=phase, done=done, total=total, **extra)
-
-    return callback
-
-
-def _number(value: Any) -> float | None:
-    """A metric as a float, or None when the trainer reports none (kept JSON-clean: no NaN)."""
-    return None if value is None or not np.isfinite(value) else float(value)
-
-
-def _ascii(formula: Any) -> str:
-    from stlgan.formula import to_string
-
-    return to_string(formula)
-
-
-def _train_inference(
-    model_or_config: Any,
-    positives: np.ndarray,
-    negatives: np.ndarray,
-    feature_names: tuple[str, ...],
-    *,
-    rules: list[Any],
-    conjunct_coverage: float | None,
-    tighten_conjuncts: bool,
+def _settle_run(
+    folder: RunFolder,
+    system: Any,
+    config: AdversarialConfig | None,
     seed: int,
-    progress: Callable[..., None] | None,
-) -> tuple[Any, dict[str, Any]]:
-    """Train (or continue training) TLINet with frozen ``rules`` conjoined."""
-    from stlgan.train.inference import train_inference
+    iterations: int | None,
+    data_path: str | None,
+    data_hash: str | None,
+    n_pos: int,
+) -> tuple[AdversarialConfig, Seeds, int, dict[str, Any]]:
+    """The run's config, seeds, total iterations and ``run.json`` fields (checked on resume)."""
+    info = {k: v for k, v in folder.info.items() if k != "format"}
+    if info:  # resuming
+        source = f"{folder.path / runs.RUN_FILE}"
+        if info["env"] != system.name:
+            raise ArtifactError(f"{folder.path}: this run is for the {info['env']} system, not {system.name}")
+        stored_hash = (info.get("data") or {}).get("sha256")
+        if data_hash is not None and stored_hash not in (None, data_hash):
+            raise ArtifactError(f"{folder.path}: the run was trained on other data than {data_path}")
+        try:
+            stored = AdversarialConfig.from_dict(info["config"], where=f"{source}: field 'config'")
+        except ConfigError as exc:  # a tampered run.json is a damaged file, named as such
+            message = str(exc) if source in str(exc) else f"{source}: field 'config': {exc}"
+            raise ArtifactError(message) from None
+        if config is not None and config.to_dict() != {**stored.to_dict(), "iterations": config.iterations}:
+            raise ConfigError(
+                f"{folder.path}: the config differs from the run's; resume without -c to reuse it"
+            )
+        config, seed = stored, int(info["seed"])
+    config = config or AdversarialConfig()
+    total = int(iterations if iterations is not None else config.iterations)
+    if total < 1:
+        raise ConfigError(f"iterations must be a positive integer, got {total}")
+    seeds = Seeds(seed)
+    data = info.get("data") or {"path": data_path, "sha256": data_hash, "positives": n_pos}
+    fields = {
+        **info,
+        "kind": RUN_KIND,
+        "env": system.name,
+        "seed": seed,
+        "config": {**config.to_dict(), "iterations": total},
+        "data": data,
+        "created": info.get("created") or time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    return config, seeds, total, fields
 
-    return train_inference(
-        model_or_config,
-        positives,
-        negatives,
-        feature_names,
-        rules=rules,
-        conjunct_coverage=conjunct_coverage,
-        tighten_conjuncts=tighten_conjuncts,
-        seed=seed,
-        progress=progress,
-    )
+
+#: ``run.json`` fields the loop owns (a caller's ``run_info`` cannot replace them)
+_FIXED = ("kind", "env", "seed", "config", "data", "created")

@@ -4,16 +4,31 @@ No new expert data is involved: initial states come from the new system's ``P0``
 from its own generator (``navigation-ood``'s moved regions, or ``driving`` under a tightened speed
 limit written into the formula), and the policy climbs the objective's robustness exactly as in
 :func:`stlgan.train.policy.train_policy`, warm-started from the given policy.
+
+:func:`run_finetune` is ``stlgan finetune``: it finds the policy (and the run's model) to start
+from, trains, and writes the output folder through :class:`~stlgan.runs.RunFolder` (locked,
+and never over the run it reads from).
 """
 
 from __future__ import annotations
 
+import os
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stlgan.nn.policy import LSTMPolicy
-from stlgan.train.policy import Objective, PolicyConfig, PolicyProgress, train_policy
+from stlgan import runs
+from stlgan.artifacts import atomic_write_text
+from stlgan.errors import ArtifactError, ConfigError
+from stlgan.formula import to_string
+from stlgan.nn.inference_model import InferenceModel
+from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
+from stlgan.train.policy import Objective, PolicyConfig, PolicyProgress, build_objective, train_policy
+from stlgan.train.rollout import check_policy_fits
+
+RUN_KIND = "finetune"
 
 
 def finetune_policy(
@@ -51,3 +66,113 @@ def finetune_policy(
         progress=progress,
         device=device,
     )
+
+
+def load_policy_for(path: str | os.PathLike[str], system: Any) -> tuple[LSTMPolicy, dict[str, Any], Path]:
+    """A policy file (or a run folder's best policy) that fits ``system``'s states and controls.
+
+    Returns:
+        ``(policy, meta, resolved path)``.
+
+    Raises:
+        ArtifactError: no policy there, or one for a system with other states, inputs or controls.
+    """
+    resolved = runs.resolve_policy_path(path)
+    policy, meta = load_policy(resolved)
+    states = meta.get("state_names")
+    if states is not None and tuple(states) != tuple(system.state_names):
+        raise ArtifactError(
+            f"{resolved}: a policy for the {meta.get('system', 'unknown')} system (states {states}), "
+            f"not usable with {system.name} (states {list(system.state_names)})"
+        )
+    check_policy_fits(policy, system, str(resolved))
+    return policy, meta, resolved
+
+
+def policy_meta(system: Any, **extra: Any) -> dict[str, Any]:
+    """A policy file's metadata: the system, its state and control names, and ``extra``."""
+    return {
+        "system": system.name,
+        "state_names": list(system.state_names),
+        "control_names": list(system.control_names),
+        **extra,
+    }
+
+
+def run_finetune(
+    system: Any,
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    model_paths: Sequence[str | os.PathLike[str]] = (),
+    formulas: Sequence[Any] = (),
+    rules: Sequence[Any] = (),
+    config: PolicyConfig | None = None,
+    reference_features: np.ndarray | None = None,
+    seed: int = 0,
+    progress: PolicyProgress | None = None,
+    device: str = "cpu",
+) -> dict[str, Any]:
+    """``stlgan finetune``: fine-tune the policy of ``source`` and write it to ``output``.
+
+    Args:
+        system: the system variant to train in.
+        source: a policy file or a run (or finetune) folder, whose best policy starts.
+        output: a ``.pt`` file (the policy alone) or a folder: ``policy.pt``, ``formula.stl`` (the
+            objective), ``model.pt`` (and ``model_1.pt`` ...) for the models in the objective,
+            then ``run.json``. A folder is locked while the command works in it, and refused when
+            it is where the policy is read from, a run of another kind, or a folder with other files.
+        model_paths: inference models (files or run folders) in the objective. Without them and
+            without formulas, a run folder's own best model is the objective.
+        formulas, rules: formulas in the objective (``rules`` weigh ``policy.rule_weight``).
+        config: policy-training settings.
+        reference_features: the old demonstrations' positives, for ``policy.objective: expert``.
+        seed, progress, device: as :func:`finetune_policy`.
+
+    Returns:
+        ``{"policy": the policy file written, "objective": the objective's text, **metrics}``.
+
+    Raises:
+        ConfigError: no objective.
+        ArtifactError: a policy that does not fit ``system``, or an output that is refused.
+    """
+    policy, _, resolved = load_policy_for(source, system)
+    paths = list(model_paths)
+    if not paths and not formulas and Path(source).is_dir():
+        paths = [runs.resolve_model_path(source)]  # the run's learned formula (edited ones replace it)
+    if not paths and not formulas and not rules:
+        raise ConfigError(
+            "give the objective: --formula FILE or --add FORMULA (or a run folder with a model)"
+        )
+    models = [InferenceModel.load(runs.resolve_model_path(p)) for p in paths]
+    objective = build_objective(system, models=models, formulas=formulas, rules=rules)
+    parts = [to_string(m.decode()) for m in models] + [to_string(f) for f in [*formulas, *rules]]
+    text = " & ".join(f"({p})" for p in parts) if len(parts) > 1 else parts[0]
+    target = Path(output)
+    if target.suffix == ".pt":
+        if target.exists() and target.resolve() == resolved.resolve():
+            raise ArtifactError(f"{target}: is the policy being fine-tuned; write to another file with -o")
+        folder = None
+    else:
+        folder = runs.RunFolder.for_output(target, RUN_KIND, source=resolved)
+    try:
+        tuned, metrics = finetune_policy(
+            system, policy, objective, config=config, reference_features=reference_features,
+            seed=seed, progress=progress, device=device,
+        )  # fmt: skip
+        meta = policy_meta(system, objective=text, seed=seed, metrics=metrics, finetuned_from=str(resolved))
+        written = target if folder is None else target / "policy.pt"
+        with runs.writing(target, "nothing of the run it started from was changed"):
+            save_policy(written, tuned, meta)
+            if folder is not None:
+                atomic_write_text(target / "formula.stl", text + "\n")
+                for i, model in enumerate(models):
+                    model.save(target / ("model.pt" if i == 0 else f"model_{i}.pt"), {"system": system.name})
+                folder.write_info(
+                    {"kind": RUN_KIND, "env": system.name, "seed": seed, "source": str(resolved),
+                     "objective": text, "metrics": metrics}
+                )  # fmt: skip
+    finally:
+        if folder is not None:
+            folder.close()
+    return {"policy": str(written), "objective": text, **metrics}

@@ -1,12 +1,16 @@
 """The adversarial loop on a system with unknown dynamics (paper §5.2, after Liu et al. 2023).
 
 The MuJoCo systems roll policies out through a learned model ``x(t+1) = f̂(x(t), u(t))``
-(:class:`stlgan.nn.dynamics.DynamicsModel`). This driver fits the model on the demonstrations,
-runs the adversarial loop (:func:`stlgan.train.adversarial.run_adversarial`) through it, and
-between rounds runs the current policy in the *real* simulator, adds those transitions to the
-model's data and refits it (warm start), so the model learns the states the policy actually
-visits, not only the expert's. The loop resumes from its run folder each round, so its usual
-guarantees (atomic iterations, resume) hold unchanged.
+(:class:`stlgan.nn.dynamics.DynamicsModel`). Two plug-ins of the adversarial loop
+(:class:`stlgan.train.adversarial.AdversarialLoop`) make the method: :class:`DynamicsRefits`, a
+callback that fits the model on the demonstrations before the loop and, after every round of
+``iterations_per_round`` iterations, runs the current policy in the *real* simulator, adds those
+transitions to the model's data and refits it (warm start), so the model learns the states the
+policy actually visits, not only the expert's; and :class:`SimulatorSelection`, the strategy
+that chooses ``best/`` at the end. The model is the loop's own (its copy of the system carries
+it); the loop's guarantees (atomic iterations, the lock, resume) hold unchanged: on resume the
+refits of the complete rounds are replayed, deterministically from the seed, before the loop
+continues.
 
 Exploration data: the expert's demonstrations cover only the small actions and states the
 expert uses, so a model fitted on them alone is free to be wrong elsewhere, and a policy trained
@@ -35,7 +39,20 @@ import numpy as np
 import torch
 
 from stlgan import runs
+from stlgan.artifacts import atomic_write_json
 from stlgan.errors import ArtifactError, StlganError
+from stlgan.nn.dynamics import Transitions, save_dynamics
+from stlgan.nn.policy import load_policy
+from stlgan.progress import Progress
+from stlgan.runs import IterationMetrics
+from stlgan.train.adversarial import (
+    AdversarialConfig,
+    AdversarialLoop,
+    LoopCallback,
+    Selection,
+    run_adversarial,
+)
+from stlgan.train.seeds import Purpose
 
 #: run.json's key for the procedure's own settings, so that a resumed run uses the same ones
 RUN_INFO_KEY = "learned_dynamics"
@@ -47,6 +64,131 @@ SETTINGS = (
     "exploration_episodes",
     "selection_episodes",
 )
+#: the record field the simulator selection maximises
+SIMULATOR_KEY = "simulator_dtw_score"
+DYNAMICS_FILE = "dynamics.pt"
+RECORD_FILE = "dynamics.json"
+
+
+class DynamicsRefits(LoopCallback):
+    """Fit the loop's dynamics model before the run; refit it on real rollouts after each round.
+
+    Fit 0 sees the demonstrations and ``exploration_episodes`` random-control episodes; after
+    round ``r`` (every ``iterations_per_round`` complete iterations, the last round excepted) the
+    round's last policy runs ``real_rollouts`` episodes in the real simulator, their transitions
+    join the data and fit ``r + 1`` continues training the same model. The loop's negative pool is
+    then rebuilt, because its random negatives roll out through the model.
+
+    ``dynamics.pt`` holds the model of the latest round, ``dynamics.json`` the settings, every
+    fit's metrics and (at the end) the simulator selection.
+    """
+
+    def __init__(self, settings: dict[str, Any]) -> None:
+        self.settings = settings
+        self.fits: list[dict[str, Any]] = []
+        self.extra: Transitions | None = None
+
+    def run_info(self) -> dict[str, Any]:
+        return {RUN_INFO_KEY: self.settings}
+
+    @property
+    def per_round(self) -> int:
+        return int(self.settings["iterations_per_round"])
+
+    def on_run_start(self, loop: AdversarialLoop) -> None:
+        system, seeds, settings = loop.system, loop.seeds, self.settings
+        done = len(loop.folder.metrics())
+        self.extra = None
+        if settings["exploration_episodes"]:
+            self.extra = system.transitions(
+                system.negatives(settings["exploration_episodes"], seeds.rng(Purpose.EXPLORATION))
+            )
+        loop.report("dynamics", min(done, loop.iterations - 1))
+        first = system.fit_dynamics(
+            loop.demos,
+            epochs=settings["dynamics_epochs"],
+            seed=seeds(Purpose.DYNAMICS_FIT, 0),
+            extra=self.extra,
+        )
+        self.fits = [{"round": 0, "real_transitions": 0 if self.extra is None else len(self.extra), **first}]
+        for r in range(settings["rounds"] - 1):  # the complete rounds' refits, replayed
+            if done < self.per_round * (r + 1):
+                break
+            self._refit(loop, r)
+
+    def on_iteration_end(self, loop: AdversarialLoop, record: IterationMetrics) -> None:
+        end = record.iteration + 1
+        r = end // self.per_round - 1
+        if end % self.per_round or r == self.settings["rounds"] - 1:
+            return
+        self._save_model(loop, r)
+        self._refit(loop, r)
+        loop.reset_pool()
+
+    def on_run_end(self, loop: AdversarialLoop) -> None:
+        self._save_model(loop, self.settings["rounds"] - 1)
+        self._write_record(loop, loop.selection_rows)
+
+    def _refit(self, loop: AdversarialLoop, r: int) -> None:
+        """Round ``r``'s refit: its last policy in the real simulator, then fit ``r + 1``."""
+        system, seeds, settings = loop.system, loop.seeds, self.settings
+        end = self.per_round * (r + 1)
+        loop.report("dynamics", end - 1)
+        policy, _ = load_policy(loop.folder.iteration_dir(end - 1) / "policy.pt")
+        episodes, x_ag, _ = system.simulate_policy(
+            policy, settings["real_rollouts"], seed=seeds(Purpose.REAL_ROLLOUTS, r)
+        )
+        new = Transitions.from_trajectories(x_ag, episodes.actions, episodes.lengths)
+        self.extra = new if self.extra is None else self.extra.concat(new)
+        metrics = system.fit_dynamics(
+            loop.demos,
+            epochs=settings["dynamics_epochs"],
+            seed=seeds(Purpose.DYNAMICS_FIT, r + 1),
+            extra=self.extra,
+        )
+        self.fits.append(
+            {
+                "round": r + 1,
+                "real_transitions": len(self.extra),
+                "policy_reward_mean": float(np.mean(episodes.returns)),
+                **metrics,
+            }
+        )
+        self._write_record(loop, [])
+
+    def _save_model(self, loop: AdversarialLoop, r: int) -> None:
+        save_dynamics(
+            loop.folder.path / DYNAMICS_FILE, loop.system.dynamics, {"system": loop.system.name, "round": r}
+        )
+
+    def _write_record(self, loop: AdversarialLoop, selection: list[dict[str, Any]]) -> None:
+        atomic_write_json(
+            loop.folder.path / RECORD_FILE,
+            {"settings": self.settings, "fits": self.fits, "simulator_selection": selection},
+        )
+
+
+class SimulatorSelection(Selection):
+    """``best/`` is the iteration whose real-simulator trajectories are closest to the demonstrations.
+
+    Asked once, at the end of the run (it runs every iteration's policy in the simulator).
+    """
+
+    def __init__(self, episodes: int) -> None:
+        super().__init__("simulator", SIMULATOR_KEY)
+        self.episodes = episodes
+        self.rows: list[dict[str, Any]] = []
+
+    def scores(self, loop: AdversarialLoop) -> list[dict[str, Any]]:
+        self.rows = _select_in_simulator(
+            loop.system,
+            loop.demos,
+            loop.folder.path,
+            [r.to_json() for r in loop.records],
+            self.episodes,
+            loop.seeds(Purpose.SELECTION),
+        )
+        return self.rows
 
 
 def run_with_learned_dynamics(
@@ -54,7 +196,7 @@ def run_with_learned_dynamics(
     demos: Any,
     run_dir: str | Path,
     *,
-    config: Any = None,
+    config: AdversarialConfig | None = None,
     seed: int = 0,
     rounds: int = 2,
     iterations_per_round: int | None = None,
@@ -64,10 +206,10 @@ def run_with_learned_dynamics(
     selection_episodes: int = 200,
     resume: bool = False,
     data_path: str | None = None,
-    progress: Any = None,
+    progress: Progress | None = None,
     device: str = "cpu",
 ) -> dict[str, Any]:
-    """Fit the dynamics, then alternate adversarial iterations and refits on real rollouts.
+    """The adversarial loop with :class:`DynamicsRefits` and :class:`SimulatorSelection` plugged in.
 
     Args:
         system: a system with ``fit_dynamics`` and ``simulate_policy`` (the MuJoCo systems).
@@ -89,8 +231,8 @@ def run_with_learned_dynamics(
             and the refits are deterministic from the seed on the CPU), so a resumed run trains
             through the same models as an uninterrupted one.
         data_path: the demonstrations file, recorded in the run (see ``run_adversarial``).
-        progress: passed to ``run_adversarial``; also gets ``{"phase": "dynamics"}`` before each
-            fit and ``{"phase": "selection"}`` before the selection in the simulator.
+        progress: the loop's progress; also gets ``"dynamics"`` events before each fit and a
+            ``"selection"`` event before the selection in the simulator.
         device: passed to ``run_adversarial``.
 
     Returns:
@@ -98,113 +240,44 @@ def run_with_learned_dynamics(
         when ``selection_episodes > 0``), plus ``"dynamics"``: the fit metrics of every round, and
         ``"simulator_selection"``: each iteration's real-simulator DTW score and reward.
     """
-    from stlgan.artifacts import atomic_write_json
-    from stlgan.nn.dynamics import Transitions, save_dynamics
-    from stlgan.nn.policy import load_policy
-    from stlgan.runs import iteration_dir
-    from stlgan.train.adversarial import AdversarialConfig, run_adversarial
-
     if not hasattr(system, "fit_dynamics") or not hasattr(system, "simulate_policy"):
         raise StlganError(f"system {system.name!r} has known dynamics; use the adversarial loop directly")
     run_path = Path(run_dir)
     if resume:
-        info = runs.read_run(run_path)
-        settings, seed = info.get(RUN_INFO_KEY), int(info["seed"])
+        settings = runs.read_run(run_path).get(RUN_INFO_KEY)
         if not isinstance(settings, dict) or set(settings) != set(SETTINGS):
             raise ArtifactError(
                 f"{run_path}: not a run with learned dynamics (run.json has no {RUN_INFO_KEY} settings: "
                 "a run of the loop alone, or of an older stlgan); start a new run"
             )
     else:
-        config = config or AdversarialConfig()
         settings = {
             "rounds": rounds,
-            "iterations_per_round": int(iterations_per_round or config.iterations),
+            "iterations_per_round": int(iterations_per_round or (config or AdversarialConfig()).iterations),
             "real_rollouts": real_rollouts,
             "dynamics_epochs": dynamics_epochs,
             "exploration_episodes": exploration_episodes,
             "selection_episodes": selection_episodes,
         }
     _check_settings(settings)
-    rounds, per_round = settings["rounds"], settings["iterations_per_round"]
-    done = len(runs.read_metrics(run_path)) if resume else 0
-
-    def write_record(fits: list[dict[str, Any]], selection: list[dict[str, Any]]) -> None:
-        atomic_write_json(
-            run_path / "dynamics.json", {"settings": settings, "fits": fits, "simulator_selection": selection}
-        )
-
-    def report(phase: str, iteration: int) -> None:
-        if progress is not None:
-            progress(
-                {
-                    "iteration": iteration,
-                    "iterations": rounds * per_round,
-                    "phase": phase,
-                    "done": 0,
-                    "total": 1,
-                }
-            )
-
-    extra: Transitions | None = None
-    if settings["exploration_episodes"]:
-        extra = system.transitions(
-            system.negatives(settings["exploration_episodes"], np.random.default_rng([int(seed), 7]))
-        )
-    report("dynamics", min(done, rounds * per_round - 1))
-    first = system.fit_dynamics(demos, epochs=settings["dynamics_epochs"], seed=seed, extra=extra)
-    fits = [{"round": 0, "real_transitions": 0 if extra is None else len(extra), **first}]
-    result: dict[str, Any] = {}
-    first_call = True  # the caller's config goes to the first call (on resume: checked against the run's)
-    for r in range(rounds):
-        end = per_round * (r + 1)
-        if done < end or r == rounds - 1:  # complete rounds are only replayed (their refits below)
-            result = run_adversarial(
-                system,
-                demos,
-                run_path,
-                config=config if first_call else None,
-                seed=seed,
-                resume=resume,
-                iterations=end,
-                data_path=data_path,
-                progress=progress,
-                device=device,
-                run_info={RUN_INFO_KEY: settings},
-            )
-            resume, first_call = True, False
-            save_dynamics(run_path / "dynamics.pt", system.dynamics, {"system": system.name, "round": r})
-        if r == rounds - 1:
-            break
-        report("dynamics", end - 1)
-        policy, _ = load_policy(iteration_dir(run_path, end - 1) / "policy.pt")
-        episodes, x_ag, _ = system.simulate_policy(
-            policy, settings["real_rollouts"], seed=int(seed) * 1000 + r
-        )
-        new = Transitions.from_trajectories(x_ag, episodes.actions, episodes.lengths)
-        extra = new if extra is None else extra.concat(new)
-        metrics = system.fit_dynamics(
-            demos, epochs=settings["dynamics_epochs"], seed=seed + r + 1, extra=extra
-        )
-        fits.append(
-            {
-                "round": r + 1,
-                "real_transitions": len(extra),
-                "policy_reward_mean": float(np.mean(episodes.returns)),
-                **metrics,
-            }
-        )
-        write_record(fits, [])
-    selection: list[dict[str, Any]] = []
-    if settings["selection_episodes"]:
-        report("selection", rounds * per_round - 1)
-        selection = _select_in_simulator(
-            system, demos, run_path, result["metrics"], settings["selection_episodes"], seed
-        )
-        best = runs.sync_best(run_path, selection, SIMULATOR_KEY)
-        result = {**result, "best_iteration": best, "best": result["metrics"][best]}
-    write_record(fits, selection)
-    return {**result, "dynamics": fits, "simulator_selection": selection}
+    refits = DynamicsRefits(settings)
+    chooser = SimulatorSelection(settings["selection_episodes"]) if settings["selection_episodes"] else None
+    result = run_adversarial(
+        system,
+        demos,
+        run_path,
+        config=config,
+        seed=seed,
+        resume=resume,
+        iterations=settings["rounds"] * settings["iterations_per_round"],
+        data_path=data_path,
+        progress=progress,
+        device=device,
+        callbacks=[refits],
+        selection=chooser,
+    )
+    selection = chooser.rows if chooser is not None else []
+    return {**result, "dynamics": refits.fits, "simulator_selection": selection}
 
 
 def _check_settings(settings: dict[str, Any]) -> None:
@@ -218,22 +291,19 @@ def _check_settings(settings: dict[str, Any]) -> None:
             raise StlganError(f"{name} must be 0 or more, got {value!r}")
 
 
-#: the record field the simulator selection maximises
-SIMULATOR_KEY = "simulator_dtw_score"
-
-
 def _select_in_simulator(
-    system: Any, demos: Any, run_path: Path, records: list[dict[str, Any]], n: int, seed: int
+    system: Any, demos: Any, run_path: Path, records: list[dict[str, Any]], n: int, simulation_seed: int
 ) -> list[dict[str, Any]]:
     """Each iteration's real-simulator DTW score from the first states of ``n`` demonstrations.
+
+    Every iteration's policy faces the same episodes (``simulation_seed``).
 
     The score compares *features* (the signals the formulas are about), each column divided by
     its spread in the demonstrations: the agent state alone cannot tell whether the reacher's
     fingertip is at the target (the target is environment state), and unscaled, the joint
     velocities (rad/s) would outweigh everything else.
     """
-    from stlgan.evaluate import dtw_score
-    from stlgan.nn.policy import load_policy
+    from stlgan.evaluate import dtw_score  # evaluate sits above train/
 
     expert = np.flatnonzero(np.asarray(demos.labels) == 1)[:n]
     if expert.size == 0:
@@ -248,7 +318,7 @@ def _select_in_simulator(
         k = int(record["iteration"])
         policy, _ = load_policy(runs.iteration_dir(run_path, k) / "policy.pt")
         episodes, x_ag, x_env = system.simulate_policy(
-            policy, expert.size, seed=int(seed) * 1000 + 999, initial_observations=start_obs
+            policy, expert.size, seed=simulation_seed, initial_observations=start_obs
         )
         with torch.no_grad():
             feats = system.features(torch.as_tensor(x_ag), torch.as_tensor(x_env)).numpy()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -177,13 +178,39 @@ def test_adversarial_killed_mid_run_resumes_then_its_folder_serves_as_model_and_
     report = json.loads(stdout)
     assert [r["iteration"] for r in report["metrics"]] == [0, 1, 2]
     assert (run_dir / "best" / "policy.pt").is_file() and (run_dir / "iter_002" / "model.pt").is_file()
+    # A tampered copy is refused naming the file and the field; a broken best/ is restored, and said so.
+    tampered = tmp_path / "tampered"
+    shutil.copytree(run_dir, tampered)
+    info = json.loads((tampered / "run.json").read_text())
+    (tampered / "run.json").write_text(json.dumps({**info, "seed": None}))
+    code, _, err = run(capsys, "adversarial", str(workdir / "nav.npz"), "--env", "navigation",
+                       "-o", str(tampered), "--resume")  # fmt: skip
+    assert code == 2 and "run.json: field 'seed'" in err and "Traceback" not in err
+    (tampered / "run.json").write_text(json.dumps(info))
+    (tampered / "best" / "policy.pt").write_bytes(b"broken")
+    code, _, err = run(capsys, "adversarial", str(workdir / "nav.npz"), "--env", "navigation",
+                       "-o", str(tampered), "--resume")  # fmt: skip
+    assert code == 0 and "best/ was damaged" in err and "best/policy.pt" in err, err
+    assert "3 iterations; best/ holds iteration 2, the last iteration (selection: last" in err
+    assert (tampered / "best" / "policy.pt").read_bytes() == (
+        tampered / "iter_002" / "policy.pt"
+    ).read_bytes()
     # The run folder works wherever a model or a policy is taken.
     tuned = tmp_path / "tuned"
     policy_cfg = str(workdir / "policy.yaml")
+    before = (run_dir / "run.json").read_bytes()
+    code, _, err = run(capsys, "finetune", str(run_dir), "--env", "navigation-ood", "-c", policy_cfg,
+                       "-o", str(run_dir))  # fmt: skip
+    assert (
+        code == 2 and "where the policy is read from" in err and (run_dir / "run.json").read_bytes() == before
+    )
     code, stdout, err = run(capsys, "finetune", str(run_dir), "--env", "navigation-ood", "-c", policy_cfg,
                             "-o", str(tuned), "--json")  # fmt: skip
     assert code == 0, err
     assert (tuned / "policy.pt").is_file() and (tuned / "formula.stl").is_file()
+    code, _, err = run(capsys, "finetune", str(tuned), "--env", "navigation-ood", "-c", policy_cfg,
+                       "-o", str(tampered))  # fmt: skip
+    assert code == 2 and "holds a adversarial run" not in err and "an adversarial run" in err, err
     code, _, err = run(capsys, "evaluate", str(tuned), "--env", "navigation-ood", "-n", "5")
     assert code == 0, err
     code, _, err = run(capsys, "train-policy", "--env", "navigation", "--model", str(run_dir),
@@ -205,3 +232,50 @@ def test_demo_end_to_end_with_tiny_settings(capsys, monkeypatch, tmp_path):
     assert (tmp_path / "demo" / "navigation.png").stat().st_size > 0
     assert (tmp_path / "demo" / "run" / "best" / "policy.pt").is_file()
     assert "[2/4] adversarial training" in err
+
+
+def test_two_processes_on_one_run_folder_one_proceeds_the_other_exits_2(capsys, workdir, tmp_path):
+    """Started together (forked, released by one barrier): one trains, the other is refused with the
+    first one's process id; the folder, interrupted, then resumes to the uninterrupted run's metrics."""
+    import multiprocessing
+
+    config = tmp_path / "three.yaml"
+    config.write_text(yaml.safe_dump({"iterations": 3, **TINY_RUN}))
+    args = ["adversarial", str(workdir / "nav.npz"), "--env", "navigation", "-c", str(config), "--seed", "4"]
+    run_dir = tmp_path / "run"
+    context = multiprocessing.get_context("fork")
+    barrier = context.Barrier(2)
+
+    def child(index: int) -> None:
+        sys.stderr = open(tmp_path / f"err{index}.txt", "w", buffering=1)  # noqa: SIM115
+        barrier.wait()
+        main([*args, "-o", str(run_dir)])
+
+    processes = [context.Process(target=child, args=(i,)) for i in range(2)]
+    for process in processes:
+        process.start()
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and all(p.exitcode is None for p in processes):
+        time.sleep(0.02)
+    (loser,) = [p for p in processes if p.exitcode is not None]
+    (winner,) = [p for p in processes if p is not loser]
+    assert loser.exitcode == 2
+    message = (tmp_path / f"err{processes.index(loser)}.txt").read_text()
+    assert f"{run_dir} is in use by process {winner.pid}" in message and "Traceback" not in message
+    metrics = run_dir / "metrics.jsonl"
+    while time.monotonic() < deadline and winner.exitcode is None:
+        if metrics.is_file() and metrics.read_text().count("\n") >= 1:
+            break
+        time.sleep(0.02)
+    winner.kill()
+    winner.join()
+    code, stdout, err = run(capsys, *args, "-o", str(run_dir), "--resume", "--json")
+    assert code == 0, err
+    code, whole, err = run(capsys, *args, "-o", str(tmp_path / "whole"), "--json")
+    assert code == 0, err
+
+    def without_times(report):
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in json.loads(report)["metrics"]]
+
+    assert without_times(stdout) == without_times(whole)
+    assert len(without_times(whole)) == 3

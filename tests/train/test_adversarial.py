@@ -88,7 +88,7 @@ def test_interrupted_run_resumes_to_the_same_result_as_an_uninterrupted_one(tmp_
     straight = run_adversarial(system, demos, tmp_path / "a", config=tiny_config(2), seed=3)
 
     def interrupt_in_second_iteration(event):
-        if event["iteration"] == 1 and event["phase"] == "policy":
+        if event.iteration == 1 and event.phase == "policy":
             raise Interrupt
 
     with pytest.raises(Interrupt):
@@ -130,17 +130,17 @@ def test_bad_run_folders_are_refused(tmp_path, demos_path):
 
 @pytest.mark.parametrize("warm", [True, False])
 def test_inference_warm_start_is_a_choice(tmp_path, demos_path, monkeypatch, warm):
-    import stlgan.train.adversarial as adversarial
+    import stlgan.train.loop as adversarial
     from stlgan.nn.config import TLINetConfig
 
     started_from = []
-    real = adversarial._train_inference
+    real = adversarial.train_inference
 
     def recording(model_or_config, *args, **kwargs):
         started_from.append("config" if isinstance(model_or_config, TLINetConfig) else "model")
         return real(model_or_config, *args, **kwargs)
 
-    monkeypatch.setattr(adversarial, "_train_inference", recording)
+    monkeypatch.setattr(adversarial, "train_inference", recording)
     config = AdversarialConfig.from_dict(
         {**tiny_config(2).to_dict(), "warm_start_inference": warm, "accumulate_formulas": False}
     )
@@ -182,7 +182,7 @@ def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_p
             assert np.all(combined <= robustness(parse(earlier["learned"]), pool, names) + 1e-9)
 
     def interrupt(event):
-        if event["iteration"] == 2 and event["phase"] == "inference":
+        if event.iteration == 2 and event.phase == "inference":
             raise Interrupt
 
     with pytest.raises(Interrupt):
@@ -193,7 +193,7 @@ def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_p
 
 def test_counterexamples_come_first_in_the_negative_sample():
     from stlgan.formula import parse
-    from stlgan.train.adversarial import _counterexamples_first
+    from stlgan.train.loop import _counterexamples_first
 
     # One feature; the frozen rule G[0,1](x > 0) accepts traces 0, 2, 4 and rejects 1, 3, 5, 6, 7.
     values = np.array([1.0, -1.0, 2.0, -2.0, 3.0, -3.0, -4.0, -5.0])

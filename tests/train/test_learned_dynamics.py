@@ -93,8 +93,8 @@ def test_an_interrupted_run_resumes_through_the_same_models(tmp_path, monkeypatc
     fits_seen = []
 
     def stop_at_the_refit(event):
-        if event["phase"] == "dynamics":
-            fits_seen.append(event["iteration"])
+        if event.phase == "dynamics":
+            fits_seen.append(event.iteration)
             if len(fits_seen) == 2:  # the first fit went by; stop before the refit
                 raise Interrupted
 

@@ -17,12 +17,23 @@ def make_iteration(run_dir, k: int, text: str) -> None:
         (folder / name).write_text(f"{text} {name}")
 
 
+def record(k: int, score: float = -1.0) -> runs.IterationMetrics:
+    """A complete metrics line of iteration ``k``."""
+    return runs.IterationMetrics(
+        iteration=k, formula="F[0,3] (x > 1)", learned="F[0,3] (x > 1)", train_mcr=0.0, val_mcr=None,
+        margin=0.1, negatives=4, pool=4, counterexamples=None, policy_robustness=0.2,
+        policy_satisfaction=1.0, dtw_score=score, seconds=1.5,
+    )  # fmt: skip
+
+
 def test_metrics_append_read_and_refuse_damage(tmp_path):
     assert runs.read_metrics(tmp_path) == []
-    runs.append_metrics(tmp_path, {"iteration": 0, "dtw_score": -3.0})
-    runs.append_metrics(tmp_path, {"iteration": 1, "dtw_score": -1.0})
+    runs.append_metrics(tmp_path, record(0, -3.0))
+    runs.append_metrics(tmp_path, record(1, -1.0).to_json())
     assert [r["iteration"] for r in runs.read_metrics(tmp_path)] == [0, 1]
-    (tmp_path / runs.METRICS_FILE).write_text('{"iteration": 0}\n{"iteration": 2}\n')
+    assert runs.read_iteration_metrics(tmp_path) == [record(0, -3.0), record(1, -1.0)]
+    line = json.dumps(record(0).to_json())
+    (tmp_path / runs.METRICS_FILE).write_text(line + '\n{"iteration": 2}\n')
     with pytest.raises(ArtifactError, match="line 2: expected the metrics of iteration 1"):
         runs.read_metrics(tmp_path)
     (tmp_path / runs.METRICS_FILE).write_text('{"iteration": 0\n')

@@ -231,48 +231,49 @@ def train_policy_cmd(
 
 
 # ------------------------------------------------------------------------------------ adversarial
+DemosArg = Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")]
+RunDirOpt = Annotated[Path, typer.Option("-o", "--output", help="Run folder to write.")]
+IterationsOpt = Annotated[int | None, typer.Option("--iterations", help="Number of iterations.")]
+ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue the run in the folder.")]
+RefitEveryOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--refit-every",
+        help="Learned dynamics: refit the model on the policy's real rollouts every K iterations "
+        "(default: never).",
+    ),
+]
+RealRolloutsOpt = Annotated[
+    int | None, typer.Option("--real-rollouts", help="Learned dynamics: real episodes per refit [100].")
+]
+ExplorationOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--exploration-episodes", help="Learned dynamics: random-control episodes in every fit [200]."
+    ),
+]
+SelectionEpisodesOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--selection-episodes",
+        help="Learned dynamics: choose best/ by real-simulator DTW from this many demonstrations' "
+        "first states (0: on the learned model) [200].",
+    ),
+]
+DynamicsEpochsOpt = Annotated[
+    int | None, typer.Option("--dynamics-epochs", help="Learned dynamics: epochs of each fit [30].")
+]
+
+
 @app.command("adversarial")
 def adversarial_cmd(
-    demos_path: Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")],
-    env: EnvOpt,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Run folder to write.")],
-    config: ConfigOpt = None,
-    iterations: Annotated[int | None, typer.Option("--iterations", help="Number of iterations.")] = None,
-    add: AddOpt = None,
-    seed: SeedOpt = 0,
-    resume: Annotated[bool, typer.Option("--resume", help="Continue the run in the folder.")] = False,
-    refit_every: Annotated[
-        int | None,
-        typer.Option(
-            "--refit-every",
-            help="Learned dynamics: refit the model on the policy's real rollouts every K iterations "
-            "(default: never).",
-        ),
-    ] = None,
-    real_rollouts: Annotated[
-        int | None, typer.Option("--real-rollouts", help="Learned dynamics: real episodes per refit [100].")
-    ] = None,
-    exploration_episodes: Annotated[
-        int | None,
-        typer.Option(
-            "--exploration-episodes", help="Learned dynamics: random-control episodes in every fit [200]."
-        ),
-    ] = None,
-    selection_episodes: Annotated[
-        int | None,
-        typer.Option(
-            "--selection-episodes",
-            help="Learned dynamics: choose best/ by real-simulator DTW from this many demonstrations' "
-            "first states (0: on the learned model) [200].",
-        ),
-    ] = None,
-    dynamics_epochs: Annotated[
-        int | None, typer.Option("--dynamics-epochs", help="Learned dynamics: epochs of each fit [30].")
-    ] = None,
-    device: DeviceOpt = "cpu",
-    as_json: JsonOpt = False,
-) -> None:
-    """The generative adversarial loop: infer a formula, train a policy, repeat (best kept).
+    demos_path: DemosArg, env: EnvOpt, output: RunDirOpt, config: ConfigOpt = None,
+    iterations: IterationsOpt = None, add: AddOpt = None, seed: SeedOpt = 0, resume: ResumeOpt = False,
+    refit_every: RefitEveryOpt = None, real_rollouts: RealRolloutsOpt = None,
+    exploration_episodes: ExplorationOpt = None, selection_episodes: SelectionEpisodesOpt = None,
+    dynamics_epochs: DynamicsEpochsOpt = None, device: DeviceOpt = "cpu", as_json: JsonOpt = False,
+) -> None:  # fmt: skip
+    """The generative adversarial loop: infer a formula, train a policy, repeat; best/ holds one iteration.
 
     On a system with learned dynamics (mujoco-*) it is the whole method: the model is fitted on
     the demonstrations and random-control episodes, refitted on the policy's real rollouts every
@@ -281,8 +282,7 @@ def adversarial_cmd(
     from stlgan.train.adversarial import load_adversarial_config
     from stlgan.train.commands import DynamicsOptions, adversarial
 
-    system = _system(env)
-    device = _check_device(device)
+    system, device = _system(env), _check_device(device)
     cfg = load_adversarial_config(config) if config is not None else None
     options = DynamicsOptions(
         refit_every, real_rollouts, exploration_episodes, selection_episodes, dynamics_epochs
@@ -292,6 +292,11 @@ def adversarial_cmd(
             system, demos_path, output, config=cfg, iterations=iterations, add=add, seed=seed,
             resume=resume, dynamics=options, device=device, progress=progress,
         )  # fmt: skip
+    _print_run(output, result, as_json)
+
+
+def _print_run(output: Path, result: dict[str, Any], as_json: bool) -> None:
+    """The adversarial result: JSON on stdout, or the summary on stderr and the formula on stdout."""
     if as_json:
         _print_json(result)
         return
@@ -396,7 +401,11 @@ def _loop_display() -> Iterator[Any]:
         transient=True,
     ) as bar:
         task = bar.add_task("adversarial", total=None, info="")
-        yield _LoopPrinter(bar.console.print, lambda **fields: bar.update(task, **fields))
+
+        def log(text: str) -> None:  # above the bar, taken literally (no rich markup)
+            bar.console.print(text, markup=False, highlight=False)
+
+        yield _LoopPrinter(log, lambda **fields: bar.update(task, **fields))
 
 
 def _run_loop(system, demos, output, cfg, seed, resume, iterations, data_path, device) -> dict[str, Any]:
@@ -410,32 +419,30 @@ def _run_loop(system, demos, output, cfg, seed, resume, iterations, data_path, d
 
 
 # --------------------------------------------------------------------------------------- finetune
+SourceArg = Annotated[Path, typer.Argument(metavar="RUN_DIR|POLICY", help="Run folder or policy file.")]
+FinetuneModelOpt = Annotated[
+    list[Path] | None, typer.Option("--model", help="Inference model (default: the run folder's best).")
+]
+CalibrationOpt = Annotated[
+    Path | None,
+    typer.Option("--data", help="Demonstrations that calibrate policy.objective expert (its positives)."),
+]
+FinetuneOutputOpt = Annotated[
+    Path, typer.Option("-o", "--output", help="Output folder (or a .pt policy file).")
+]
+
+
 @app.command("finetune")
 def finetune_cmd(
-    source: Annotated[Path, typer.Argument(metavar="RUN_DIR|POLICY", help="Run folder or policy file.")],
-    env: EnvOpt,
-    formula: FormulaOpt = None,
-    add: AddOpt = None,
-    model: Annotated[
-        list[Path] | None, typer.Option("--model", help="Inference model (default: the run folder's best).")
-    ] = None,
-    config: ConfigOpt = None,
-    data: Annotated[
-        Path | None,
-        typer.Option("--data", help="Demonstrations that calibrate policy.objective expert (its positives)."),
-    ] = None,
-    output: Annotated[
-        Path, typer.Option("-o", "--output", help="Output folder (or a .pt policy file).")
-    ] = Path("finetuned"),
-    seed: SeedOpt = 0,
-    device: DeviceOpt = "cpu",
+    source: SourceArg, env: EnvOpt, formula: FormulaOpt = None, add: AddOpt = None,
+    model: FinetuneModelOpt = None, config: ConfigOpt = None, data: CalibrationOpt = None,
+    output: FinetuneOutputOpt = Path("finetuned"), seed: SeedOpt = 0, device: DeviceOpt = "cpu",
     as_json: JsonOpt = False,
-) -> None:
+) -> None:  # fmt: skip
     """Continue training a policy on the learned (or edited) formula in another system variant."""
     from stlgan.train.finetune import run_finetune
 
-    system = _system(env)
-    device = _check_device(device)
+    system, device = _system(env), _check_device(device)
     reference = None if data is None else _demonstrations_for(system, data)[2]
     with _progress("fine-tuning policy") as update:
         result = run_finetune(
@@ -444,12 +451,9 @@ def finetune_cmd(
             seed=seed, progress=_policy_progress(update), device=device,
         )  # fmt: skip
     if as_json:
-        _print_json(result)
-    else:
-        _note(
-            f"wrote {result['policy']}: satisfaction {result['satisfaction']:.1%}, "
-            f"robustness {result['robustness_mean']:+.3f}"
-        )
+        return _print_json(result)
+    _note(f"wrote {result['policy']}: satisfaction {result['satisfaction']:.1%}, "
+          f"robustness {result['robustness_mean']:+.3f}")  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------- evaluate

@@ -116,6 +116,11 @@ def test_the_expert_objective_is_calibrated_on_data_and_refused_without(capsys, 
     code, _, err = run(capsys, "train-policy", "--env", "navigation", *goal, "--data", demos, "-o", str(out))
     assert code == 0, err
     tuned = tmp_path / "tuned.pt"
+    before = out.read_bytes()
+    code, _, err = run(
+        capsys, "finetune", str(out), "--env", "navigation-ood", *goal, "--data", demos, "-o", str(out)
+    )
+    assert code == 2 and "is the policy being fine-tuned" in err and out.read_bytes() == before
     code, _, err = run(capsys, "finetune", str(out), "--env", "navigation-ood", *goal, "-o", str(tuned))
     assert code == 2 and "--data" in err and not tuned.exists()
     code, _, err = run(

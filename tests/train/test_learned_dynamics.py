@@ -60,6 +60,7 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
         selection_episodes=4,
     )
     assert result["iterations"] == 2
+    assert system.dynamics is None  # the loop fitted its own model, not the caller's system
     fits = json.loads((run / "dynamics.json").read_text())["fits"]
     assert [f["round"] for f in fits] == [0, 1]
     # the first fit already sees the random-control episodes (a falling pole: short episodes)

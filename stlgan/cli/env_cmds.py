@@ -116,7 +116,13 @@ def envs(
 
 @app.command("plot")
 def plot(
-    demos_path: Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")],
+    demos_path: Annotated[
+        Path,
+        typer.Argument(
+            metavar="DEMOS|RUN_DIR",
+            help="Demonstrations file (.npz), or an adversarial run folder: its per-iteration curves.",
+        ),
+    ],
     output: Annotated[Path, typer.Option("-o", "--output", help="Figure to write (.png, .pdf or .svg).")],
     policy: Annotated[
         Path | None, typer.Option("--policy", help="Also draw this policy's rollouts from the same starts.")
@@ -130,10 +136,17 @@ def plot(
     ] = "positive",
     title: Annotated[str | None, typer.Option("--title", help="Figure title.")] = None,
 ) -> None:
-    """Draw demonstrations: navigation in the plane, driving positions over time."""
+    """Draw demonstrations (and a policy's rollouts), or an adversarial run's per-iteration curves.
+
+    With a policy, its rollouts from the same starts are drawn too, with the formula it was
+    trained for under the panels (and, for driving, that formula's speed limits).
+    """
     from stlgan.plots import check_figure_path
 
     check_figure_path(output)
+    if demos_path.is_dir():
+        _plot_run_dir(demos_path, output, title, policy)
+        return
     if n < 1:
         raise fail(f"-n must be a positive number of episodes, got {n}")
     from stlgan.data import load_demonstrations
@@ -150,9 +163,48 @@ def plot(
     if policy is not None:
         policy_states = _policy_rollouts(system, policy, demos, rows)
     path = plot_demonstrations(
-        demos, system, output, n=n, policy_states=policy_states, rows=rows, title=title
+        demos,
+        system,
+        output,
+        n=n,
+        policy_states=policy_states,
+        rows=rows,
+        title=title,
+        formula=_policy_formula(policy) if policy is not None else None,
+        formula_label="the policy's formula",
     )
     print(f"wrote {path}", file=sys.stderr)
+
+
+def _plot_run_dir(run_dir: Path, output: Path, title: str | None, policy: Path | None) -> None:
+    """``stlgan plot RUN_DIR``: the adversarial run's per-iteration curves."""
+    from stlgan.plots import plot_run
+    from stlgan.runs import is_run_dir
+
+    if not is_run_dir(run_dir):
+        raise fail(
+            f"{run_dir}: a folder without run.json; plot takes a demonstrations file (.npz) "
+            "or an adversarial run folder"
+        )
+    if policy is not None:
+        raise fail("--policy draws rollouts over demonstrations; give a .npz file, not a run folder")
+    path = plot_run(run_dir, output, title=title)
+    print(f"wrote {path}", file=sys.stderr)
+
+
+def _policy_formula(policy_path: Path) -> Any:
+    """The formula a policy was trained for, from its metadata (None when it records none).
+
+    ``train-policy`` and ``finetune`` record their ``objective``, an adversarial iteration its
+    ``formula``; a behavioural-cloning policy has neither.
+    """
+    from stlgan.formula import parse
+    from stlgan.nn.policy import load_policy
+    from stlgan.runs import resolve_policy_path
+
+    meta = load_policy(resolve_policy_path(policy_path))[1]
+    text = meta.get("formula") or meta.get("objective")
+    return parse(text) if isinstance(text, str) else None
 
 
 def _policy_rollouts(system: Any, policy_path: Path, demos: Any, rows: dict[str, Any]) -> Any:

@@ -554,6 +554,8 @@ DEMO_QUICK: dict[str, Any] = {
         "policy": {"steps": 200, "batch_size": 64},
     },
 }
+#: Episodes the demo's figure draws (a 2 × 3 grid).
+DEMO_FIGURE_EPISODES = 6
 #: Fresh episodes the demo evaluates the learned policy and the expert on.
 DEMO_EVAL_EPISODES = (500, 200)
 DEMO_FULL: dict[str, Any] = {
@@ -627,7 +629,23 @@ def demo_cmd(
     figure = output / "navigation.png"
     from stlgan.plots import plot_demonstrations
 
-    plot_demonstrations(demos, system, figure, policy_states=policy_states, title="expert vs learned policy")
+    plot_demonstrations(
+        demos,
+        system,
+        figure,
+        n=DEMO_FIGURE_EPISODES,
+        policy_states=policy_states,
+        title=(
+            f"navigation: expert vs learned policy ({n_demos} demonstrations, "
+            f"{cfg.iterations} iterations, seed {seed})"
+        ),
+        summary=(
+            f"success against the true formula: learned policy {ours['success_rate']:.1%} "
+            f"({n_ours} fresh episodes), expert {expert['success_rate']:.1%} ({n_expert})"
+        ),
+        formula=learned,
+        formula_label=f"learned formula (iteration {result['best_iteration']})",
+    )
     seconds = time.perf_counter() - started
     summary = {
         "formula": to_string(learned),

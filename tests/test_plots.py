@@ -130,7 +130,10 @@ def _write_run(folder, records, *, kind="adversarial", best=None):
         "config": {"selection": "dtw"},
     }
     (folder / "run.json").write_text(json.dumps(run))
-    (folder / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    # the fields every metrics line has (stlgan.run_records.IterationMetrics), then the test's
+    required = {"margin": 0.1, "negatives": 8, "pool": 8, "counterexamples": None, "policy_robustness": 0.2}
+    lines = [json.dumps({**required, "seconds": 1.0, **r}) + "\n" for r in records]
+    (folder / "metrics.jsonl").write_text("".join(lines))
     if best is not None:
         (folder / "best").mkdir()
         (folder / "best" / "best.json").write_text(json.dumps({"iteration": best, "dtw_score": 0.0}))

@@ -101,8 +101,8 @@ def read_iteration_metrics(run_dir: str | os.PathLike[str]) -> list[IterationMet
     try:
         text = source.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        line = source.read_bytes()[: exc.start].count(b"\n") + 1
-        raise ArtifactError(f"{source}, line {line}: damaged metrics line (not UTF-8 text)") from None
+        bad_line = source.read_bytes()[: exc.start].count(b"\n") + 1
+        raise ArtifactError(f"{source}, line {bad_line}: damaged metrics line (not UTF-8 text)") from None
     except OSError as exc:
         raise ArtifactError(f"{source}: cannot read the metrics ({exc.strerror or exc})") from None
     records: list[IterationMetrics] = []
@@ -255,6 +255,7 @@ class RunFolder:
     def __init__(self, path: Path, lock_fd: int | None, info: dict[str, Any] | None = None) -> None:
         self.path = path
         self._lock_fd = lock_fd
+        self._created = False  # whether create() made the folder (discard_if_unused may remove it)
         self.info: dict[str, Any] = info or {}
 
     # ---- opening
@@ -348,7 +349,7 @@ class RunFolder:
 
     def discard_if_unused(self) -> None:
         """Remove a folder :meth:`create` made when nothing was written to it (a run that failed to start)."""
-        if getattr(self, "_created", False) and not is_run_dir(self.path):
+        if self._created and not is_run_dir(self.path):
             self.close()
             with contextlib.suppress(OSError):
                 (self.path / LOCK_FILE).unlink()

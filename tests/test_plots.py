@@ -253,5 +253,5 @@ def test_demo_figure_carries_the_learned_formula_and_the_success_rates(monkeypat
     assert drawn["formula_label"] == "learned formula (iteration 0)"
     assert f"learned policy {summary['policy_success_rate']:.1%} (10 fresh episodes)" in drawn["summary"]
     assert f"expert {summary['expert_success_rate']:.1%} (4)" in drawn["summary"]
-    assert "6 demonstrations, 1 iterations, seed 0" in drawn["title"]
+    assert "6 demonstrations, 1 iteration, seed 0" in drawn["title"]
     assert (tmp_path / "demo" / "navigation.png").read_bytes()[:4] == b"\x89PNG"

@@ -637,7 +637,7 @@ def demo_cmd(
         policy_states=policy_states,
         title=(
             f"navigation: expert vs learned policy ({n_demos} demonstrations, "
-            f"{cfg.iterations} iterations, seed {seed})"
+            f"{cfg.iterations} iteration{'s' if cfg.iterations != 1 else ''}, seed {seed})"
         ),
         summary=(
             f"success against the true formula: learned policy {ours['success_rate']:.1%} "

@@ -345,7 +345,7 @@ def _navigation_figure(
         ax.set_xlim(min(0.5, points[:, 0].min() - 0.2), max(7.0, points[:, 0].max() + 0.2))
         ax.set_ylim(min(-0.5, points[:, 1].min() - 0.2), max(4.5, points[:, 1].max() + 0.2))
         ax.set_aspect("equal")
-        ax.set_title(f"episode {row}", fontsize=9)
+        ax.set_title(f"episode {row}" + ("" if demos.labels[row] == 1 else " (negative)"), fontsize=9)
     # axis names on the outer panels only, so a label never runs into the title below it
     for k, ax in enumerate(axes.flat[: len(index)]):
         if k + cols >= len(index):

@@ -63,7 +63,7 @@ def run_seed(args: argparse.Namespace) -> dict:
     run = run_adversarial(
         system, demos, out / "run", config=cfg, seed=args.seed, data_path=str(out / "demos.npz"),
         resume=(out / "run" / "run.json").is_file(),
-        progress=lambda e: e["phase"] == "done" and print(json.dumps(e["record"]), flush=True),
+        progress=lambda e: e.phase == "done" and print(json.dumps(e.record.to_json()), flush=True),
     )  # fmt: skip
     times["adversarial"] = time.perf_counter() - t
     result["iterations"] = run["metrics"]

@@ -258,9 +258,13 @@ def run_adversarial(
             folder.discard_if_unused()
             raise
         hint = f"the complete iterations are kept: continue with --resume -o {run_path}"
-        with runs.writing(run_path, hint):
-            loop.start({**info, **(run_info or {}), **{k: v for k, v in info.items() if k in _FIXED}})
-            return loop.run()
+        try:
+            with runs.writing(run_path, hint):
+                loop.start({**info, **(run_info or {}), **{k: v for k, v in info.items() if k in _FIXED}})
+                return loop.run()
+        except BaseException:
+            folder.discard_if_unused()  # a new run that stopped before its run.json: no folder left
+            raise
 
 
 def _settle_run(

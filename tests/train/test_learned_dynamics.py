@@ -149,3 +149,4 @@ def test_the_adversarial_loop_fits_unknown_dynamics_from_the_demonstrations_firs
     with pytest.raises(Fitted):
         run_adversarial(system, demos, tmp_path / "run", seed=7)
     assert calls == [(3, 7)]
+    assert not (tmp_path / "run").exists()  # stopped before its run.json: no folder left behind

@@ -69,6 +69,11 @@ def _cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def _default_sigint() -> None:
+    """In the child, before exec: SIGINT's default action, whatever the test runner's is."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_interrupted_generation_leaves_nothing(tmp_path):
     out = tmp_path / "big.npz"
     env = {**os.environ, "STLGAN_DEBUG": "0"}
@@ -77,6 +82,9 @@ def test_interrupted_generation_leaves_nothing(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         env=env,
+        # A runner that ignores SIGINT (a background job, some CI) passes that on to its children,
+        # and Python then keeps ignoring it: give the child the default disposition back.
+        preexec_fn=_default_sigint,
     )
     # interrupt once the imports are surely done and the expert is optimising (CPU time, not wall
     # time: the machine may be loaded)

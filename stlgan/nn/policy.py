@@ -20,6 +20,7 @@ Two ways to run it:
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -163,8 +164,19 @@ def save_policy(path: str | os.PathLike[str], policy: LSTMPolicy, meta: dict[str
     save_bundle(path, POLICY_KIND, policy.state_dict(), {**meta, "policy": policy.config()})
 
 
+MAX_POLICY_SIZE = 1024
+"""The largest ``n_inputs``, ``hidden_size`` or number of controls a stored policy may have."""
+MAX_POLICY_LAYERS = 16
+
+
 def load_policy(path: str | os.PathLike[str]) -> tuple[LSTMPolicy, dict[str, Any]]:
     """Load a policy written by :func:`save_policy`.
+
+    The stored configuration is checked before the network is built: integer sizes within
+    :data:`MAX_POLICY_SIZE` / :data:`MAX_POLICY_LAYERS`, a control box of finite ``low < high``
+    of one size, and a parameter count that the stored tensors actually hold (so a hostile file
+    cannot make stlgan allocate more than the file itself contains). After loading, every tensor
+    must be finite and the input scaling positive.
 
     Returns:
         ``(policy, meta)``; ``meta["system"]`` names the system it was trained for.
@@ -178,16 +190,69 @@ def load_policy(path: str | os.PathLike[str]) -> tuple[LSTMPolicy, dict[str, Any
     cfg = meta.get("policy")
     if not isinstance(cfg, dict):
         raise ArtifactError(f"{path}: policy file without its configuration")
-    try:
-        policy = LSTMPolicy(
-            int(cfg["n_inputs"]),
-            cfg["low"],
-            cfg["high"],
-            hidden_size=int(cfg["hidden_size"]),
-            num_layers=int(cfg["num_layers"]),
+    n_inputs, hidden_size, num_layers, low, high = _check_policy_config(path, cfg)
+    stored = sum(tensor.numel() for tensor in state.values())
+    n_controls = len(low)
+    # nn.LSTM's weights and biases, the head, the normalisation and the box.
+    needed = (
+        4 * hidden_size * (n_inputs + hidden_size + 2)
+        + 4 * hidden_size * (2 * hidden_size + 2) * (num_layers - 1)
+        + n_controls * (hidden_size + 1)
+        + 2 * (n_inputs + n_controls)
+    )
+    if needed > stored:
+        raise ArtifactError(
+            f"{path}: damaged policy file: its configuration needs {needed} weights, the file holds {stored}"
         )
+    try:
+        policy = LSTMPolicy(n_inputs, low, high, hidden_size=hidden_size, num_layers=num_layers)
         policy.load_state_dict(state)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        raise ArtifactError(f"{path}: damaged policy file ({str(exc).splitlines()[0]})") from None
+        raise ArtifactError(f"{path}: damaged policy file ({str(exc).splitlines()[0][:300]})") from None
+    for name, tensor in policy.state_dict().items():
+        if tensor.is_floating_point() and not bool(torch.isfinite(tensor).all()):
+            raise ArtifactError(f"{path}: damaged policy file: tensor {name} holds NaN or infinite values")
+    if not bool((policy.input_std > 0).all()):
+        raise ArtifactError(f"{path}: damaged policy file: tensor input_std must be positive")
+    box = (policy.low.new_tensor(low), policy.high.new_tensor(high))
+    if not (torch.equal(policy.low, box[0]) and torch.equal(policy.high, box[1])):
+        raise ArtifactError(
+            f"{path}: damaged policy file: the stored control box differs from its configuration"
+        )
     policy.eval()
     return policy, meta
+
+
+def _check_policy_config(
+    path: str | os.PathLike[str], cfg: dict[str, Any]
+) -> tuple[int, int, int, list[float], list[float]]:
+    """``(n_inputs, hidden_size, num_layers, low, high)`` of a stored configuration, or an error."""
+
+    def bad(what: str) -> ArtifactError:
+        return ArtifactError(f"{path}: damaged policy file: {what}")
+
+    sizes = []
+    for key, largest in (
+        ("n_inputs", MAX_POLICY_SIZE),
+        ("hidden_size", MAX_POLICY_SIZE),
+        ("num_layers", MAX_POLICY_LAYERS),
+    ):
+        value = cfg.get(key)
+        if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= largest:
+            raise bad(f"policy.{key} must be an integer in [1, {largest}]")
+        sizes.append(value)
+    box = []
+    for key in ("low", "high"):
+        value = cfg.get(key)
+        if (
+            not isinstance(value, list)
+            or not 1 <= len(value) <= MAX_POLICY_SIZE
+            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+            or not all(math.isfinite(v) for v in value)
+        ):
+            raise bad(f"policy.{key} must be a list of 1 to {MAX_POLICY_SIZE} finite numbers")
+        box.append([float(v) for v in value])
+    low, high = box
+    if len(low) != len(high) or not all(h > lo for lo, h in zip(low, high, strict=True)):
+        raise bad("the control box needs low and high of one length with every high > low")
+    return sizes[0], sizes[1], sizes[2], low, high

@@ -85,28 +85,81 @@ def fail(message: str, code: int = 2) -> typer.Exit:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console entry point: run the app and map errors to one line and an exit code."""
+    """Console entry point: run the app and map errors to one line and an exit code.
+
+    Every command runs inside :func:`stlgan.artifacts.guard_inputs`, so no output is written over
+    a file the command read. ``argv=None`` means stlgan owns the process (the console script):
+    then a Ctrl-C that arrives after the command has finished, while Python and torch shut down,
+    ends the process quietly with 130 instead of printing a traceback from their clean-up.
+    """
+    from stlgan.artifacts import guard_inputs
+
+    _file_size_limit_is_an_error()
     try:
-        result = app(args=argv, prog_name="stlgan", standalone_mode=False)
+        with guard_inputs():
+            result = app(args=argv, prog_name="stlgan", standalone_mode=False)
     except typer.Abort:
         print("interrupted", file=sys.stderr)
-        sys.exit(130)
+        _exit(130, owns_process=argv is None)
     except _CLICK_EXCEPTION as exc:  # usage errors: unknown option, missing argument ...
         exc.show()
-        sys.exit(exc.exit_code)
+        _exit(exc.exit_code, owns_process=argv is None)
     except StlganError as exc:
         if debug_enabled():
             raise
         print(f"error: {exc}", file=sys.stderr)
-        sys.exit(exc.exit_code)
+        _exit(exc.exit_code, owns_process=argv is None)
     except KeyboardInterrupt:
         if debug_enabled():
             raise
         print("interrupted", file=sys.stderr)
-        sys.exit(130)
+        _exit(130, owns_process=argv is None)
     except BrokenPipeError:  # `stlgan fmt ... | head`
         sys.stderr.close()
         sys.exit(0)
+    except OSError as exc:  # a file the OS refused (the atomic writer reports its own as above)
+        if debug_enabled():
+            raise
+        print(f"error: {_os_error_text(exc)}", file=sys.stderr)
+        _exit(2, owns_process=argv is None)
     if result == 130:  # typer turns Ctrl-C inside a command into a silent exit code 130
         print("interrupted", file=sys.stderr)
-    sys.exit(result if isinstance(result, int) else 0)
+    _exit(result if isinstance(result, int) else 0, owns_process=argv is None)
+
+
+def _os_error_text(exc: OSError) -> str:
+    """``PATH: reason`` (both paths of a failed rename) for an OSError that reached the CLI."""
+    reason = os.strerror(exc.errno) if exc.errno is not None else (exc.strerror or str(exc))
+    names = [str(name) for name in (exc.filename, exc.filename2) if name is not None]
+    return f"{' -> '.join(names)}: {reason}" if names else reason
+
+
+def _file_size_limit_is_an_error() -> None:
+    """Under ``ulimit -f``, make an oversized write fail with EFBIG instead of killing the process.
+
+    The default action of SIGXFSZ ends the process at once and leaves the writer's temporary file
+    behind; ignored, the write returns EFBIG and becomes one ``error:`` line.
+    """
+    import signal
+
+    if hasattr(signal, "SIGXFSZ"):
+        with contextlib.suppress(ValueError, OSError):  # ValueError: not the main thread
+            signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+
+
+def _exit(code: int, *, owns_process: bool) -> None:
+    """``sys.exit(code)``; when stlgan owns the process, a later Ctrl-C ends it quietly with 130."""
+    if owns_process:
+        import signal
+
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(signal.SIGINT, _interrupted_during_shutdown)
+    sys.exit(code)
+
+
+def _interrupted_during_shutdown(signum: int, frame: Any) -> None:
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+    with contextlib.suppress(Exception):
+        sys.stderr.flush()
+    os._exit(130)

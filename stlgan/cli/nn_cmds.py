@@ -75,6 +75,7 @@ def infer(
     """Infer an STL formula that separates the positive from the negative trajectories."""
     import torch
 
+    from stlgan.artifacts import check_output_target, note_input
     from stlgan.data import load_demonstrations
     from stlgan.formula import parse, parse_file, to_string
     from stlgan.nn.config import default_config, load_config
@@ -85,6 +86,9 @@ def infer(
     if device == "cuda" and not torch.cuda.is_available():
         raise ConfigError("--device cuda: no CUDA device is available here")
     data = load_demonstrations(demos)
+    note_input(demos)  # `infer d.npz -o d.npz` is refused
+    if output is not None:
+        check_output_target(output)  # before the training, not after it
     sizes = {"n_features": len(data.feature_names), "horizon": data.horizon}
     if config is not None:
         net_config = load_config(config, **sizes)

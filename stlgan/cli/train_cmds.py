@@ -15,6 +15,7 @@ from typing import Annotated, Any
 
 import typer
 
+from stlgan.artifacts import check_output_target, note_input
 from stlgan.cli.app import app, fail
 from stlgan.cli.app import progress_bar as _progress
 from stlgan.errors import ConfigError
@@ -77,6 +78,8 @@ def _formula_files(paths: list[Path] | None) -> list[Any]:
     """The formulas of ``--formula`` files."""
     from stlgan.formula import parse_file
 
+    for path in paths or []:
+        note_input(path)  # an -o naming this file is refused
     return [parse_file(str(p)) for p in paths or []]
 
 
@@ -107,6 +110,7 @@ def _demonstrations_for(system: Any, path: Path) -> tuple[Any, Any, Any]:
     from stlgan.train.rollout import split_states
 
     demos = load_demonstrations(path)
+    note_input(path)  # an -o naming this file is refused
     if tuple(demos.feature_names) != tuple(system.feature_names):
         raise SchemaError(
             f"{path}: the demonstrations' features are {list(demos.feature_names)}, the {system.name} "
@@ -516,6 +520,8 @@ def train_bc_cmd(
     system = _system(env)
     device = _check_device(device)
     demos = load_demonstrations(demos_path)
+    note_input(demos_path)  # an -o naming this file is refused
+    check_output_target(output)  # before the training, not after it
     cfg = BCConfig.from_dict(_read_yaml(config), where=str(config)) if config is not None else BCConfig()
     with _progress("behavioural cloning") as update:
         policy, metrics = train_bc(

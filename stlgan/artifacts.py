@@ -53,9 +53,11 @@ _guarded_inputs: list[dict[tuple[int, int], str]] = []
 def guard_inputs() -> Iterator[None]:
     """Refuse, inside this block, to write over a file noted with :func:`note_input`.
 
-    The CLI wraps every command in it, so ``stlgan infer d.npz -o d.npz`` or ``stlgan
-    extract-formula m.pt -o m.pt`` is refused before anything is written. Outside the block
-    (library use) nothing is recorded: a program may load a model and save it back in place.
+    The CLI wraps every command in it and notes the files a user named as inputs (demonstrations,
+    models, policies, formula files), so ``stlgan infer d.npz -o d.npz`` or ``stlgan
+    extract-formula m.pt -o m.pt`` is refused before anything is written. Files the library
+    reads for itself (a cached expert it retrains, an iteration it resumes from) are not noted,
+    and outside the block nothing is recorded: a program may load a model and save it back.
     """
     _guarded_inputs.append({})
     try:
@@ -379,8 +381,7 @@ def load_bundle(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, Any]
     Version 2 bundles (written since the checksum was added) must carry a matching ``sha256``;
     version 1 bundles, written before, have none and load unchecked. The metadata must be a JSON
     object of at most :data:`MAX_META_CHARS` characters nested at most :data:`MAX_META_DEPTH`
-    deep (the bundle's own loader checks its fields). Inside :func:`guard_inputs` the file is
-    noted as the command's input, so the command cannot write its output over it.
+    deep (the bundle's own loader checks its fields).
 
     Returns:
         ``(state, meta)``: the dict of tensors and the decoded metadata.
@@ -398,7 +399,6 @@ def load_bundle(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, Any]
     source = Path(path)
     if not source.is_file():
         raise ArtifactError(f"{source}: no such file (expected a {kind} file)")
-    note_input(source)
     try:
         with warnings.catch_warnings():
             # A foreign pickle (protocol > 2) makes torch warn before refusing it; the refusal is

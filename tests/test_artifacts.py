@@ -23,6 +23,7 @@ from stlgan.artifacts import (
     check_output_target,
     guard_inputs,
     load_bundle,
+    note_input,
     save_bundle,
 )
 from stlgan.errors import ArtifactError
@@ -182,14 +183,14 @@ def test_the_commands_own_input_is_refused_only_inside_guard_inputs(tmp_path):
     save_bundle(source, "stlgan.test", {"w": torch.zeros(1)}, {})
     original = source.read_bytes()
     with guard_inputs():
-        load_bundle(source, "stlgan.test")
+        note_input(source)
         with pytest.raises(ArtifactError, match="this command's input"):
             check_output_target(source)
         with pytest.raises(ArtifactError, match="this command's input"):
             save_bundle(source, "stlgan.test", {"w": torch.ones(1)}, {})
         atomic_write_text(tmp_path / "other.txt", "fine")
     assert source.read_bytes() == original
-    load_bundle(source, "stlgan.test")  # library use: load, change, save back in place
+    note_input(source)  # outside the block: nothing recorded (library use may save in place)
     save_bundle(source, "stlgan.test", {"w": torch.ones(1)}, {})
     assert torch.equal(load_bundle(source, "stlgan.test")[0]["w"], torch.ones(1))
 

@@ -31,9 +31,12 @@ def _epoch_reporter(update: Any) -> Any:
 
 def model_file(path: Path) -> Path:
     """The one place where a MODEL argument becomes a model file (a file, or a run folder's best)."""
+    from stlgan.artifacts import note_input
     from stlgan.runs import resolve_model_path
 
-    return resolve_model_path(path)
+    resolved = resolve_model_path(path)
+    note_input(resolved)  # an -o naming it is refused
+    return resolved
 
 
 def _style(requested: str | None) -> str:

@@ -94,7 +94,9 @@ def _load_policy_for(path: Path, system: Any) -> tuple[Any, dict[str, Any], Path
     """A policy file (or a run folder's best policy) that fits ``system``'s states and controls."""
     from stlgan.train.finetune import load_policy_for
 
-    return load_policy_for(path, system)
+    policy, meta, resolved = load_policy_for(path, system)
+    note_input(resolved)  # an -o naming it is refused
+    return policy, meta, resolved
 
 
 def _demonstrations_for(system: Any, path: Path) -> tuple[Any, Any, Any]:
@@ -125,7 +127,9 @@ def _load_model(path: Path) -> Any:
     from stlgan.nn.inference_model import InferenceModel
     from stlgan.runs import resolve_model_path
 
-    return InferenceModel.load(resolve_model_path(path))
+    resolved = resolve_model_path(path)
+    note_input(resolved)  # an -o naming it is refused
+    return InferenceModel.load(resolved)
 
 
 def _policy_meta(system: Any, **extra: Any) -> dict[str, Any]:

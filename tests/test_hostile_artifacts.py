@@ -469,7 +469,8 @@ def test_the_command_never_writes_over_its_own_input(work, tmp_path, argv):
     before = snapshot(tmp_path)
     code, _, err = run(*[arg.format(**paths) for arg in argv])
     check_outcome(code, err, tmp_path, before)
-    assert code == 2 and "this command's input" in err, err
+    # finetune's own check (RunFolder) speaks of "the policy being fine-tuned"; the rest is the writer's
+    assert code == 2 and ("this command's input" in err or "being fine-tuned" in err), err
 
 
 # ------------------------------------------------------------------------ item 3: Ctrl-C anywhere

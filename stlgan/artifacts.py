@@ -23,7 +23,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from stlgan.errors import ArtifactError
+from stlgan.errors import ArtifactError, OutputError
 
 BUNDLE_VERSION = 2
 """Version 2 adds the ``sha256`` checksum; version 1 bundles (without it) still load."""
@@ -96,9 +96,9 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
     left as it was. Stale temporaries of earlier, killed writers are removed first.
 
     Raises:
-        ArtifactError: the target is refused, or the OS refused to write it (no permission, a full
-            disk, a file-size limit, a name too long ...): the message names the path and the
-            reason.
+        ArtifactError: the target is refused.
+        OutputError: the OS refused to write it (no permission, a full disk, a file-size limit, a
+            name too long ...): a StlganError (and an OSError) naming the path and the reason.
     """
     if mode not in ("w", "wb"):
         raise ValueError("atomic_open writes only ('w' or 'wb')")
@@ -118,7 +118,9 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
         os.replace(tmp_name, target)
         tmp_name = None
     except OSError as exc:
-        raise ArtifactError(f"{target}: cannot write ({_os_reason(exc)})") from exc
+        if isinstance(exc, OutputError):
+            raise
+        raise _output_error(target, exc) from exc
     finally:
         if tmp_name is not None:
             with contextlib.suppress(OSError):
@@ -143,7 +145,7 @@ def _writable_target(target: Path) -> Path:
     except FileNotFoundError:
         return target
     except OSError as exc:
-        raise ArtifactError(f"{target}: cannot write ({_os_reason(exc)})") from None
+        raise _output_error(target, exc) from None
     if not stat.S_ISLNK(info.st_mode):
         return target
     _check_link_is_safe(target, info)
@@ -287,6 +289,13 @@ def _copy_permissions(tmp_name: str, existing: os.stat_result | None) -> None:
         with contextlib.suppress(PermissionError):
             os.chown(tmp_name, existing.st_uid, existing.st_gid)
     os.chmod(tmp_name, stat.S_IMODE(existing.st_mode) & 0o777)
+
+
+def _output_error(target: Path, exc: OSError) -> OutputError:
+    reason = _os_reason(exc)
+    return OutputError(
+        f"{target}: cannot write ({reason})", errno=exc.errno, strerror=reason, filename=str(target)
+    )
 
 
 def _os_reason(exc: OSError) -> str:

@@ -55,3 +55,19 @@ class ConfigError(StlganError):
 
 class ArtifactError(StlganError):
     """A model, policy or run folder that is missing, corrupt, of another format or unsafe."""
+
+
+class OutputError(StlganError, OSError):
+    """The OS refused to write an output (no permission, a full disk, a name too long ...).
+
+    Also an :class:`OSError` carrying ``errno``, ``strerror`` and ``filename``, so code that
+    handles OS failures of a write (a run folder adding its resume hint) keeps handling it; its
+    message is the one-line ``PATH: cannot write (REASON)``.
+    """
+
+    def __init__(self, message: str, *, errno: int | None, strerror: str, filename: str):
+        OSError.__init__(self, errno, strerror, filename)
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message

@@ -26,7 +26,7 @@ from stlgan.artifacts import (
     note_input,
     save_bundle,
 )
-from stlgan.errors import ArtifactError
+from stlgan.errors import ArtifactError, OutputError
 
 
 def test_atomic_write_replaces_whole_file_and_leaves_no_temporary(tmp_path):
@@ -199,7 +199,7 @@ def test_a_long_name_fits_and_a_too_long_one_is_one_error(tmp_path):
     fits = tmp_path / ("n" * 250)
     atomic_write_text(fits, "x")  # the temporary's name is shortened, not the target's
     assert fits.read_text() == "x"
-    with pytest.raises(ArtifactError, match="File name too long"):
+    with pytest.raises(OutputError, match="File name too long"):
         atomic_write_text(tmp_path / ("n" * 300), "x")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["n" * 250]
 
@@ -223,19 +223,21 @@ def test_os_failures_become_one_artifact_error_and_leave_nothing(tmp_path, monke
         raise error
 
     monkeypatch.setattr(artifacts.os, where, fail)
-    with pytest.raises(ArtifactError) as caught:
+    with pytest.raises(OutputError) as caught:
         atomic_write_text(target, "new")
     monkeypatch.undo()
     assert str(caught.value) == f"{target}: cannot write ({os.strerror(error.errno)})"
+    # also an OSError, for callers that add their own advice to OS failures (a run's --resume)
+    assert caught.value.errno == error.errno and caught.value.filename == str(target)
     assert target.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.txt"]
 
 
 def test_a_path_under_a_file_or_in_proc_is_one_error(tmp_path):
     (tmp_path / "file").write_text("x")
-    with pytest.raises(ArtifactError, match="Not a directory"):
+    with pytest.raises(OutputError, match="Not a directory"):
         atomic_write_text(tmp_path / "file" / "out.txt", "x")
-    with pytest.raises(ArtifactError, match="/proc/"):
+    with pytest.raises(OutputError, match="/proc/"):
         atomic_write_text("/proc/stlgan-test.txt", "x")
 
 

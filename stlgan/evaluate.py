@@ -17,15 +17,56 @@ import numpy as np
 
 from stlgan.errors import StlganError
 
-# Below this many DTW cells (pairs × T²), tslearn's pytorch backend is cheaper than paying the
-# numba backend's ~7 s just-in-time compilation once per process (measured, benchmarks/bench_navigation.py).
+# The local cost matrix is computed as tslearn computed it for each size (its pytorch backend
+# below this many cells, pairs × T_a × T_b; its numba backend above), so every score is bit for bit
+# the one the earlier tslearn-based selection gave and runs keep selecting the same iterations.
 _NUMBA_THRESHOLD_CELLS = 400_000
 
 
-def paired_dtw(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """DTW distance between each pair of series ``a[i]`` and ``b[i]``, using tslearn.
+def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Local costs ``D[n, i, j] = ‖a[n, i] − b[n, j]‖²`` ``[N, T_a, T_b]``, float64.
 
-    Distance: ``sqrt(min over warping paths of Σ ‖a(t) − b(s)‖²)`` (tslearn's ``dtw``).
+    Small batches: ``cdist(a, b)²`` (tslearn's pytorch backend squares ``torch.cdist``); large ones:
+    ``Σ_d (a_d − b_d)²`` summed feature by feature from 0 (the order of tslearn's numba loop).
+    """
+    if a.shape[0] * a.shape[1] * b.shape[1] < _NUMBA_THRESHOLD_CELLS:
+        import torch
+
+        return torch.cdist(torch.from_numpy(a), torch.from_numpy(b)).square().numpy()
+    cost = np.zeros((a.shape[0], a.shape[1], b.shape[1]))
+    for d in range(a.shape[2]):
+        diff = a[:, :, None, d] - b[:, None, :, d]
+        cost += diff * diff
+    return cost
+
+
+def _accumulated_costs(cost: np.ndarray) -> np.ndarray:
+    """DTW's accumulated cost at the end of every pair's matrix, ``[N]``.
+
+    ``C[i, j] = D[i, j] + min(C[i−1, j], C[i, j−1], C[i−1, j−1])`` with ``C[−1, −1] = 0`` and
+    infinity elsewhere on the border. Every cell of an anti-diagonal ``i + j = k`` depends only
+    on the two diagonals before it, so the recursion runs one diagonal at a time for all pairs at
+    once: ``T_a + T_b − 1`` vectorised steps instead of ``N·T_a·T_b`` scalar ones.
+    """
+    n, rows, cols = cost.shape
+    acc = np.full((n, rows + 1, cols + 1), np.inf)
+    acc[:, 0, 0] = 0.0
+    for k in range(rows + cols - 1):
+        i = np.arange(max(0, k - cols + 1), min(rows - 1, k) + 1)
+        j = k - i
+        best = np.minimum(np.minimum(acc[:, i, j + 1], acc[:, i + 1, j]), acc[:, i, j])
+        acc[:, i + 1, j + 1] = cost[:, i, j] + best
+    return acc[:, rows, cols]
+
+
+def paired_dtw(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """DTW distance between each pair of series ``a[i]`` and ``b[i]``, all pairs in one pass.
+
+    Distance: ``sqrt(min over warping paths of Σ ‖a(t) − b(s)‖²)``, exactly tslearn's
+    ``tslearn.metrics.dtw`` (no global constraint), to the last bit (tests check it against
+    tslearn). tslearn is not called here: importing it costs 3–5 s (scikit-learn, numba), its numba
+    backend compiles for seconds in every process, and its pytorch backend runs one Python-level
+    recursion per pair; batched over pairs, 300 navigation pairs take about 10 ms.
 
     Args:
         a, b: series ``[N, T_a, d]`` and ``[N, T_b, d]``.
@@ -33,19 +74,15 @@ def paired_dtw(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     Returns:
         ``[N]`` float64 distances.
     """
-    from tslearn.metrics import dtw  # imported lazily: tslearn costs seconds at import
-
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
     if a.ndim != 3 or b.ndim != 3 or a.shape[0] != b.shape[0] or a.shape[2] != b.shape[2]:
         raise ValueError(f"paired_dtw: expected [N, T, d] pairs, got {a.shape} and {b.shape}")
-    cells = a.shape[0] * a.shape[1] * b.shape[1]
-    if cells >= _NUMBA_THRESHOLD_CELLS:
-        return np.array([dtw(x, y) for x, y in zip(a, b, strict=True)], dtype=np.float64)
-    import torch
-
-    at, bt = torch.from_numpy(a), torch.from_numpy(b)
-    return np.array([float(dtw(x, y, be="pytorch")) for x, y in zip(at, bt, strict=True)], dtype=np.float64)
+    if a.shape[0] == 0:
+        return np.zeros(0)
+    if a.shape[1] == 0 or b.shape[1] == 0:
+        raise ValueError(f"paired_dtw: series must have at least one sample, got {a.shape} and {b.shape}")
+    return np.sqrt(_accumulated_costs(_squared_distances(a, b)))
 
 
 def dtw_score(policy_states: np.ndarray, expert_states: np.ndarray) -> float:

@@ -35,6 +35,29 @@ def test_paired_dtw_matches_the_textbook_recursion(rng):
     assert dtw_score(a, b) == pytest.approx(-sum(expected))
 
 
+@pytest.mark.parametrize("pairs", [5, 700])  # below and above the cells where tslearn switched backend
+def test_paired_dtw_equals_tslearn_bit_for_bit(rng, pairs):
+    """The batched recursion gives exactly tslearn's values (the scores the loop recorded before)."""
+    from tslearn.metrics import dtw
+
+    a, b = rng.normal(size=(pairs, 25, 3)) * 3, rng.normal(size=(pairs, 24, 3)) * 3
+    if pairs * 25 * 24 < 400_000:
+        at, bt = torch.from_numpy(a), torch.from_numpy(b)
+        expected = [float(dtw(x, y, be="pytorch")) for x, y in zip(at, bt, strict=True)]
+    else:
+        expected = [dtw(x, y) for x, y in zip(a[:3], b[:3], strict=True)]
+    got = paired_dtw(a, b)
+    assert got[: len(expected)].tolist() == expected
+
+
+def test_paired_dtw_edge_cases(rng):
+    assert paired_dtw(np.zeros((0, 5, 2)), np.zeros((0, 4, 2))).shape == (0,)
+    single = paired_dtw(np.ones((2, 1, 2)), np.zeros((2, 3, 2)))  # one sample against three
+    assert single.tolist() == pytest.approx([np.sqrt(6.0)] * 2)
+    with pytest.raises(ValueError, match="expected"):
+        paired_dtw(np.zeros((2, 5, 2)), np.zeros((3, 5, 2)))
+
+
 def test_evaluate_features_summarises_overall_and_per_situation(rng):
     system = get_system("driving")
     env = system.sample_environment(40, rng)

@@ -62,7 +62,9 @@ def generate(
     """Generate demonstrations of a case-study system (reproducible; written atomically)."""
     from stlgan.envs import get_system
     from stlgan.envs.generate import generate_demonstrations
+    from stlgan.nn.threads import apply_thread_policy
 
+    apply_thread_policy()  # experts (optimisation, PPO) run torch: one thread policy for all
     system = get_system(env)
     if hasattr(system, "cache_dir"):  # the MuJoCo systems' PPO expert cache (stlgan.train.ppo_expert)
         system.cache_dir = None if cache is None else str(cache)
@@ -213,8 +215,10 @@ def _policy_rollouts(system: Any, policy_path: Path, demos: Any, rows: dict[str,
     import torch
 
     from stlgan.nn.policy import load_policy
+    from stlgan.nn.threads import apply_thread_policy
     from stlgan.train.rollout import rollout
 
+    apply_thread_policy()
     policy, meta = load_policy(policy_path)
     trained_for = meta.get("system")
     if isinstance(trained_for, str) and trained_for != system.name:

@@ -60,6 +60,14 @@ def infer(
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Write the model here (.pt).")] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
     epochs: Annotated[int | None, typer.Option("--epochs", help="Override the config's epochs.")] = None,
+    patience: Annotated[
+        int | None,
+        typer.Option(
+            "--patience",
+            help="Stop after this many epochs without a better validation MCR or margin "
+            "(default: the config's, 40; 0 trains every epoch).",
+        ),
+    ] = None,
     val_split: Annotated[
         float | None, typer.Option("--val-split", help="Fraction held out for validation.")
     ] = None,
@@ -82,8 +90,10 @@ def infer(
     from stlgan.data import load_demonstrations
     from stlgan.formula import parse, parse_file, to_string
     from stlgan.nn.config import default_config, load_config
+    from stlgan.nn.threads import apply_thread_policy
     from stlgan.train.inference import train_inference
 
+    apply_thread_policy()  # the same thread policy as every training command
     if device not in ("cpu", "cuda"):
         raise ConfigError(f"--device must be cpu or cuda, got {device!r}")
     if device == "cuda" and not torch.cuda.is_available():
@@ -105,6 +115,7 @@ def infer(
             data.negatives().features,
             data.feature_names,
             epochs=epochs,
+            patience=patience,
             seed=seed,
             val_split=val_split,
             rules=frozen,

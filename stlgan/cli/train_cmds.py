@@ -44,17 +44,10 @@ def _note(message: str) -> None:
 
 
 def _one_thread() -> None:
-    """Run torch on one intra-op thread.
+    """Apply the torch thread policy (one thread unless ``STLGAN_TORCH_THREADS``; stlgan.nn.threads)."""
+    from stlgan.nn.threads import apply_thread_policy
 
-    The policy's tensors are small ([batch, 64]); extra threads only add synchronisation, and on a
-    shared machine they oversubscribe the cores (measured: a 2-thread train-policy used 5× the CPU
-    time of a 1-thread one for the same steps). Set ``STLGAN_TORCH_THREADS`` to use more.
-    """
-    import os
-
-    import torch
-
-    torch.set_num_threads(max(1, int(os.environ.get("STLGAN_TORCH_THREADS", "1"))))
+    apply_thread_policy()
 
 
 def _check_device(device: str) -> str:

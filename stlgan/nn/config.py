@@ -92,6 +92,10 @@ class TLINetConfig:
         l2_weight: weight of the l2 penalty on the Boolean activations p.
         eval_every: evaluate the decoded formula every this many epochs (checkpoint selection).
         val_split: fraction of the data held out for validation.
+        patience: early stopping: stop once this many epochs have passed (counted at the
+            checkpoints) since the decoded formula last improved its validation MCR or, at an
+            equal validation MCR, its margin on the training data (docs/inference.md); 0 trains
+            every epoch. The adversarial loop sets 0 unless its ``inference:`` section sets it.
     """
 
     n_features: int
@@ -116,6 +120,7 @@ class TLINetConfig:
     l2_weight: float = 0.0
     eval_every: int = 10
     val_split: float = 0.2
+    patience: int = 40
 
     def __post_init__(self) -> None:
         self.validate()
@@ -183,6 +188,7 @@ class TLINetConfig:
         for name in ("batch_size", "eval_every"):
             need(_is_int(getattr(self, name)) and getattr(self, name) >= 1, f"{name} must be an integer ≥ 1")
         need(_is_num(self.val_split) and 0 <= self.val_split < 1, "val_split must be in [0, 1)")
+        need(_is_int(self.patience) and self.patience >= 0, "patience must be an integer ≥ 0 (0: off)")
         need(isinstance(self.normalize, bool), "normalize must be true or false")
         need(isinstance(self.straight_through, bool), "straight_through must be true or false")
         need(self.init in ("search", "random"), f"init must be search or random, got {self.init!r}")

@@ -146,6 +146,9 @@ class AdversarialConfig:
         from stlgan.nn.config import TLINetConfig, default_config
 
         base = default_config(n_features, horizon, self.boolean_layers).to_dict()
+        # No early stopping inside the loop unless its inference section asks for it: the loop's
+        # iterations keep training every epoch, as before TLINet had a patience.
+        base["patience"] = 0
         return TLINetConfig.from_dict({**base, **self.inference}, where="inference")
 
     @classmethod

@@ -11,7 +11,10 @@ by the projection). Training is Adam over shuffled mini-batches, seeded (``torch
 numpy generator); every ``eval_every`` epochs the *decoded* formula is evaluated exactly (the hard
 network, which equals the decoded formula's exact robustness) and the checkpoint with the fewest
 misclassified training traces is kept (ties: larger margin, then later; the validation MCR is
-reported to the progress callback but not used). The kept network is then
+reported to the progress callback). With a ``patience`` (early stopping), training stops once that
+many epochs have passed since a checkpoint last improved the validation MCR or, at an equal
+validation MCR, the training margin (without validation data: the training MCR, then the margin).
+The kept network is then
 rounded to readable thresholds, pruned greedily (:func:`stlgan.nn.decode.greedy_prune`) and scored
 with the exact monitor.
 """
@@ -146,6 +149,7 @@ def train_inference(
     round_thresholds: bool = True,
     conjunct_coverage: float | None = None,
     tighten_conjuncts: bool = False,
+    patience: int | None = None,
 ) -> tuple[InferenceModel, dict[str, Any]]:
     """Train TLINet (∧ frozen rules) to separate positive from negative trajectories.
 
@@ -156,7 +160,8 @@ def train_inference(
         positives_features: ``[N+, T+1, D]`` features of the trajectories that satisfy the task.
         negatives_features: ``[N−, T+1, D]`` features of trajectories that do not.
         feature_names: the D names of the feature columns.
-        epochs, batch_size, lr, eval_every, val_split: override the config's values.
+        epochs, batch_size, lr, eval_every, val_split, patience: override the config's values
+            (``patience`` 0: train every epoch).
         seed: seeds the initialisation, the split and the batch order.
         progress: called as ``progress(epoch, epochs, metrics)`` after each epoch.
         rules: formulas to conjoin with a fresh model (frozen); ignored for a warm start, which
@@ -174,7 +179,8 @@ def train_inference(
     Returns:
         ``(model, metrics)``: metrics holds ``train_mcr``, ``val_mcr`` (None without validation
         data), ``margin`` (``min l·r`` of the decoded formula on the training data, exact),
-        ``epochs``, ``best_epoch``, ``epsilon``, ``n_train``, ``n_val`` and the final ``loss``.
+        ``epochs``, ``epochs_run`` (fewer when early stopping ended training), ``best_epoch``,
+        ``epsilon``, ``n_train``, ``n_val`` and the final ``loss``.
 
     Raises:
         StlganError: no negatives (or no positives), or data that does not fit the model.
@@ -220,10 +226,13 @@ def train_inference(
     lr = config.lr if lr is None else float(lr)
     eval_every = config.eval_every if eval_every is None else int(eval_every)
     val_split = config.val_split if val_split is None else float(val_split)
+    patience = config.patience if patience is None else int(patience)
     if conjunct_coverage is not None and not 0 < conjunct_coverage <= 1:
         raise StlganError(f"conjunct_coverage must be in (0, 1], got {conjunct_coverage}")
-    if epochs < 0 or batch_size < 1 or eval_every < 1 or not 0 <= val_split < 1:
-        raise StlganError("epochs must be ≥ 0, batch_size and eval_every ≥ 1, val_split in [0, 1)")
+    if epochs < 0 or batch_size < 1 or eval_every < 1 or not 0 <= val_split < 1 or patience < 0:
+        raise StlganError(
+            "epochs and patience must be ≥ 0, batch_size and eval_every ≥ 1, val_split in [0, 1)"
+        )
 
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
@@ -251,9 +260,12 @@ def train_inference(
     n_train = x_train.shape[0]
     best: tuple[tuple[int, float], int, dict[str, torch.Tensor]] | None = None
     last_metrics: dict[str, float] = {}
+    # Early stopping: the best (−validation errors, margin) seen and the epoch it was reached.
+    progress_key: tuple[int, float] | None = None
+    improved_at = 0
 
     def checkpoint(epoch: int) -> None:
-        nonlocal best
+        nonlocal best, progress_key, improved_at
         model.eval()
         r = hard_robustness(model, x_train)
         errors = misclassified(r, y_train)
@@ -262,12 +274,17 @@ def train_inference(
         if best is None or key >= best[0]:
             best = (key, epoch, copy.deepcopy(net.state_dict()))
         last_metrics["decoded_train_mcr"] = errors / max(n_train, 1)
-        if x_val.shape[0]:  # reported only; selection uses the training data
+        watched = key
+        if x_val.shape[0]:  # selection uses the training data; early stopping watches validation
             val_errors = misclassified(hard_robustness(model, x_val), y_val)
             last_metrics["decoded_val_mcr"] = val_errors / x_val.shape[0]
+            watched = (-val_errors, key[1])
+        if progress_key is None or watched > progress_key:
+            progress_key, improved_at = watched, epoch
         model.train()
 
     checkpoint(0)  # the initialisation competes too: training never returns something worse
+    epochs_run = 0
     for epoch in range(1, epochs + 1):
         model.train()
         order = torch.randperm(n_train, generator=generator).to(device)
@@ -290,11 +307,16 @@ def train_inference(
                 sums[key] = sums.get(key, 0.0) + value
             batches += 1
         net.project_(generator)
+        epochs_run = epoch
         last_metrics.update({key: value / batches for key, value in sums.items()})
+        stop = False
         if epoch % eval_every == 0 or epoch == epochs:
             checkpoint(epoch)
+            stop = patience > 0 and epoch - improved_at >= patience and epoch < epochs
         if progress is not None:
-            progress(epoch, epochs, dict(last_metrics))
+            progress(epochs if stop else epoch, epochs, dict(last_metrics))
+        if stop:
+            break
 
     if best is None:  # unreachable: the last epoch (or epochs == 0) always checkpoints
         raise RuntimeError("no checkpoint was evaluated")
@@ -316,6 +338,7 @@ def train_inference(
         loosened=loosened,
         tightened=tightened,
         epochs=epochs,
+        epochs_run=epochs_run,
         best_epoch=best[1],
         epsilon=float(net.epsilon.detach()),
         loss=last_metrics.get("loss"),

@@ -141,3 +141,15 @@ def test_bad_model_files_are_refused_with_exit_2(run, tmp_path):
         assert result.stderr.startswith("error: ") and str(path) in result.stderr
         assert "Traceback" not in result.stderr
     assert not marker.exists()
+
+
+def test_infer_patience_option_and_thread_variable(demos_file, run, monkeypatch):
+    result = run("infer", demos_file, "--epochs", "30", "--patience", "10", "--json")
+    assert result.exit_code == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["epochs"] == 30 and report["epochs_run"] <= 30
+    assert run("infer", demos_file, "--patience", "-1").exit_code == 2
+    monkeypatch.setenv("STLGAN_TORCH_THREADS", "lots")
+    bad = run("infer", demos_file, "--epochs", "1")
+    assert bad.exit_code == 2 and "STLGAN_TORCH_THREADS must be a positive integer" in bad.stderr
+    assert "Traceback" not in bad.stderr

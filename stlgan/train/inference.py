@@ -33,6 +33,7 @@ from stlgan.errors import SchemaError, StlganError
 from stlgan.nn.config import TLINetConfig, default_config
 from stlgan.nn.decode import fit_conjuncts_, greedy_prune, misclassified, snap_thresholds_
 from stlgan.nn.inference_model import InferenceModel
+from stlgan.nn.optim import Adam
 from stlgan.nn.tlinet import TLINet
 
 #: ``progress(epoch, epochs, metrics)`` is called after every epoch.
@@ -256,7 +257,7 @@ def train_inference(
     model.to(device)
     model.decode_masks = None  # the parameters will change; any earlier pruning is stale
 
-    optimiser = torch.optim.Adam(_parameter_groups(net, lr), lr=lr)
+    optimiser = Adam(_parameter_groups(net, lr), lr=lr)  # torch.optim.Adam's update, no start-up
     n_train = x_train.shape[0]
     best: tuple[tuple[int, float], int, dict[str, torch.Tensor]] | None = None
     last_metrics: dict[str, float] = {}

@@ -40,6 +40,7 @@ import torch
 from torch import nn
 
 from stlgan.errors import ConfigError, SignalError
+from stlgan.nn.optim import Adam
 from stlgan.nn.policy import LSTMPolicy
 from stlgan.train.rollout import (
     Starts,
@@ -485,7 +486,7 @@ def _train(
     """The optimisation loop of :func:`train_policy` (objective already frozen)."""
     policy.to(device).train()
     objective.to(device)
-    optimiser = torch.optim.Adam(policy.parameters(), lr=config.lr)
+    optimiser = Adam(policy.parameters(), lr=config.lr)  # torch.optim.Adam's update, no start-up
     validation = sample_starts(system, config.eval_size, rng, env_pool)
     weights = objective.weights(config.rule_weight).to(device)
     best_state, best_key, best_step = None, (-math.inf,) * 3, 0
@@ -498,7 +499,7 @@ def _train(
         loss = policy_loss(rob, config.objective, config.margin, weights, expert)
         if config.control_weight:
             loss = loss + config.control_weight * _control_effort(actions, system)
-        optimiser.zero_grad(set_to_none=True)
+        optimiser.zero_grad()
         loss.backward()
         if config.grad_clip > 0:
             nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip)

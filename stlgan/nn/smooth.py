@@ -231,6 +231,20 @@ def sparse_softmax_min(
     return -sparse_softmax_max(-x, weights, beta, h, dim)
 
 
+def _broadcast_shape(a: tuple[int, ...], b: tuple[int, ...]) -> tuple[int, ...]:
+    """The broadcast of two shapes of equal rank (``torch.broadcast_shapes`` without its cost).
+
+    ``torch.broadcast_shapes`` runs symbolic-shape code in Python (and imports sympy and torch.fx
+    on its first call: seconds per process); TLINet's Boolean layers call it on every forward pass.
+    """
+    shape = []
+    for m, n in zip(a, b, strict=True):
+        if m != n and m != 1 and n != 1:
+            raise ValueError(f"shapes {tuple(a)} and {tuple(b)} do not broadcast")
+        shape.append(n if m == 1 else m)
+    return tuple(shape)
+
+
 def averaged_max(x: torch.Tensor, p: torch.Tensor | float, dim: int = -1) -> torch.Tensor:
     """Averaged maximum (TLINET.md §5.2): the expected max over a random subset of the inputs.
 
@@ -256,7 +270,7 @@ def averaged_max(x: torch.Tensor, p: torch.Tensor | float, dim: int = -1) -> tor
     ndim = max(x.dim(), p_t.dim())
     x = x.reshape((1,) * (ndim - x.dim()) + x.shape).movedim(dim, -1)
     p_t = p_t.reshape((1,) * (ndim - p_t.dim()) + p_t.shape).movedim(dim, -1)
-    shape = torch.broadcast_shapes(x.shape, p_t.shape)
+    shape = _broadcast_shape(x.shape, p_t.shape)
     x_sorted, order = torch.sort(x, dim=-1, descending=True)
     x_sorted, order = x_sorted.expand(shape), order.expand(shape)
     p_sorted = p_t.expand(shape).gather(-1, order)

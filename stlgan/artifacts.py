@@ -2,12 +2,17 @@
 
 Every write goes to a temporary file in the destination folder and is renamed over the target
 (``os.replace`` is atomic on POSIX), so an interrupted process never leaves a half-written file:
-the reader sees either the old content or the new one.
+the reader sees either the old content or the new one. The writer writes regular files only (a
+directory, a device, a FIFO, a file with other hard links or the running command's own input is
+refused), keeps an overwritten file's permissions, writes through a symbolic link to the file it
+names, removes the temporaries that killed writers left, and turns every OS failure into one
+:class:`~stlgan.errors.OutputError` naming the path and the reason (see :func:`atomic_open`).
 
 Model bundles are a single ``.pt`` file written by :func:`save_bundle`: a dict of tensors
-(``state``) plus a JSON string (``meta``). They are read back with ``torch.load(weights_only=True)``,
-which refuses pickled code, and checked for the expected ``format`` tag.
-"""
+(``state``) plus a JSON string (``meta``) and a SHA-256 of both. They are read back with
+``torch.load(weights_only=True)``, which refuses pickled code, checked for the expected ``format``
+tag and the checksum, and their metadata bounded in size and depth; each kind's loader then
+checks the contents against its schema before building anything."""
 
 from __future__ import annotations
 

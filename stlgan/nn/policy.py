@@ -129,8 +129,8 @@ class LSTMPolicy(nn.Module):
 
         Runs the stack one ``torch.lstm_cell`` per layer on ``nn.LSTM``'s own weights (so files
         keep their keys): a single-step ``nn.LSTM`` call pays the whole sequence machinery (and, on
-        the CPU, oneDNN's set-up) for one time step; the cells cost about 40 % less per step,
-        forward and backward, in the rollouts that dominate policy training.
+        the CPU, oneDNN's set-up) for one time step; with the cells, a policy-training step (rollout,
+        objective, backward, update) costs 1.5× less (docs/benchmarks.md).
 
         Args:
             x: the current state ``[B, n]``.

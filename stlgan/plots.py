@@ -473,7 +473,7 @@ def plot_sweep_curves(curves: dict[str, dict[str, list[list[float]]]], path: str
             length = min(len(values) for values in runs)
             table = np.array([values[:length] for values in runs], dtype=float)
             mean, std = np.nanmean(table, axis=0), np.nanstd(table, axis=0)
-            steps = np.arange(1, length + 1)
+            steps = np.arange(length)  # numbered from 0, like the iter_XXX folders
             axis.plot(steps, mean, marker="o", markersize=3, label=f"{label} ({len(runs)} seeds)")
             axis.fill_between(steps, mean - std, mean + std, alpha=0.2)
         axis.set_xlabel("iteration")

@@ -577,6 +577,8 @@ def test_a_real_sigint_during_training_exits_130(work, tmp_path):
             str(work / "drive.npz"),
             "--epochs",
             "100000",
+            "--patience",  # train every epoch: no early stop before the Ctrl-C
+            "0",
             "-o",
             str(out),
         ],

@@ -214,21 +214,11 @@ def _policy_rollouts(system: Any, policy_path: Path, demos: Any, rows: dict[str,
     import numpy as np
     import torch
 
-    from stlgan.nn.policy import load_policy
     from stlgan.nn.threads import apply_thread_policy
-    from stlgan.train.rollout import rollout
+    from stlgan.train.rollout import load_policy_for, rollout
 
     apply_thread_policy()
-    policy, meta = load_policy(policy_path)
-    trained_for = meta.get("system")
-    if isinstance(trained_for, str) and trained_for != system.name:
-        from stlgan.envs import get_system
-
-        if get_system(trained_for).state_names != system.state_names:
-            raise fail(f"{policy_path}: the policy was trained for {trained_for!r}, not for {system.name!r}")
-    from stlgan.train.rollout import check_policy_fits
-
-    check_policy_fits(policy, system, str(policy_path))  # an ArtifactError: exit 2 at the boundary
+    policy, _, _ = load_policy_for(policy_path, system)  # an ArtifactError: exit 2 at the boundary
     index = np.concatenate(list(rows.values()))
     states = np.zeros(demos.states.shape[:2] + (system.n_agent,))
     with torch.no_grad():

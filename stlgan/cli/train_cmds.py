@@ -84,8 +84,8 @@ def _added_rules(adds: list[str] | None) -> list[Any]:
 
 
 def _load_policy_for(path: Path, system: Any) -> tuple[Any, dict[str, Any], Path]:
-    """A policy file (or a run folder's best policy) that fits ``system``'s states and controls."""
-    from stlgan.train.finetune import load_policy_for
+    """A policy file (or a run folder's best policy) that fits ``system`` (one library check)."""
+    from stlgan.train.rollout import load_policy_for
 
     policy, meta, resolved = load_policy_for(path, system)
     note_input(resolved)  # an -o naming it is refused

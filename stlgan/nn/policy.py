@@ -184,7 +184,10 @@ MAX_POLICY_LAYERS = 16
 
 
 def load_policy(path: str | os.PathLike[str]) -> tuple[LSTMPolicy, dict[str, Any]]:
-    """Load a policy written by :func:`save_policy`.
+    """Load a policy written by :func:`save_policy`, from its file or from a run folder.
+
+    ``path`` may be an adversarial or finetune run folder: its best policy is loaded
+    (:func:`stlgan.runs.resolve_policy_path`).
 
     The stored configuration is checked before the network is built: integer sizes within
     :data:`MAX_POLICY_SIZE` / :data:`MAX_POLICY_LAYERS`, a control box of finite ``low < high``
@@ -196,10 +199,13 @@ def load_policy(path: str | os.PathLike[str]) -> tuple[LSTMPolicy, dict[str, Any
         ``(policy, meta)``; ``meta["system"]`` names the system it was trained for.
 
     Raises:
-        ArtifactError: not a policy file, corrupt, or its weights do not fit its configuration.
+        ArtifactError: not a policy file or run folder, corrupt, or its weights do not fit its
+            configuration.
     """
     from stlgan.artifacts import load_bundle
+    from stlgan.runs import resolve_policy_path
 
+    path = resolve_policy_path(path)
     state, meta = load_bundle(path, POLICY_KIND)
     cfg = meta.get("policy")
     if not isinstance(cfg, dict):

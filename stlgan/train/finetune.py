@@ -24,9 +24,9 @@ from stlgan.artifacts import atomic_write_text
 from stlgan.errors import ArtifactError, ConfigError
 from stlgan.formula import to_string
 from stlgan.nn.inference_model import InferenceModel
-from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
+from stlgan.nn.policy import LSTMPolicy, save_policy
 from stlgan.train.policy import Objective, PolicyConfig, PolicyProgress, build_objective, train_policy
-from stlgan.train.rollout import check_policy_fits
+from stlgan.train.rollout import load_policy_for  # re-exported: the one policy-for-system check
 
 RUN_KIND = "finetune"
 
@@ -66,27 +66,6 @@ def finetune_policy(
         progress=progress,
         device=device,
     )
-
-
-def load_policy_for(path: str | os.PathLike[str], system: Any) -> tuple[LSTMPolicy, dict[str, Any], Path]:
-    """A policy file (or a run folder's best policy) that fits ``system``'s states and controls.
-
-    Returns:
-        ``(policy, meta, resolved path)``.
-
-    Raises:
-        ArtifactError: no policy there, or one for a system with other states, inputs or controls.
-    """
-    resolved = runs.resolve_policy_path(path)
-    policy, meta = load_policy(resolved)
-    states = meta.get("state_names")
-    if states is not None and tuple(states) != tuple(system.state_names):
-        raise ArtifactError(
-            f"{resolved}: a policy for the {meta.get('system', 'unknown')} system (states {states}), "
-            f"not usable with {system.name} (states {list(system.state_names)})"
-        )
-    check_policy_fits(policy, system, str(resolved))
-    return policy, meta, resolved
 
 
 def policy_meta(system: Any, **extra: Any) -> dict[str, Any]:

@@ -12,11 +12,15 @@ features can be back-propagated to the policy's parameters (paper eq. 4).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
+
+from stlgan.errors import ArtifactError, StlganError
 
 DTYPE = torch.float32
 
@@ -125,6 +129,46 @@ def check_policy_fits(policy: Any, system: Any, where: str) -> None:
             f"{system.name} policies read {policy_input_size(system)} "
             f"({', '.join(system.policy_input_names)}) and give {len(system.control_low)}"
         )
+
+
+def load_policy_for(path: str | os.PathLike[str], system: Any) -> tuple[Any, dict[str, Any], Path]:
+    """Load the policy at ``path`` (a policy file or a run folder's best) and check it fits ``system``.
+
+    The one compatibility check of every command that takes a policy. A policy fits when it was
+    trained for a system with the same state names (``navigation`` and ``navigation-ood`` share
+    theirs, so a policy moves between them) and it reads and gives as many values as ``system``'s
+    policies do (:func:`check_policy_fits`).
+
+    Returns:
+        ``(policy, meta, resolved)``: the policy, its metadata and the file it was loaded from.
+
+    Raises:
+        ArtifactError: no policy there, a damaged file, or a policy for other states or sizes.
+    """
+    from stlgan.nn.policy import load_policy
+    from stlgan.runs import resolve_policy_path
+
+    resolved = resolve_policy_path(path)
+    policy, meta = load_policy(resolved)
+    trained_for = meta.get("system")
+    states = meta.get("state_names")
+    if states is None and isinstance(trained_for, str) and trained_for != system.name:
+        # older policy files name their system only: compare that system's states
+        from stlgan.envs import get_system
+
+        try:
+            states = list(get_system(trained_for).state_names)
+        except StlganError:
+            raise ArtifactError(
+                f"{resolved}: a policy for the unknown system {trained_for!r}, not for {system.name}"
+            ) from None
+    if states is not None and tuple(states) != tuple(system.state_names):
+        raise ArtifactError(
+            f"{resolved}: a policy for the {trained_for or 'unknown'} system (states {list(states)}), "
+            f"not usable with {system.name} (states {list(system.state_names)})"
+        )
+    check_policy_fits(policy, system, str(resolved))
+    return policy, meta, resolved
 
 
 def split_states(system: Any, demos: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -1,6 +1,7 @@
 """Text → formula: the LALR parser of ``grammar/stl.lark`` and the Transformer that builds the AST.
 
-The grammar ships inside the package (``stlgan.grammar``) and is loaded once, on first use.
+The grammar ships inside the package (``stlgan.grammar``; in the source tree, the top-level
+``grammar/`` folder) and is loaded once, on first use.
 Every problem with the text — a stray character, a missing operand, an unclosed parenthesis, a bad
 time window — raises :class:`~stlgan.errors.StlSyntaxError` with a 1-based line and column, the
 source line with a caret under the column, and what would have been valid there, in words. No
@@ -78,11 +79,44 @@ _COMPARISON_OPS = {"≤": "<=", "≥": ">=", "<=": "<=", ">=": ">=", "<": "<", "
 _MIRRORED = {"<": ">", "<=": ">=", ">": "<", ">=": "<="}
 
 
+_GRAMMAR_FILE = "stl.lark"
+
+
+def _grammar_text() -> str:
+    """The text of the grammar ``stl.lark``, wherever this copy of stlgan keeps it.
+
+    Looked for beside the imported ``stlgan`` package, so the grammar always matches the code:
+
+    1. ``stlgan/grammar/stl.lark``: a wheel (non-editable install), where ``grammar/`` is
+       installed as the data package ``stlgan.grammar`` (pyproject.toml);
+    2. ``grammar/stl.lark`` beside the ``stlgan/`` folder: the source tree, an editable install,
+       or a checkout that shadows an installed wheel (``python -m stlgan`` run from the
+       repository root imports the source folder, which has no ``stlgan/grammar``);
+    3. the ``stlgan.grammar`` package through importlib.resources (zipped installs).
+
+    Raises:
+        StlganError: none of them holds the grammar (a broken installation).
+    """
+    package_dir = Path(__file__).resolve().parent.parent
+    for candidate in (
+        package_dir / "grammar" / _GRAMMAR_FILE,
+        package_dir.parent / "grammar" / _GRAMMAR_FILE,
+    ):
+        if candidate.is_file():
+            return candidate.read_text(encoding="utf-8")
+    try:
+        return (resources.files("stlgan.grammar") / _GRAMMAR_FILE).read_text(encoding="utf-8")
+    except (ModuleNotFoundError, OSError):
+        raise StlganError(
+            f"cannot find the formula grammar {_GRAMMAR_FILE}: not in {package_dir / 'grammar'}, "
+            f"{package_dir.parent / 'grammar'} or the stlgan.grammar package; reinstall stlgan"
+        ) from None
+
+
 @functools.cache
 def _lark() -> Lark:
-    """The LALR parser, built once from the grammar shipped as package data."""
-    grammar = (resources.files("stlgan.grammar") / "stl.lark").read_text(encoding="utf-8")
-    return Lark(grammar, parser="lalr", propagate_positions=True, maybe_placeholders=True)
+    """The LALR parser, built once from the grammar (:func:`_grammar_text`)."""
+    return Lark(_grammar_text(), parser="lalr", propagate_positions=True, maybe_placeholders=True)
 
 
 def parse(text: str, *, source: str = "<formula>") -> Formula:

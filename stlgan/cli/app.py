@@ -6,7 +6,8 @@ options → one library call → render. Heavy imports (torch, tslearn, matplotl
 command functions, so ``fmt``/``edit``/``monitor`` start without torch.
 
 Exit codes: 0 success, 1 a negative verdict (``monitor``, ``fmt --check``), 2 bad input or usage,
-130 interrupted. A traceback is shown only with ``--debug`` or ``STLGAN_DEBUG=1``.
+130 interrupted. A traceback is shown only with ``--debug`` (before or after the command) or
+``STLGAN_DEBUG=1``.
 """
 
 from __future__ import annotations
@@ -19,13 +20,31 @@ from typing import Annotated, Any
 
 import typer
 
+from stlgan.cli.help_format import StlganCommand, StlganGroup
 from stlgan.errors import StlganError
 
-app = typer.Typer(
+#: The environment variables stlgan reads (shown at the end of ``stlgan --help``).
+ENVIRONMENT_HELP = (
+    "Environment: STLGAN_DEBUG=1 shows full tracebacks, as --debug does. "
+    "STLGAN_TORCH_THREADS=N lets torch use N threads [default: 1]."
+)
+
+
+class _Typer(typer.Typer):
+    """The Typer app whose commands render their help in stlgan's one style (``help_format``)."""
+
+    def command(self, *args: Any, cls: Any = None, **kwargs: Any) -> Any:
+        return super().command(*args, cls=cls or StlganCommand, **kwargs)
+
+
+app = _Typer(
     name="stlgan",
+    cls=StlganGroup,
     help="Interpretable imitation learning with Signal Temporal Logic.",
+    epilog=ENVIRONMENT_HELP,
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
+    context_settings={"help_option_names": ["-h", "--help"]},
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
@@ -38,15 +57,39 @@ _CLICK_EXCEPTION: Any = next(cls for cls in typer.BadParameter.__mro__ if cls.__
 
 
 def debug_enabled() -> bool:
+    """``--debug`` (before or after the subcommand) or ``STLGAN_DEBUG`` set to anything but 0."""
     return _state["debug"] or os.environ.get("STLGAN_DEBUG", "") not in ("", "0")
+
+
+def set_debug(enabled: bool) -> None:
+    """Record whether this invocation asked for ``--debug`` (see :class:`StlganGroup`)."""
+    _state["debug"] = enabled
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        import stlgan
+
+        print(f"stlgan {stlgan.__version__}")
+        raise typer.Exit()
 
 
 @app.callback()
 def _root(
-    debug: Annotated[bool, typer.Option("--debug", help="Show full tracebacks for errors.")] = False,
+    debug: Annotated[
+        bool,
+        typer.Option(
+            "--debug", help="Show full tracebacks for errors (also after the command; or STLGAN_DEBUG=1)."
+        ),
+    ] = False,
+    version: Annotated[
+        bool,
+        typer.Option("--version", callback=_print_version, is_eager=True, help="Print the version and exit."),
+    ] = False,
 ) -> None:
     """Interpretable imitation learning with Signal Temporal Logic."""
-    _state["debug"] = debug
+    if debug:
+        set_debug(True)
 
 
 @contextlib.contextmanager

@@ -29,20 +29,32 @@ DEFAULT_SIZES = {
 
 @app.command("generate")
 def generate(
-    env: Annotated[str, typer.Argument(metavar="ENV", help="System name (see `stlgan envs`).")],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Demonstrations file to write (.npz).")],
+    env: Annotated[str, typer.Argument(metavar="SYSTEM", help="System name (see `stlgan envs`).")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="PATH", help="Demonstrations file to write (.npz).")
+    ],
     n: Annotated[
         int | None,
         typer.Option(
-            "-n", help="Expert demonstrations (driving: total, split in quarters). Default: paper size."
+            "-n",
+            metavar="N",
+            help="Expert demonstrations (driving: the total, split in quarters).",
+            show_default="the paper's size (navigation 1000, driving 800, MuJoCo 1000)",
         ),
     ] = None,
-    negatives: Annotated[int, typer.Option("--negatives", help="Also add K negatives (labelled -1).")] = 0,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed: same seed → same file.")] = 0,
+    negatives: Annotated[
+        int, typer.Option("--negatives", metavar="N", help="Also add N negatives (labelled -1).")
+    ] = 0,
+    seed: Annotated[
+        int, typer.Option("--seed", metavar="SEED", help="Random seed: same seed → same file.")
+    ] = 0,
     cache: Annotated[
         Path | None,
         typer.Option(
-            "--cache", help="MuJoCo systems: PPO expert cache folder (default ~/.cache/stlgan/experts)."
+            "--cache",
+            metavar="DIR",
+            help="MuJoCo systems: PPO expert cache folder.",
+            show_default="~/.cache/stlgan/experts",
         ),
     ] = None,
     retrain: Annotated[
@@ -125,18 +137,25 @@ def plot(
             help="Demonstrations file (.npz), or an adversarial run folder: its per-iteration curves.",
         ),
     ],
-    output: Annotated[Path, typer.Option("-o", "--output", help="Figure to write (.png, .pdf or .svg).")],
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="PATH", help="Figure to write (.png, .pdf or .svg).")
+    ],
     policy: Annotated[
-        Path | None, typer.Option("--policy", help="Also draw this policy's rollouts from the same starts.")
+        Path | None,
+        typer.Option(
+            "--policy",
+            metavar="POLICY",
+            help="Also draw this policy's rollouts from the same starts (a policy file or run folder).",
+        ),
     ] = None,
     n: Annotated[
         int,
-        typer.Option("-n", help="Episodes to draw (per situation for driving)."),
+        typer.Option("-n", metavar="N", help="Episodes to draw (per situation for driving)."),
     ] = 4,
     which: Annotated[
-        str, typer.Option("--episodes", help="Which episodes: positive (default), negative or all.")
+        str, typer.Option("--episodes", metavar="positive|negative|all", help="Which episodes to draw.")
     ] = "positive",
-    title: Annotated[str | None, typer.Option("--title", help="Figure title.")] = None,
+    title: Annotated[str | None, typer.Option("--title", metavar="TEXT", help="Figure title.")] = None,
 ) -> None:
     """Draw demonstrations (and a policy's rollouts), or an adversarial run's per-iteration curves.
 

@@ -13,11 +13,12 @@ from typing import Annotated
 import typer
 
 from stlgan.cli.app import app, fail
+from stlgan.cli.help_format import StlganCommand
 
 _EDIT_STEPS = "stlgan.edit.steps"  # ctx.meta key: the edits in command-line order
 
 
-class _EditCommand(typer.core.TyperCommand):
+class _EditCommand(StlganCommand):
     """``edit``'s command class: ``--replace OLD NEW`` takes two values, and edits keep their order.
 
     Typer cannot declare a repeatable option of pairs (``list[tuple[str, str]]``), so ``--replace``
@@ -62,9 +63,19 @@ class Style(str, Enum):  # noqa: UP042 - typer's choices need a str-valued Enum
     english = "english"
 
 
+#: How ``--style`` shows its choices on every help page.
+STYLE_METAVAR = "|".join(style.value for style in Style)
+
 FileArgument = Annotated[str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads stdin.")]
 StyleOption = Annotated[
-    Style, typer.Option("--style", "-s", case_sensitive=False, help="Output style (ascii is canonical).")
+    Style,
+    typer.Option(
+        "--style",
+        "-s",
+        case_sensitive=False,
+        metavar=STYLE_METAVAR,
+        help="Output style (ascii is canonical).",
+    ),
 ]
 
 
@@ -119,7 +130,7 @@ def edit_command(
     file: FileArgument,
     add: Annotated[
         list[str] | None,
-        typer.Option("--add", metavar="F", help="Conjoin formula F at the top (repeatable)."),
+        typer.Option("--add", metavar="FORMULA", help="Conjoin FORMULA at the top (repeatable)."),
     ] = None,
     replace: Annotated[
         list[str] | None,
@@ -139,7 +150,7 @@ def edit_command(
         bool, typer.Option("--simplify", help="Flatten &/|, drop duplicates, absorb true/false.")
     ] = False,
     output: Annotated[
-        str | None, typer.Option("--output", "-o", metavar="OUT", help="Write to OUT ('-': stdout).")
+        str | None, typer.Option("--output", "-o", metavar="PATH", help="Write to PATH ('-': stdout).")
     ] = None,
     in_place: Annotated[bool, typer.Option("--in-place", "-i", help="Rewrite FILE (atomically).")] = False,
     style: StyleOption = Style.ascii,

@@ -67,7 +67,7 @@ def _number(value: float) -> float | str | None:
 @app.command("monitor")
 def monitor(
     formula_file: Annotated[
-        str, typer.Argument(metavar="FORMULA_FILE", help="Formula file (.stl); '-' reads standard input.")
+        str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads standard input.")
     ],
     demos_path: Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")],
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,

@@ -14,6 +14,7 @@ from typing import Annotated, Any
 import typer
 
 from stlgan.cli.app import app, progress_bar
+from stlgan.cli.formula_cmds import STYLE_METAVAR, Style
 from stlgan.errors import ConfigError
 
 
@@ -55,33 +56,58 @@ def _percent(value: float | None) -> str:
 
 @app.command("infer")
 def infer(
-    demos: Annotated[Path, typer.Argument(help="Demonstrations file (.npz) with positives and negatives.")],
-    config: Annotated[Path | None, typer.Option("-c", "--config", help="TLINet YAML config.")] = None,
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="Write the model here (.pt).")] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
-    epochs: Annotated[int | None, typer.Option("--epochs", help="Override the config's epochs.")] = None,
+    demos: Annotated[
+        Path,
+        typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz) with positives and negatives."),
+    ],
+    config: Annotated[
+        Path | None, typer.Option("-c", "--config", metavar="PATH", help="TLINet YAML config.")
+    ] = None,
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the model here (.pt).")
+    ] = None,
+    seed: Annotated[
+        int, typer.Option("--seed", metavar="SEED", help="Random seed (same seed → same result on the CPU).")
+    ] = 0,
+    epochs: Annotated[
+        int | None,
+        typer.Option("--epochs", metavar="N", help="Training epochs.", show_default="the config's"),
+    ] = None,
     patience: Annotated[
         int | None,
         typer.Option(
             "--patience",
-            help="Stop after this many epochs without a better validation MCR or margin "
-            "(default: the config's, 40; 0 trains every epoch).",
+            metavar="N",
+            help="Stop after N epochs without a better validation MCR or margin (0 trains every epoch).",
+            show_default="the config's, 40",
         ),
     ] = None,
     val_split: Annotated[
-        float | None, typer.Option("--val-split", help="Fraction held out for validation.")
+        float | None,
+        typer.Option(
+            "--val-split",
+            metavar="FRACTION",
+            help="Fraction held out for validation.",
+            show_default="the config's",
+        ),
     ] = None,
     boolean_layers: Annotated[
-        int, typer.Option("--boolean-layers", help="1 or 2 Boolean layers (without -c).")
+        int, typer.Option("--boolean-layers", metavar="N", help="1 or 2 Boolean layers (without -c).")
     ] = 1,
     add: Annotated[
-        list[str] | None, typer.Option("--add", help="A frozen rule conjoined with the network (repeatable).")
+        list[str] | None,
+        typer.Option(
+            "--add", metavar="FORMULA", help="A frozen rule conjoined with the network (repeatable)."
+        ),
     ] = None,
     rules: Annotated[
-        list[Path] | None, typer.Option("--rules", help="A formula file of frozen rules (repeatable).")
+        list[Path] | None,
+        typer.Option("--rules", metavar="FILE", help="A formula file of frozen rules (repeatable)."),
     ] = None,
-    device: Annotated[str, typer.Option("--device", help="cpu (default) or cuda.")] = "cpu",
-    as_json: Annotated[bool, typer.Option("--json", help="Print the result as one JSON object.")] = False,
+    device: Annotated[str, typer.Option("--device", metavar="cpu|cuda", help="Device to train on.")] = "cpu",
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the result as one JSON object on stdout.")
+    ] = False,
 ) -> None:
     """Infer an STL formula that separates the positive from the negative trajectories."""
     import torch
@@ -140,19 +166,32 @@ def infer(
 
 @app.command("extract-formula")
 def extract_formula(
-    model: Annotated[Path, typer.Argument(help="A model file written by `stlgan infer` (or a run folder).")],
+    model: Annotated[
+        Path,
+        typer.Argument(metavar="MODEL", help="A model file written by `stlgan infer` (or a run folder)."),
+    ],
     style: Annotated[
-        str | None,
-        typer.Option("--style", help="ascii, unicode, latex, rtamt or english (default: unicode on a tty)."),
+        Style | None,
+        typer.Option(
+            "--style",
+            "-s",
+            case_sensitive=False,
+            metavar=STYLE_METAVAR,
+            help="Output style (ascii is canonical).",
+            show_default="unicode on a terminal, else ascii",
+        ),
     ] = None,
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="Write the formula here.")] = None,
+    output: Annotated[
+        Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the formula here.")
+    ] = None,
 ) -> None:
     """Print (or write) the formula a trained inference model decodes to."""
     from stlgan.artifacts import atomic_write_text
     from stlgan.formula import to_string
     from stlgan.nn.inference_model import InferenceModel
 
-    chosen = _style(style) if output is None or style is not None else "ascii"
+    requested = None if style is None else style.value
+    chosen = _style(requested) if output is None or requested is not None else "ascii"
     loaded = InferenceModel.load(model_file(model))
     text = to_string(loaded.decode(), chosen)
     if output is not None:

@@ -20,22 +20,26 @@ from stlgan.cli.app import app, fail
 from stlgan.cli.app import progress_bar as _progress
 from stlgan.errors import ConfigError
 
-EnvOpt = Annotated[str, typer.Option("--env", help="System name (see `stlgan envs`).")]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed (same seed → same result on the CPU).")]
+EnvOpt = Annotated[str, typer.Option("--env", metavar="SYSTEM", help="System name (see `stlgan envs`).")]
+SeedOpt = Annotated[
+    int, typer.Option("--seed", metavar="SEED", help="Random seed (same seed → same result on the CPU).")
+]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as one JSON object on stdout.")]
-DeviceOpt = Annotated[str, typer.Option("--device", help="cpu (default) or cuda.")]
+DeviceOpt = Annotated[str, typer.Option("--device", metavar="cpu|cuda", help="Device to train on.")]
 FormulaOpt = Annotated[
-    list[Path] | None, typer.Option("--formula", help="Formula file to satisfy (repeatable; conjoined).")
+    list[Path] | None,
+    typer.Option("--formula", metavar="FILE", help="Formula file to satisfy (repeatable; conjoined)."),
 ]
 AddOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--add",
-        help="A rule conjoined on the spot (repeatable): a requirement, weighted policy.rule_weight "
-        "(default 10) in the hinge against the learned or --formula conjuncts.",
+        metavar="FORMULA",
+        help="A rule conjoined on the spot (repeatable): a requirement, weighted by policy.rule_weight "
+        "(10 unless the config sets it) in the hinge against the learned or --formula conjuncts.",
     ),
 ]
-ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", help="YAML config file.")]
+ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", metavar="PATH", help="YAML config file.")]
 
 
 # ---------------------------------------------------------------------------------------- helpers
@@ -179,16 +183,24 @@ def _objective_text(models: list[Any], formulas: list[Any]) -> str:
 def train_policy_cmd(
     env: EnvOpt,
     model: Annotated[
-        list[Path] | None, typer.Option("--model", help="Inference model file or run folder (repeatable).")
+        list[Path] | None,
+        typer.Option("--model", metavar="MODEL", help="Inference model file or run folder (repeatable)."),
     ] = None,
     formula: FormulaOpt = None,
     add: AddOpt = None,
     config: ConfigOpt = None,
     data: Annotated[
         Path | None,
-        typer.Option("--data", help="Demonstrations to sample environments from (default: the system's)."),
+        typer.Option(
+            "--data",
+            metavar="DEMOS",
+            help="Demonstrations to sample environments from.",
+            show_default="the system's own generator",
+        ),
     ] = None,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Policy file to write.")] = Path("policy.pt"),
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="PATH", help="Policy file to write.")
+    ] = Path("policy.pt"),
     seed: SeedOpt = 0,
     device: DeviceOpt = "cpu",
     as_json: JsonOpt = False,
@@ -233,36 +245,51 @@ def train_policy_cmd(
 
 # ------------------------------------------------------------------------------------ adversarial
 DemosArg = Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")]
-RunDirOpt = Annotated[Path, typer.Option("-o", "--output", help="Run folder to write.")]
-IterationsOpt = Annotated[int | None, typer.Option("--iterations", help="Number of iterations.")]
+RunDirOpt = Annotated[Path, typer.Option("-o", "--output", metavar="PATH", help="Run folder to write.")]
+IterationsOpt = Annotated[
+    int | None,
+    typer.Option("--iterations", metavar="N", help="Number of iterations.", show_default="the config's"),
+]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue the run in the folder.")]
 RefitEveryOpt = Annotated[
     int | None,
     typer.Option(
         "--refit-every",
-        help="Learned dynamics: refit the model on the policy's real rollouts every K iterations "
-        "(default: never).",
+        metavar="N",
+        help="Learned dynamics: refit the model on the policy's real rollouts every N iterations.",
+        show_default="never",
     ),
 ]
 RealRolloutsOpt = Annotated[
-    int | None, typer.Option("--real-rollouts", help="Learned dynamics: real episodes per refit [100].")
+    int | None,
+    typer.Option(
+        "--real-rollouts", metavar="N", help="Learned dynamics: real episodes per refit.", show_default="100"
+    ),
 ]
 ExplorationOpt = Annotated[
     int | None,
     typer.Option(
-        "--exploration-episodes", help="Learned dynamics: random-control episodes in every fit [200]."
+        "--exploration-episodes",
+        metavar="N",
+        help="Learned dynamics: random-control episodes in every fit.",
+        show_default="200",
     ),
 ]
 SelectionEpisodesOpt = Annotated[
     int | None,
     typer.Option(
         "--selection-episodes",
-        help="Learned dynamics: choose best/ by real-simulator DTW from this many demonstrations' "
-        "first states (0: on the learned model) [200].",
+        metavar="N",
+        help="Learned dynamics: choose best/ by real-simulator DTW from N demonstrations' "
+        "first states (0: on the learned model).",
+        show_default="200",
     ),
 ]
 DynamicsEpochsOpt = Annotated[
-    int | None, typer.Option("--dynamics-epochs", help="Learned dynamics: epochs of each fit [30].")
+    int | None,
+    typer.Option(
+        "--dynamics-epochs", metavar="N", help="Learned dynamics: epochs of each fit.", show_default="30"
+    ),
 ]
 
 
@@ -464,9 +491,14 @@ def evaluate_cmd(
     env: EnvOpt,
     formula: Annotated[
         Path | None,
-        typer.Option("--formula", help="Formula to judge by (default: the system's ground truth)."),
+        typer.Option(
+            "--formula",
+            metavar="FILE",
+            help="Formula file to judge by.",
+            show_default="the system's ground truth, else the run's own formula",
+        ),
     ] = None,
-    n: Annotated[int, typer.Option("-n", help="Number of episodes.")] = 1000,
+    n: Annotated[int, typer.Option("-n", metavar="N", help="Number of episodes.")] = 1000,
     seed: SeedOpt = 0,
     as_json: JsonOpt = False,
 ) -> None:
@@ -503,7 +535,9 @@ def train_bc_cmd(
         Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz) with actions.")
     ],
     env: EnvOpt,
-    output: Annotated[Path, typer.Option("-o", "--output", help="Policy file to write.")] = Path("bc.pt"),
+    output: Annotated[
+        Path, typer.Option("-o", "--output", metavar="PATH", help="Policy file to write.")
+    ] = Path("bc.pt"),
     config: ConfigOpt = None,
     seed: SeedOpt = 0,
     device: DeviceOpt = "cpu",
@@ -575,7 +609,7 @@ DEMO_FULL: dict[str, Any] = {
 @app.command("demo")
 def demo_cmd(
     output: Annotated[
-        Path, typer.Option("-o", "--output", help="Folder for the data, run and figure.")
+        Path, typer.Option("-o", "--output", metavar="PATH", help="Folder for the data, run and figure.")
     ] = Path("stlgan-demo"),
     full: Annotated[
         bool,

@@ -91,7 +91,7 @@ def test_extract_formula_prints_and_writes_the_model_formula(trained, run, tmp_p
     assert written.exit_code == 0 and written.stdout == ""
     assert parse(target.read_text()) == parse(report["formula"])
     bad_style = run("extract-formula", str(model), "--style", "klingon")
-    assert bad_style.exit_code == 2 and "--style must be one of" in bad_style.stderr
+    assert bad_style.exit_code == 2 and "'klingon'" in bad_style.stderr and "--style" in bad_style.stderr
 
 
 def test_infer_text_output_is_a_formula_file_with_a_comment(demos_file, run):

@@ -11,6 +11,8 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -90,16 +92,46 @@ def dtw_score(policy_states: np.ndarray, expert_states: np.ndarray) -> float:
     return -float(paired_dtw(policy_states, expert_states).sum())
 
 
-def default_formula(system: Any) -> Any:
-    """The formula a system's policies are judged by: its ground truth, or its expert rules."""
+def ground_truth(system: Any) -> Any | None:
+    """The system's ground-truth formula (or its expert rules), or None (the MuJoCo systems)."""
     formula = getattr(system, "true_formula", None)
     if formula is None:
         formula = getattr(system, "expert_formula", None)
+    return formula
+
+
+def default_formula(system: Any) -> Any:
+    """The formula a system's policies are judged by: its ground truth, or its expert rules.
+
+    Raises:
+        StlganError: the system has neither.
+    """
+    formula = ground_truth(system)
     if formula is None:
         raise StlganError(
             f"the {system.name} system has no ground-truth formula; pass one with --formula FILE"
         )
     return formula
+
+
+def policy_formula(policy_path: str | os.PathLike[str], meta: dict[str, Any]) -> tuple[Any, str] | None:
+    """The formula a policy was trained to satisfy, and where it was found; None if it has none.
+
+    Looked for in the ``formula.stl`` beside the policy file (a run folder's ``best/``, a finetune
+    folder), then in the policy's own ``objective`` metadata (``train-policy``, ``finetune``).
+
+    Raises:
+        StlSyntaxError: that formula does not parse.
+    """
+    from stlgan.formula import parse, parse_file
+
+    beside = Path(policy_path).parent / "formula.stl"
+    if beside.is_file():
+        return parse_file(str(beside)), str(beside)
+    objective = meta.get("objective")
+    if isinstance(objective, str) and objective.strip():
+        return parse(objective, source=f"{policy_path} (objective)"), f"{policy_path} (objective)"
+    return None
 
 
 def robustness_summary(formula: Any, features: np.ndarray, feature_names: tuple[str, ...]) -> dict[str, Any]:
@@ -173,11 +205,17 @@ def evaluate_policy(
 
     Systems with an ``evaluate_in_simulator`` method (the MuJoCo systems, whose dynamics are
     learned) run the policy in their real simulator instead, and add the environment's own reward
-    as ``reward_mean`` and ``reward_std`` (over episodes).
+    as ``reward_mean`` and ``reward_std`` (over episodes). They have no ground truth: without a
+    ``formula`` only the reward is reported.
 
     Returns:
         See :func:`evaluate_features`; plus ``"formula"`` (ascii text) and, for simulator systems,
-        ``"reward_mean"``, ``"reward_std"``.
+        ``"reward_mean"``, ``"reward_std"``. For a simulator system judged by no formula:
+        ``{"n", "formula": None, "reward_mean", "reward_std"}``.
+
+    Raises:
+        StlganError: ``n < 1``, or no formula is given and the system has no ground truth (and
+            no simulator whose reward could be reported instead).
     """
     import torch
 
@@ -186,16 +224,20 @@ def evaluate_policy(
 
     if n < 1:
         raise StlganError(f"the number of evaluation episodes must be at least 1, got {n}")
-    formula = default_formula(system) if formula is None else formula
     if hasattr(system, "evaluate_in_simulator"):
         # Systems with learned dynamics (MuJoCo) are judged in their real simulator, which also
         # gives the environment's own reward (stlgan.envs.mujoco).
+        formula = ground_truth(system) if formula is None else formula
         rewards, sim_features, sim_env = system.evaluate_in_simulator(policy, n, seed)
-        result = evaluate_features(system, formula, sim_features, sim_env)
-        result["formula"] = to_string(formula)
+        if formula is None:
+            result: dict[str, Any] = {"n": int(len(rewards)), "formula": None}
+        else:
+            result = evaluate_features(system, formula, sim_features, sim_env)
+            result["formula"] = to_string(formula)
         result["reward_mean"] = float(np.mean(rewards))
         result["reward_std"] = float(np.std(rewards))
         return result
+    formula = default_formula(system) if formula is None else formula
     rng = np.random.default_rng(seed)
     starts = sample_starts(system, n, rng)
     features = []

@@ -502,21 +502,37 @@ def evaluate_cmd(
     seed: SeedOpt = 0,
     as_json: JsonOpt = False,
 ) -> None:
-    """Roll a policy out on fresh episodes: success rate and robustness against a formula."""
-    from stlgan.evaluate import evaluate_policy
+    """Roll a policy out on fresh episodes: success rate and robustness against a formula.
+
+    The formula is --formula, else the system's ground truth. The MuJoCo systems have none: they
+    report the environment's reward, and the satisfaction of the run's own learned formula (the
+    formula.stl beside the policy, or the policy's training objective) when there is one.
+    """
+    from stlgan.evaluate import evaluate_policy, ground_truth, policy_formula
 
     system = _system(env)
     _one_thread()
-    policy, _, _ = _load_policy_for(policy_path, system)
+    policy, meta, resolved = _load_policy_for(policy_path, system)
     judged = _formula_files([formula])[0] if formula is not None else None
+    source = str(formula) if formula is not None else "ground truth"
+    if judged is None and ground_truth(system) is None and hasattr(system, "evaluate_in_simulator"):
+        found = policy_formula(resolved, meta)
+        judged, source = found if found is not None else (None, None)
     result = evaluate_policy(system, policy, judged, n=n, seed=seed)
+    result["formula_source"] = source if result.get("formula") is not None else None
     if as_json:
         _print_json(result)
         return
-    print(f"formula: {result['formula']}")
-    print(_summary_line("all", result))
+    if result["formula"] is None:
+        print("formula: none (the system has no ground truth and the policy no formula.stl; see --formula)")
+    else:
+        print(f"formula: {result['formula']}  ({source})")
+        print(_summary_line("all", result))
     if "reward_mean" in result:  # simulator systems (MuJoCo): the environment's own reward
-        print(f"{'reward':>10}: {result['reward_mean']:.2f} ± {result['reward_std']:.2f} per episode")
+        print(
+            f"{'reward':>10}: {result['reward_mean']:.2f} ± {result['reward_std']:.2f} per episode "
+            f"(n = {result['n']})"
+        )
     for name, summary in result.get("situations", {}).items():
         print(_summary_line(name, summary))
 

@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from tests.cli.support import run_main
 from tests.mujoco_support import use_tiny_ppo
 
 
@@ -161,3 +162,38 @@ def test_adversarial_on_learned_dynamics_refits_selects_in_the_simulator_and_res
         "adversarial", str(demos), "--env", "navigation", "-o", str(tmp_path / "nav"), "--refit-every", "1"
     )
     assert nav.exit_code == 2 and "only for systems with learned dynamics" in nav.stderr
+
+
+def test_evaluate_without_a_formula_reports_the_reward_and_the_runs_own_formula(capsys, tmp_path):
+    pytest.importorskip("gymnasium")
+    from stlgan.envs.mujoco import PendulumSystem
+    from stlgan.nn.policy import LSTMPolicy, save_policy
+    from stlgan.runs import write_run
+
+    system = PendulumSystem()
+    policy = LSTMPolicy(4, system.control_low, system.control_high, hidden_size=8, num_layers=1)
+    meta = {"system": system.name, "state_names": list(system.state_names)}
+    run = tmp_path / "run"
+    save_policy(run / "best" / "policy.pt", policy, meta)
+    (run / "best" / "formula.stl").write_text("G[0,50] (theta < 0.2 & theta > -0.2)\n")
+    write_run(run, {"kind": "adversarial", "env": system.name})
+    code, out, err = run_main(capsys, "evaluate", str(run), "--env", "mujoco-pendulum", "-n", "2", "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    from stlgan.formula import parse
+
+    assert parse(report["formula"]) == parse("G[0,50] (theta < 0.2 & theta > -0.2)")
+    assert report["formula_source"] == str(run / "best" / "formula.stl")
+    assert report["n"] == 2 and 0.0 <= report["success_rate"] <= 1.0 and report["reward_mean"] >= 1.0
+    code, out, _ = run_main(capsys, "evaluate", str(run), "--env", "mujoco-pendulum", "-n", "2")
+    assert code == 0 and "reward:" in out and "success" in out
+    # a bare policy file with no formula of its own: the reward alone
+    save_policy(tmp_path / "bare.pt", policy, meta)
+    bare = ("evaluate", str(tmp_path / "bare.pt"), "--env", "mujoco-pendulum", "-n", "2")
+    code, out, err = run_main(capsys, *bare, "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    assert report["formula"] is None and report["formula_source"] is None and "success_rate" not in report
+    assert report["n"] == 2 and report["reward_mean"] >= 1.0
+    code, out, _ = run_main(capsys, *bare)
+    assert code == 0 and "formula: none" in out and "reward:" in out

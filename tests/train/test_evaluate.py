@@ -83,3 +83,38 @@ def test_evaluate_policy_is_seeded_and_uses_the_ground_truth_by_default():
     assert a["formula"].startswith("G[0,24] (p_y < 4)")
     with pytest.raises(StlganError, match="at least 1"):
         evaluate_policy(system, policy, n=0)
+
+
+def test_evaluate_policy_on_a_simulator_without_ground_truth_reports_the_reward():
+    pytest.importorskip("gymnasium")
+    from stlgan.envs.mujoco import PendulumSystem
+
+    system = PendulumSystem()
+    torch.manual_seed(0)
+    policy = LSTMPolicy(4, system.control_low, system.control_high, hidden_size=8, num_layers=1)
+    reward_only = evaluate_policy(system, policy, n=2, seed=1)
+    assert reward_only["formula"] is None and reward_only["n"] == 2 and "success_rate" not in reward_only
+    judged = evaluate_policy(system, policy, parse("G[0,50] (theta < 10)"), n=2, seed=1)
+    assert judged["reward_mean"] == reward_only["reward_mean"]  # same seed, same episodes
+    assert judged["success_rate"] == 1.0 and judged["formula"] == "G[0,50] (theta < 10)"
+
+
+def test_policy_formula_is_the_formula_beside_the_policy_or_its_objective(tmp_path):
+    from stlgan.evaluate import policy_formula
+
+    (tmp_path / "best").mkdir()
+    (tmp_path / "best" / "formula.stl").write_text("# learned\nG[0,5] (x <= 4)\n")
+    formula, where = policy_formula(tmp_path / "best" / "policy.pt", {"objective": "F[0,2] (y > 1)"})
+    assert formula == parse("G[0,5] (x <= 4)") and where.endswith("formula.stl")
+    formula, where = policy_formula(tmp_path / "policy.pt", {"objective": "F[0,2] (y > 1)"})
+    assert formula == parse("F[0,2] (y > 1)") and "objective" in where
+    assert policy_formula(tmp_path / "policy.pt", {}) is None
+
+
+def test_evaluate_policy_without_ground_truth_or_simulator_is_refused():
+    class NoTruth:
+        name = "nameless"
+        true_formula = None
+
+    with pytest.raises(StlganError, match="no ground-truth formula; pass one with --formula"):
+        evaluate_policy(NoTruth(), None, n=1)

@@ -15,7 +15,7 @@ from typing import Annotated, Any
 import typer
 
 from stlgan.cli.app import app, fail
-from stlgan.cli.app import progress_bar as _progress  # the CLI's one progress bar (quiet in pipes)
+from stlgan.cli.app import progress_log as _progress  # a bar on a terminal, a line per tenth in pipes
 
 #: Default sizes of ``stlgan generate`` (the paper's data sets).
 DEFAULT_SIZES = {
@@ -86,6 +86,7 @@ def generate(
         raise fail(f"--cache, --retrain and --train-more apply to the MuJoCo systems only, not {system.name}")
     size = DEFAULT_SIZES.get(system.name, 100) if n is None else n
     with _progress(f"generating {system.name}") as update:
+        update(0, size + negatives)  # the bar's total from the start (not 0/?)
         demos = generate_demonstrations(system, size, negatives=negatives, seed=seed, progress=update)
     from stlgan.data import save_demonstrations
 

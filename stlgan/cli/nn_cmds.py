@@ -13,7 +13,7 @@ from typing import Annotated, Any
 
 import typer
 
-from stlgan.cli.app import app, progress_bar
+from stlgan.cli.app import app, progress_log
 from stlgan.cli.formula_cmds import STYLE_METAVAR, Style
 from stlgan.errors import ConfigError
 
@@ -134,7 +134,7 @@ def infer(
     else:
         net_config = default_config(sizes["n_features"], sizes["horizon"], boolean_layers)
     frozen = [parse_file(str(p)) for p in rules or []] + [parse(t, source="--add") for t in add or []]
-    with progress_bar("TLINet") as update:
+    with progress_log("training TLINet") as update:
         model, metrics = train_inference(
             net_config,
             data.positives().features,

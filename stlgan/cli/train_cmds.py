@@ -17,7 +17,7 @@ import typer
 
 from stlgan.artifacts import check_output_target, note_input
 from stlgan.cli.app import app, fail
-from stlgan.cli.app import progress_bar as _progress
+from stlgan.cli.app import progress_log as _progress_log  # a bar, or a line per tenth in pipes
 from stlgan.errors import ConfigError
 
 EnvOpt = Annotated[str, typer.Option("--env", metavar="SYSTEM", help="System name (see `stlgan envs`).")]
@@ -220,7 +220,7 @@ def train_policy_cmd(
     env_pool = states = reference = None
     if data is not None:
         env_pool, states, reference = _demonstrations_for(system, data)
-    with _progress("training policy") as update:
+    with _progress_log("training policy") as update:
         policy, metrics = train_policy(
             system,
             objective,
@@ -472,7 +472,7 @@ def finetune_cmd(
 
     system, device = _system(env), _check_device(device)
     reference = None if data is None else _demonstrations_for(system, data)[2]
-    with _progress("fine-tuning policy") as update:
+    with _progress_log("fine-tuning policy") as update:
         result = run_finetune(
             system, source, output, model_paths=list(model or []), formulas=_formula_files(formula),
             rules=_added_rules(add), config=_policy_config(config), reference_features=reference,
@@ -570,7 +570,7 @@ def train_bc_cmd(
     note_input(demos_path)  # an -o naming this file is refused
     check_output_target(output)  # before the training, not after it
     cfg = BCConfig.from_dict(_read_yaml(config), where=str(config)) if config is not None else BCConfig()
-    with _progress("behavioural cloning") as update:
+    with _progress_log("behavioural cloning") as update:
         policy, metrics = train_bc(
             system,
             demos,
@@ -657,7 +657,7 @@ def demo_cmd(
     system = _system("navigation")
     n_demos = int(settings["demos"])
     _note(f"[1/4] generating {n_demos} expert demonstrations of navigation")
-    with _progress("expert demonstrations") as update:
+    with _progress_log("expert demonstrations") as update:
         demos = system.expert(n_demos, np.random.default_rng(seed), progress=lambda d, t: update(d, t))
     demos_path = output / "demos.npz"
     save_demonstrations(demos_path, demos)

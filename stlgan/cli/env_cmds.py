@@ -157,6 +157,17 @@ def plot(
         str, typer.Option("--episodes", metavar="positive|negative|all", help="Which episodes to draw.")
     ] = "positive",
     title: Annotated[str | None, typer.Option("--title", metavar="TEXT", help="Figure title.")] = None,
+    env: Annotated[
+        str | None,
+        typer.Option(
+            "--env",
+            metavar="SYSTEM",
+            help="The system to draw in and roll --policy out in, for a file that names none or "
+            "another variant of the same states (see `stlgan envs`). The regions are the file's "
+            "own: for navigation-ood's layout, plot a file generated for it.",
+            show_default="the system the file names",
+        ),
+    ] = None,
 ) -> None:
     """Draw demonstrations (and a policy's rollouts), or an adversarial run's per-iteration curves.
 
@@ -176,9 +187,13 @@ def plot(
     from stlgan.plots import plot_demonstrations, select_episodes
 
     demos = load_demonstrations(demos_path)
-    system = get_system(demos.env) if demos.env else None
+    name = env or demos.env
+    system = get_system(name) if name else None
     if system is None and policy is not None:
-        raise fail(f"{demos_path}: the file names no system, so a policy cannot be rolled out in it")
+        raise fail(
+            f"{demos_path}: the file names no system, so a policy cannot be rolled out in it; "
+            "pass --env SYSTEM"
+        )
     situations = system.situations(system.env_from_demos(demos)) if system is not None else None
     rows = select_episodes(demos, n, situations, which)
     policy_states = None

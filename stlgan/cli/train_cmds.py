@@ -21,6 +21,15 @@ from stlgan.cli.app import progress_log as _progress_log  # a bar, or a line per
 from stlgan.errors import ConfigError
 
 EnvOpt = Annotated[str, typer.Option("--env", metavar="SYSTEM", help="System name (see `stlgan envs`).")]
+DemosEnvOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--env",
+        metavar="SYSTEM",
+        help="System name (see `stlgan envs`).",
+        show_default="the system the demonstrations file names",
+    ),
+]
 SeedOpt = Annotated[
     int, typer.Option("--seed", metavar="SEED", help="Random seed (same seed → same result on the CPU).")
 ]
@@ -69,6 +78,22 @@ def _system(name: str) -> Any:
     from stlgan.envs import get_system
 
     return get_system(name)
+
+
+def _system_of(env: str | None, demos_path: Path | None, option: str = "DEMOS") -> Any:
+    """The system ``--env`` names, else the one the demonstrations file records (its ``env``)."""
+    if env is not None:
+        return _system(env)
+    if demos_path is None:
+        raise fail(
+            f"--env SYSTEM is required here (or {option}, a demonstrations file that names its system)"
+        )
+    from stlgan.data import load_demonstrations
+
+    recorded = load_demonstrations(demos_path).env
+    if not recorded:
+        raise fail(f"{demos_path}: the file names no system; pass --env SYSTEM (see `stlgan envs`)")
+    return _system(recorded)
 
 
 def _formula_files(paths: list[Path] | None) -> list[Any]:
@@ -181,7 +206,7 @@ def _objective_text(models: list[Any], formulas: list[Any]) -> str:
 # ----------------------------------------------------------------------------------- train-policy
 @app.command("train-policy")
 def train_policy_cmd(
-    env: EnvOpt,
+    env: DemosEnvOpt = None,
     model: Annotated[
         list[Path] | None,
         typer.Option("--model", metavar="MODEL", help="Inference model file or run folder (repeatable)."),
@@ -209,7 +234,7 @@ def train_policy_cmd(
     from stlgan.nn.policy import save_policy
     from stlgan.train.policy import build_objective, train_policy
 
-    system = _system(env)
+    system = _system_of(env, data, "--data DEMOS")
     device = _check_device(device)
     models = [_load_model(p) for p in model or []]
     formulas, rules = _formula_files(formula), _added_rules(add)
@@ -295,7 +320,7 @@ DynamicsEpochsOpt = Annotated[
 
 @app.command("adversarial")
 def adversarial_cmd(
-    demos_path: DemosArg, env: EnvOpt, output: RunDirOpt, config: ConfigOpt = None,
+    demos_path: DemosArg, output: RunDirOpt, env: DemosEnvOpt = None, config: ConfigOpt = None,
     iterations: IterationsOpt = None, add: AddOpt = None, seed: SeedOpt = 0, resume: ResumeOpt = False,
     refit_every: RefitEveryOpt = None, real_rollouts: RealRolloutsOpt = None,
     exploration_episodes: ExplorationOpt = None, selection_episodes: SelectionEpisodesOpt = None,
@@ -310,7 +335,7 @@ def adversarial_cmd(
     from stlgan.train.adversarial import load_adversarial_config
     from stlgan.train.commands import DynamicsOptions, adversarial
 
-    system, device = _system(env), _check_device(device)
+    system, device = _system_of(env, demos_path), _check_device(device)
     cfg = load_adversarial_config(config) if config is not None else None
     options = DynamicsOptions(
         refit_every, real_rollouts, exploration_episodes, selection_episodes, dynamics_epochs
@@ -550,7 +575,7 @@ def train_bc_cmd(
     demos_path: Annotated[
         Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz) with actions.")
     ],
-    env: EnvOpt,
+    env: DemosEnvOpt = None,
     output: Annotated[
         Path, typer.Option("-o", "--output", metavar="PATH", help="Policy file to write.")
     ] = Path("bc.pt"),
@@ -564,7 +589,7 @@ def train_bc_cmd(
     from stlgan.nn.policy import save_policy
     from stlgan.train.bc import BCConfig, train_bc
 
-    system = _system(env)
+    system = _system_of(env, demos_path)
     device = _check_device(device)
     demos = load_demonstrations(demos_path)
     note_input(demos_path)  # an -o naming this file is refused

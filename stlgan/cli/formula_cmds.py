@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 from enum import Enum
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -63,20 +63,20 @@ class Style(str, Enum):  # noqa: UP042 - typer's choices need a str-valued Enum
     english = "english"
 
 
-#: How ``--style`` shows its choices on every help page.
-STYLE_METAVAR = "|".join(style.value for style in Style)
-
-FileArgument = Annotated[str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads stdin.")]
-StyleOption = Annotated[
-    Style,
-    typer.Option(
+def style_option(**settings: Any) -> Any:
+    """The ``-s, --style`` option of every command that prints formulas, its choices shown."""
+    return typer.Option(
         "--style",
         "-s",
         case_sensitive=False,
-        metavar=STYLE_METAVAR,
+        metavar="|".join(style.value for style in Style),
         help="Output style (ascii is canonical).",
-    ),
-]
+        **settings,
+    )
+
+
+FileArgument = Annotated[str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads stdin.")]
+StyleOption = Annotated[Style, style_option()]
 
 
 @app.command("fmt")

@@ -14,7 +14,7 @@ from typing import Annotated, Any
 import typer
 
 from stlgan.cli.app import app, progress_log
-from stlgan.cli.formula_cmds import STYLE_METAVAR, Style
+from stlgan.cli.formula_cmds import Style, style_option
 from stlgan.errors import ConfigError
 
 
@@ -170,17 +170,7 @@ def extract_formula(
         Path,
         typer.Argument(metavar="MODEL", help="A model file written by `stlgan infer` (or a run folder)."),
     ],
-    style: Annotated[
-        Style | None,
-        typer.Option(
-            "--style",
-            "-s",
-            case_sensitive=False,
-            metavar=STYLE_METAVAR,
-            help="Output style (ascii is canonical).",
-            show_default="unicode on a terminal, else ascii",
-        ),
-    ] = None,
+    style: Annotated[Style | None, style_option(show_default="unicode on a terminal, else ascii")] = None,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the formula here.")
     ] = None,

@@ -539,7 +539,7 @@ def evaluate_cmd(
     _one_thread()
     policy, meta, resolved = _load_policy_for(policy_path, system)
     judged = _formula_files([formula])[0] if formula is not None else None
-    source = str(formula) if formula is not None else "ground truth"
+    source: str | None = str(formula) if formula is not None else "ground truth"
     if judged is None and ground_truth(system) is None and hasattr(system, "evaluate_in_simulator"):
         found = policy_formula(resolved, meta)
         judged, source = found if found is not None else (None, None)

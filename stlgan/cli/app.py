@@ -30,14 +30,17 @@ ENVIRONMENT_HELP = (
 )
 
 
-class _Typer(typer.Typer):
-    """The Typer app whose commands render their help in stlgan's one style (``help_format``)."""
+class StlganTyper(typer.Typer):
+    """A Typer app whose commands render their help in stlgan's one style (``help_format``).
+
+    ``stlgan`` itself and its command groups (``stlgan sweep``) are made with it.
+    """
 
     def command(self, *args: Any, cls: Any = None, **kwargs: Any) -> Any:
         return super().command(*args, cls=cls or StlganCommand, **kwargs)
 
 
-app = _Typer(
+app = StlganTyper(
     name="stlgan",
     cls=StlganGroup,
     help="Interpretable imitation learning with Signal Temporal Logic.",

@@ -107,7 +107,18 @@ class StlganCommand(typer.core.TyperCommand):
         write_parameters(self, ctx, formatter)
 
 
-class StlganGroup(typer.core.TyperGroup):
+class StlganHelpGroup(typer.core.TyperGroup):
+    """A group of commands (``stlgan sweep``) whose help page follows the same style."""
+
+    def collect_usage_pieces(self, ctx: Any) -> list[str]:
+        return [*([self.options_metavar] if self.options_metavar else []), self.subcommand_metavar]
+
+    def format_options(self, ctx: Any, formatter: Any) -> None:
+        write_parameters(self, ctx, formatter)
+        self.format_commands(ctx, formatter)
+
+
+class StlganGroup(StlganHelpGroup):
     """The ``stlgan`` group: the same help style, and ``--debug`` accepted after the subcommand.
 
     ``stlgan monitor f.stl d.npz --debug`` works as ``stlgan --debug monitor ...`` does: the
@@ -125,10 +136,3 @@ class StlganGroup(typer.core.TyperGroup):
         first_command = next((i for i, arg in enumerate(args[:end]) if arg in self.commands), end)
         kept = [arg for i, arg in enumerate(args) if not (first_command < i < end and arg == "--debug")]
         return super().parse_args(ctx, kept)
-
-    def collect_usage_pieces(self, ctx: Any) -> list[str]:
-        return [*([self.options_metavar] if self.options_metavar else []), self.subcommand_metavar]
-
-    def format_options(self, ctx: Any, formatter: Any) -> None:
-        write_parameters(self, ctx, formatter)
-        self.format_commands(ctx, formatter)

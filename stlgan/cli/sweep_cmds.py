@@ -13,12 +13,12 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from typer.core import TyperGroup
 
-from stlgan.cli.app import app, progress_bar
+from stlgan.cli.app import StlganTyper, app, progress_bar
+from stlgan.cli.help_format import StlganHelpGroup
 
 
-class _RunByDefault(TyperGroup):
+class _RunByDefault(StlganHelpGroup):
     """``stlgan sweep FILE …`` means ``stlgan sweep run FILE …``."""
 
     def resolve_command(self, ctx, args):  # type: ignore[no-untyped-def]
@@ -27,7 +27,7 @@ class _RunByDefault(TyperGroup):
         return super().resolve_command(ctx, args)
 
 
-sweep_app = typer.Typer(
+sweep_app = StlganTyper(
     cls=_RunByDefault,
     help="Run one command over a grid of settings and seeds on Ray (needs `pip install 'stlgan[ray]'`).",
     no_args_is_help=True,
@@ -55,7 +55,7 @@ def run_cmd(
     ] = None,
     cpus: Annotated[
         int | None,
-        typer.Option("--cpus", metavar="N", help="Cap the embedded local Ray at N CPUs (default: all)."),
+        typer.Option("--cpus", metavar="N", help="Cap the embedded local Ray at N CPUs.", show_default="all"),
     ] = None,
     address: Annotated[
         str | None,

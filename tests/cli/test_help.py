@@ -20,27 +20,42 @@ from stlgan.cli import app
 from tests.cli.support import run_main
 
 GROUP = typer.main.get_command(app)
-COMMANDS = sorted(GROUP.commands)
-OPTION_METAVAR = re.compile(r"^([A-Z][A-Z0-9_]*)( [A-Z][A-Z0-9_]*)*$|^[a-z]+(\|[a-z]+)+$")
+
+
+def _walk(group, prefix: tuple[str, ...] = ()) -> dict[str, object]:
+    """Every command by its words (``"sweep run"``), groups and their subcommands alike."""
+    found = {}
+    for name, command in group.commands.items():
+        words = (*prefix, name)
+        found[" ".join(words)] = command
+        if hasattr(command, "commands"):
+            found.update(_walk(command, words))
+    return found
+
+
+ALL = _walk(GROUP)
+COMMANDS = sorted(ALL)
+OPTION_METAVAR = re.compile(r"^[A-Z][A-Z0-9_]*(( |=)[A-Z][A-Z0-9_]*)*$|^[a-z]+(\|[a-z]+)+$")
 ARGUMENT_METAVAR = re.compile(r"^[A-Z][A-Z0-9_]*(\|([A-Z][A-Z0-9_]*|-))*$")
 PYTHON_TYPE = re.compile(r"<[a-zA-Z_][\w\[\], .|]*>")
 
 
 def _params(name: str):
-    return [p for p in GROUP.commands[name].params if not getattr(p, "hidden", False)]
+    return [p for p in ALL[name].params if not getattr(p, "hidden", False)]
 
 
 def test_every_command_is_listed_and_has_a_help_text():
     assert len(COMMANDS) >= 14
+    assert {"sweep", "sweep run", "sweep summarise"} <= set(COMMANDS)
     for name in COMMANDS:
-        assert GROUP.commands[name].help, name
+        assert ALL[name].help, name
 
 
 @pytest.mark.parametrize("name", COMMANDS)
 def test_help_page_style(capsys, name):
-    code, page, err = run_main(capsys, name, "--help")
+    code, page, err = run_main(capsys, *name.split(), "--help")
     assert code == 0, err
-    short_code, short_page, _ = run_main(capsys, name, "-h")
+    short_code, short_page, _ = run_main(capsys, *name.split(), "-h")
     assert short_code == 0 and short_page == page
     usage = page.splitlines()[0]
     assert usage.startswith(f"Usage: stlgan {name} [OPTIONS]")
@@ -90,5 +105,5 @@ def test_style_shows_its_choices_everywhere(capsys):
     pages = [name for name in COMMANDS if any("--style" in p.opts for p in _params(name))]
     assert {"fmt", "edit", "extract-formula"} <= set(pages)
     for name in pages:
-        _, page, _ = run_main(capsys, name, "--help")
+        _, page, _ = run_main(capsys, *name.split(), "--help")
         assert "-s, --style ascii|unicode|latex|rtamt|english" in page, name

@@ -20,6 +20,7 @@ import pytest
 import torch
 import yaml
 
+from stlgan.cli.app import main
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from tests.cli.support import run_main as run

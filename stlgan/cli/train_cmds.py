@@ -474,14 +474,24 @@ def _run_loop(system, demos, output, cfg, seed, resume, iterations, data_path, d
 # --------------------------------------------------------------------------------------- finetune
 SourceArg = Annotated[Path, typer.Argument(metavar="RUN_DIR|POLICY", help="Run folder or policy file.")]
 FinetuneModelOpt = Annotated[
-    list[Path] | None, typer.Option("--model", help="Inference model (default: the run folder's best).")
+    list[Path] | None,
+    typer.Option(
+        "--model",
+        metavar="MODEL",
+        help="Inference model file or run folder (repeatable).",
+        show_default="the run folder's best model",
+    ),
 ]
 CalibrationOpt = Annotated[
     Path | None,
-    typer.Option("--data", help="Demonstrations that calibrate policy.objective expert (its positives)."),
+    typer.Option(
+        "--data",
+        metavar="DEMOS",
+        help="Demonstrations that calibrate policy.objective expert (its positives).",
+    ),
 ]
 FinetuneOutputOpt = Annotated[
-    Path, typer.Option("-o", "--output", help="Output folder (or a .pt policy file).")
+    Path, typer.Option("-o", "--output", metavar="PATH", help="Output folder (or a .pt policy file).")
 ]
 
 

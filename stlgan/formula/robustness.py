@@ -42,10 +42,11 @@ Internally arrays are time-major, ``[steps, B]``, so that shifts in time are con
 
 from __future__ import annotations
 
+import math
 import sys
+import threading
 import types
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -64,7 +65,7 @@ from stlgan.formula.ast import (
     Until,
 )
 
-__all__ = ["robustness", "satisfied"]
+__all__ = ["check_defined", "robustness", "satisfied"]
 
 _INF = np.inf
 
@@ -92,6 +93,21 @@ def robustness(
         EvaluationError: the value at ``t = 0`` needs a window that starts past the end.
     """
     return _evaluate(formula, signals, names, trace=trace, boolean=False)
+
+
+def check_defined(formula: Formula, length: int) -> None:
+    """Check that ``formula`` has a value at ``t = 0`` on signals of ``length`` samples.
+
+    Integer arithmetic on the windows only: nothing the size of a signal is allocated, so any
+    window and length can be checked.
+
+    Raises:
+        EvaluationError: the value at ``t = 0`` needs a window that starts past the end (the
+            message names the operator, as :func:`robustness` does).
+    """
+    if length < 1:
+        raise ValueError(f"length must be at least 1, got {length}")
+    _plan(formula, 0, 0, length - 1, {}, strict=True)
 
 
 def satisfied(formula: Formula, signals: np.ndarray, names: Sequence[str]) -> np.ndarray:
@@ -250,16 +266,85 @@ def _bounds(interval: Interval | None, lo: int, last: int) -> tuple[int, int]:
     """``(a, b)`` of a window; unbounded = ``[0, T − lo]``, which reaches the end from every step."""
     if interval is None:
         return 0, last - lo
-    return interval.start, interval.end
+    # Every window from a step >= lo ends by T, so a longer one reads nothing more: clip it here,
+    # before any array is sized from it (G[0,10^18] needs no more memory than G[0,T]).
+    return interval.start, max(min(interval.end, last - lo), interval.start)
+
+
+# --------------------------------------------------------------------------------------------
+# Scratch buffers kept between chunks and calls
+
+#: Traces evaluated together at most: small enough that the temporaries of a chunk of short traces
+#: stay in cache, large enough that the per-node Python overhead is shared by many traces.
+CHUNK = 2048
+
+#: Samples (steps × traces) per chunk at most, so that long traces are cut into chunks of fewer
+#: traces: every temporary array of a chunk then holds at most ``CHUNK_ELEMENTS`` values (8 MiB),
+#: and the memory used beside the input stays bounded whatever the trace length.
+CHUNK_ELEMENTS = 1 << 20
+
+#: Bytes of free scratch buffers kept per thread after a call, for the next chunk or call.
+POOL_BYTES = 32 << 20
+
+
+class _Pool:
+    """Free float64 buffers, by capacity, reused from one chunk and one call to the next.
+
+    A fresh multi-megabyte numpy array is page-faulted in on first touch, which costs more than the
+    arithmetic done on it; the allocator returns such arrays to the kernel when they are freed, so
+    without reuse every call pays the faults again. Capacities are rounded up to one of four steps
+    per power of two (at most 25 % unused) so that arrays of nearby sizes share buffers.
+    """
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.kept = 0
+        self.free: dict[int, list[np.ndarray]] = {}
+
+    @staticmethod
+    def capacity(size: int) -> int:
+        shift = max(size.bit_length() - 3, 0)
+        return max(((size + (1 << shift) - 1) >> shift) << shift, 1)
+
+    def take(self, size: int) -> np.ndarray:
+        """A 1-D buffer of at least ``size`` elements (contents undefined)."""
+        capacity = self.capacity(size)
+        buffers = self.free.get(capacity)
+        if buffers:
+            self.kept -= capacity * 8
+            return buffers.pop()
+        return np.empty(capacity)
+
+    def give_back(self, buffers: list[np.ndarray]) -> None:
+        for buffer in buffers:
+            if self.kept + buffer.nbytes > self.limit:
+                continue  # dropped: freed as usual
+            self.free.setdefault(buffer.size, []).append(buffer)
+            self.kept += buffer.nbytes
+
+
+#: Arrays of fewer elements than this are not pooled (the pool's bookkeeping would cost more).
+_POOLED_SIZE = 1 << 12
+
+_POOLS = threading.local()
+
+
+def _pool() -> _Pool:
+    pool = getattr(_POOLS, "pool", None)
+    if pool is None:
+        pool = _POOLS.pool = _Pool(POOL_BYTES)
+    return pool
 
 
 # --------------------------------------------------------------------------------------------
 # Evaluation
 
 
-@dataclass
 class _Evaluator:
     """Evaluates subformulas on step ranges, time-major ``[steps, B]``, with memoisation.
+
+    Every array it creates comes from the thread's :class:`_Pool` and goes back there in
+    :meth:`release`, once the chunk's result has been copied out.
 
     Attributes:
         series: signal name → ``(first_step, values [steps, B])``: each signal gathered once, over
@@ -267,22 +352,58 @@ class _Evaluator:
         last: T, the last step.
         batch: B.
         boolean: predicates give ±1 (Boolean semantics) instead of their robustness.
+        keys: node → small integer, equal for structurally equal nodes (the memo's key, hashed
+            in O(1) whatever the size of the subformula).
     """
 
-    series: dict[str, tuple[int, np.ndarray]]
-    last: int
-    batch: int
-    boolean: bool
+    def __init__(self, last: int, batch: int, boolean: bool, keys: dict[int, int], pool: _Pool) -> None:
+        self.series: dict[str, tuple[int, np.ndarray]] = {}
+        self.last = last
+        self.batch = batch
+        self.boolean = boolean
+        self.keys = keys
+        self.pool = pool
+        self.owned: list[np.ndarray] = []
+        self.cache: dict[tuple, np.ndarray] = {}
 
-    def __post_init__(self) -> None:
-        self.cache: dict[tuple[Formula, int, int], np.ndarray] = {}
+    # --- buffers ------------------------------------------------------------------------------
+
+    def new(self, rows: int) -> np.ndarray:
+        """An uninitialised ``[rows, B]`` float64 array (from the pool unless it is small)."""
+        size = rows * self.batch
+        if size < _POOLED_SIZE:  # numpy's allocator keeps small blocks: no page faults to save
+            return np.empty((rows, self.batch))
+        buffer = self.pool.take(size)
+        self.owned.append(buffer)
+        return buffer[:size].reshape(rows, self.batch)
+
+    def full(self, rows: int, value: float) -> np.ndarray:
+        out = self.new(rows)
+        out.fill(value)
+        return out
+
+    def release(self) -> None:
+        """Give every buffer back to the pool (the evaluator is not used afterwards)."""
+        self.cache.clear()
+        self.series.clear()
+        self.pool.give_back(self.owned)
+        self.owned = []
+
+    def gather(self, chunk: np.ndarray, column: int, first: int, final: int) -> np.ndarray:
+        """``chunk[:, first:final+1, column]`` as a contiguous time-major ``[steps, B]`` block."""
+        out = self.new(final - first + 1)
+        np.copyto(out, chunk[:, first : final + 1, column].T)
+        return out
+
+    # --- nodes --------------------------------------------------------------------------------
 
     def values(self, node: Formula, lo: int, hi: int) -> np.ndarray:
         """``r(node, t)`` for ``t = lo..hi`` as ``[hi − lo + 1, B]`` (NaN where undefined).
 
-        The returned array may be shared through the cache: callers never write into it.
+        The returned array may be shared through the cache (or be a view of a signal): callers
+        never write into it.
         """
-        key = (node, lo, hi)
+        key = (self.keys[id(node)], lo, hi)
         cached = self.cache.get(key)
         if cached is None:
             cached = self._compute(node, lo, hi)
@@ -293,17 +414,22 @@ class _Evaluator:
         steps = hi - lo + 1
         match node:
             case Const(value=value):
-                return np.full((steps, self.batch), _INF if value else -_INF)
+                return self.full(steps, _INF if value else -_INF)
             case Predicate():
                 return self._predicate(node, lo, hi)
             case Not(child=child):
-                return np.negative(self.values(child, lo, hi))
-            case And(operands=operands):
-                return _reduce(np.minimum, [self.values(o, lo, hi) for o in operands])
-            case Or(operands=operands):
-                return _reduce(np.maximum, [self.values(o, lo, hi) for o in operands])
+                return np.negative(self.values(child, lo, hi), out=self.new(steps))
+            case And(operands=operands) | Or(operands=operands):
+                combine = np.minimum if isinstance(node, And) else np.maximum
+                out = combine(
+                    self.values(operands[0], lo, hi), self.values(operands[1], lo, hi), out=self.new(steps)
+                )
+                for operand in operands[2:]:
+                    combine(out, self.values(operand, lo, hi), out=out)
+                return out
             case Implies(left=left, right=right):
-                return np.maximum(np.negative(self.values(left, lo, hi)), self.values(right, lo, hi))
+                out = np.negative(self.values(left, lo, hi), out=self.new(steps))
+                return np.maximum(out, self.values(right, lo, hi), out=out)
             case Always() | Eventually():
                 return self._temporal(node, lo, hi)
             case Until(left=left, right=right, interval=interval):
@@ -311,35 +437,66 @@ class _Evaluator:
             case _:
                 raise TypeError(f"unknown formula node {type(node).__name__}")
 
-    def _predicate(self, node: Predicate, lo: int, hi: int) -> np.ndarray:
-        """``aᵀy(t) − b`` (``>``, ``>=``) or ``b − aᵀy(t)`` (``<``, ``<=``); ±1 in Boolean mode."""
-        total: np.ndarray | None = None
-        for coef, name in node.terms:
-            column = self._column(name, lo, hi)
-            if total is None:
-                total = column * coef if coef != 1.0 else column.copy()
-            else:
-                total += column * coef
-        if total is None:  # unreachable: the AST requires at least one term
-            raise TypeError("a predicate without terms")
-        return self._compare(node, total)
-
     def _column(self, name: str, lo: int, hi: int) -> np.ndarray:
         """Signal ``name`` on steps ``lo..hi``: a view ``[steps, B]`` of the gathered series."""
         first, values = self.series[name]
         return values[lo - first : hi - first + 1]
 
-    def _compare(self, node: Predicate, total: np.ndarray) -> np.ndarray:
-        """Map ``aᵀy`` (``total``, overwritten) to the predicate's robustness, or ±1 in Boolean mode."""
+    def _linear(self, terms: tuple[tuple[float, str], ...], lo: int, hi: int) -> np.ndarray:
+        """``aᵀy(t)`` for ``t = lo..hi``, shared by every predicate with the same terms.
+
+        Summed term by term in the order written (``c₁y₁ + c₂y₂ + …``, each product rounded),
+        exactly as the definition reads, so verdicts at exactly 0 do not depend on a library's
+        summation order; a coefficient of ±1 adds or subtracts the signal without a product.
+        A single term ``1·y`` is a view of the signal itself.
+        """
+        key = ("linear", terms, lo, hi)
+        cached = self.cache.get(key)
+        if cached is not None:
+            return cached
+        steps = hi - lo + 1
+        total: np.ndarray | None = None
+        fresh = False  # whether `total` is this method's own array (else a view of a signal)
+        for coef, name in terms:
+            column = self._column(name, lo, hi)
+            if total is None:
+                fresh = coef != 1.0
+                total = np.multiply(column, coef, out=self.new(steps)) if fresh else column
+                continue
+            out = total if fresh else self.new(steps)
+            fresh = True
+            if coef == 1.0:
+                np.add(total, column, out=out)
+            elif coef == -1.0:
+                np.subtract(total, column, out=out)
+            else:
+                product = np.multiply(column, coef, out=self.new(steps))
+                np.add(total, product, out=out)
+            total = out
+        assert total is not None  # the AST requires at least one term
+        self.cache[key] = total
+        return total
+
+    def _predicate(self, node: Predicate, lo: int, hi: int) -> np.ndarray:
+        """``aᵀy(t) − b`` (``>``, ``>=``) or ``b − aᵀy(t)`` (``<``, ``<=``); ±1 in Boolean mode."""
+        return self._compare(node, self._linear(node.terms, lo, hi), nan_possible=False)
+
+    def _compare(self, node: Predicate, total: np.ndarray, *, nan_possible: bool) -> np.ndarray:
+        """The predicate's robustness (or ±1 in Boolean mode) from ``aᵀy`` (``total``, not written)."""
+        out = self.new(len(total))
         if self.boolean:
             compare = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}[node.op]
-            verdict = np.where(compare(total, node.bound), 1.0, -1.0)
-            verdict[np.isnan(total)] = np.nan  # undefined stays undefined
-            return verdict
+            holds = compare(total, node.bound)
+            np.multiply(holds, 2.0, out=out)
+            out -= 1.0
+            if nan_possible:
+                np.copyto(out, np.nan, where=np.isnan(total))  # undefined stays undefined
+            return out
         if node.is_greater:
-            total -= node.bound
-            return total
-        return np.subtract(node.bound, total, out=total)
+            return np.subtract(total, node.bound, out=out)
+        return np.subtract(node.bound, total, out=out)
+
+    # --- G and F ------------------------------------------------------------------------------
 
     def _temporal(self, node: Always | Eventually, lo: int, hi: int) -> np.ndarray:
         """``G``/``F``: min/max of the child over ``[t+a, min(t+b, T)]`` for ``t = lo..hi``.
@@ -347,7 +504,8 @@ class _Evaluator:
         A chain of ``G``/``F`` over a one-signal predicate ``g(y) = c·y − b`` is windowed on the raw
         signal and mapped once at the end: ``g`` is monotone (rounding included) and min/max
         commute with monotone maps — ``G (c·y > b) = g(min y)`` for ``c > 0``, ``g(max y)`` for
-        ``c < 0`` — which saves a full pass and a copy per level.
+        ``c < 0`` — which saves a full pass and a copy per level, and lets ``G[20,57] (v > 1)`` and
+        ``F[20,57] (v < 0)`` share one window minimum.
         """
         source = _monotone_source(node)
         if source is None:
@@ -358,21 +516,30 @@ class _Evaluator:
         predicate, increasing = source
         raw = self._raw(node, lo, hi, increasing)
         coef = predicate.terms[0][0]
-        return self._compare(predicate, raw * coef if coef != 1.0 else raw)
+        if coef != 1.0:
+            raw = np.multiply(raw, coef, out=self.new(len(raw)))
+        return self._compare(predicate, raw, nan_possible=True)
 
     def _raw(self, node: Formula, lo: int, hi: int, increasing: bool) -> np.ndarray:
         """A ``G``/``F`` chain evaluated on the raw signal of its predicate (see :meth:`_temporal`).
 
-        Returns a fresh array, except for the predicate itself (a view of the series).
+        Memoised by the chain's windows and min/max kinds (not its bound), so chains that differ
+        only in the predicate's bound or direction share their windows.
         """
         if isinstance(node, Predicate):
             return self._column(node.terms[0][1], lo, hi)
         assert isinstance(node, Always | Eventually)  # guaranteed by _monotone_source
         takes_min = isinstance(node, Always) == increasing  # a decreasing g swaps min and max
+        key = ("raw", _chain_key(node, increasing), lo, hi)
+        cached = self.cache.get(key)
+        if cached is not None:
+            return cached
         combine, identity = (np.minimum, _INF) if takes_min else (np.maximum, -_INF)
         child_lo, child_hi = self._child_range(node, lo, hi)
         values = self._raw(node.child, child_lo, child_hi, increasing) if child_lo <= child_hi else None
-        return self._window(node, combine, identity, values, lo, hi)
+        result = self._window(node, combine, identity, values, lo, hi)
+        self.cache[key] = result
+        return result
 
     def _child_range(self, node: Always | Eventually, lo: int, hi: int) -> tuple[int, int]:
         """The steps ``[lo+a, min(hi+b, T)]`` of the child that ``node`` needs on ``lo..hi``."""
@@ -396,42 +563,250 @@ class _Evaluator:
         steps = hi - lo + 1
         defined = min(hi, self.last - start) - lo + 1  # steps whose window has samples
         if defined <= 0 or values is None:
-            return np.full((steps, self.batch), np.nan)
+            return self.full(steps, np.nan)
         if defined == 1:  # one window: all of `values`
-            result = combine.reduce(values, axis=0, keepdims=True)
-        elif node.interval is None:  # suffix min/max: the window of every step reaches the end
-            result = combine.accumulate(values[::-1], axis=0)[::-1][:defined]
+            result = combine.reduce(values, axis=0, keepdims=True, out=self.new(1))
+        elif lo + end >= self.last:  # every window reaches the end: a suffix min/max
+            result = self.new(len(values))
+            combine.accumulate(values[::-1], axis=0, out=result[::-1])
+            result = result[:defined]
         else:
-            result = _sliding(combine, identity, values, end - start + 1, defined)
-        return _pad_undefined(result, steps)
+            result = self._sliding(combine, identity, values, end - start + 1, defined)
+        return self._pad_undefined(result, steps)
+
+    def _sliding(
+        self, combine: np.ufunc, identity: float, values: np.ndarray, width: int, count: int
+    ) -> np.ndarray:
+        """``out[i] = combine(values[i .. i+width−1])`` for ``i < count``, entries past the end = identity.
+
+        Doubling (sparse table): ``O(log width)`` passes over ``[steps, B]`` arrays, alternating two
+        buffers (writing a level over the one it is read from would make numpy copy the input).
+        """
+        needed = count - 1 + width
+        if len(values) < needed:
+            padded = self.new(needed)
+            padded[: len(values)] = values
+            padded[len(values) :] = identity
+            values = padded
+        if width == 1:
+            out = self.new(count)
+            out[...] = values[:count]
+            return out
+        length = needed - 1
+        level = combine(values[:length], values[1 : length + 1], out=self.new(length))
+        spare = self.new(length) if width >= 4 else level
+        block = 2
+        while block * 2 <= width:
+            length -= block
+            combine(level[:length], level[block : block + length], out=spare[:length])
+            level, spare = spare, level
+            block *= 2
+        return combine(level[:count], level[width - block : width - block + count], out=self.new(count))
+
+    # --- until --------------------------------------------------------------------------------
 
     def _until(
         self, left: Formula, right: Formula, interval: Interval | None, lo: int, hi: int
     ) -> np.ndarray:
-        """``max_{t' ∈ [t+a, min(t+b,T)]} min(r(ψ,t'), min_{t ≤ t'' < t'} r(φ,t''))`` for ``t = lo..hi``."""
+        """``max_{t' ∈ [t+a, min(t+b,T)]} min(r(ψ,t'), min_{t ≤ t'' < t'} r(φ,t''))`` for ``t = lo..hi``.
+
+        Three algorithms, all linear in memory (a few arrays the size of the operands):
+
+        - one step (the value at ``t = 0``): a running minimum of ``φ`` and one pass over ``ψ``;
+        - windows that all reach the end of the signal (unbounded until, or ``lo + b ≥ T``): the
+          backward recurrence ``ρ(t) = max(ψ(t), min(φ(t), ρ(t+1)))``, ``ρ(T) = ψ(T)``, run by
+          blocks (:func:`_recurrence_to_end`);
+        - other bounded windows: doubling on pairs ``(U, L)``, folding each block of the binary
+          expansion of the width into the result as soon as its level is built
+          (:meth:`_until_windows`).
+        """
         start, end = _bounds(interval, lo, self.last)
         steps = hi - lo + 1
         defined = min(hi, self.last - start) - lo + 1
         if defined <= 0:
-            return np.full((steps, self.batch), np.nan)
+            return self.full(steps, np.nan)
         right_hi = min(hi + end, self.last)
-        width = end - start + 1
-        # Right child on [lo+a, right_hi], padded with −inf (no witness past the end) so that every
-        # defined step has a full window of `width` entries.
-        padded_length = defined - 1 + width
-        rights = np.full((padded_length, self.batch), -_INF)
-        right_values = self.values(right, lo + start, right_hi)
-        rights[: len(right_values)] = right_values
-        # Left child on [lo, right_hi − 1] (never needed at right_hi), padded with +inf.
-        lefts_all = np.full((start + padded_length, self.batch), _INF)
-        if right_hi - 1 >= lo:
-            left_values = self.values(left, lo, right_hi - 1)
-            lefts_all[: len(left_values)] = left_values
-        # U over the window [t+a, t+b] from step t+a on, then the left child must hold on [t, t+a).
-        result = _sliding_until(rights, lefts_all[start:], width, defined)
+        rights = self.values(right, lo + start, right_hi)  # ψ on [lo+a, right_hi]
+        # φ on [lo, right_hi − 1]: it is never needed at right_hi itself.
+        lefts = self.values(left, lo, right_hi - 1) if right_hi - 1 >= lo else None
+        if defined == 1:
+            result = self._until_once(lefts, rights, start)
+        elif lo + end >= self.last:
+            result = self._until_to_end(lefts, rights, start, defined)
+        else:
+            result = self._until_windows(lefts, rights, start, end - start + 1, defined)
+        return self._pad_undefined(result, steps)
+
+    def _until_once(self, lefts: np.ndarray | None, rights: np.ndarray, start: int) -> np.ndarray:
+        """The until at the single step ``lo`` (``[1, B]``): ``max_k min(ψ_k, P(a+k−1))``.
+
+        ``P(j) = min(φ(lo..lo+j))`` is a running minimum (``P(−1) = +inf``); ``rights[k]`` is
+        ``ψ(lo+a+k)``. Linear time, one extra array.
+        """
+        count = len(rights)
+        out = self.new(1)
+        if lefts is None or len(lefts) == 0:  # a = 0 and a single witness: ψ(lo)
+            out[...] = rights[:1]
+            return out
+        prefix = np.minimum.accumulate(lefts, axis=0, out=self.new(len(lefts)))
+        if start == 0:
+            out[...] = rights[:1]  # witness t' = lo: no left condition
+            if count > 1:
+                candidates = np.minimum(rights[1:], prefix[: count - 1], out=prefix[: count - 1])
+                np.maximum(out[0], np.maximum.reduce(candidates, axis=0), out=out[0])
+            return out
+        candidates = np.minimum(
+            rights, prefix[start - 1 : start - 1 + count], out=prefix[start - 1 : start - 1 + count]
+        )
+        return np.maximum.reduce(candidates, axis=0, keepdims=True, out=out)
+
+    def _until_to_end(
+        self, lefts: np.ndarray | None, rights: np.ndarray, start: int, count: int
+    ) -> np.ndarray:
+        """Until on ``count`` steps whose windows all reach the end: ``[count, B]``.
+
+        With ``s = lo + a``, ``V(t') = max_{t'' ∈ [t', T]} min(ψ(t''), min φ[t', t''))`` obeys
+        ``V(T) = ψ(T)``, ``V(t') = max(ψ(t'), min(φ(t'), V(t'+1)))``; the until at ``t`` is
+        ``min(min φ[t, t+a), V(t+a))``.
+        """
+        values = _recurrence_to_end(self, rights, lefts[start:] if lefts is not None else None)
+        result = values[:count]
         if start > 0:
-            np.minimum(result, _sliding(np.minimum, _INF, lefts_all, start, defined), out=result)
-        return _pad_undefined(result, steps)
+            assert lefts is not None  # a > 0 and the window has samples: φ is read on [lo, lo+a)
+            before = self._sliding(np.minimum, _INF, lefts, start, count)
+            np.minimum(result, before, out=before)
+            return before
+        return result
+
+    def _until_windows(
+        self, lefts: np.ndarray | None, rights: np.ndarray, start: int, width: int, count: int
+    ) -> np.ndarray:
+        """Bounded until on ``count`` steps whose windows of ``width`` entries need not reach the end.
+
+        ``out[i] = max_{k < width} min(ψ[i+k], min_{j < k} φ[i+j])`` over the window from ``t+a``
+        (positions past the end: ``ψ = −inf``, no witness), then ``min`` with ``min φ[t, t+a)``.
+        Level ``m`` holds, for blocks of ``2^m`` steps, the until value ``U`` and the left minimum
+        ``L``; blocks compose as ``U_AB = max(U_A, min(L_A, U_B))``, ``L_AB = min(L_A, L_B)``. The
+        window is the blocks of the binary expansion of ``width``, smallest first, each folded into
+        the result as soon as its level exists, so only two levels are alive at a time.
+        """
+        needed = count - 1 + width
+        if len(rights) < needed:  # windows cut at the end: no witness past it
+            padded = self.new(needed)
+            padded[: len(rights)] = rights
+            padded[len(rights) :] = -_INF
+            rights = padded
+        # φ on [lo, lo + a + needed), +inf past the end (it is always at least one row short).
+        all_lefts = self.new(start + needed)
+        known = 0 if lefts is None else min(len(lefts), start + needed)
+        if known:
+            all_lefts[:known] = lefts[:known]
+        all_lefts[known:] = _INF
+        before = self._sliding(np.minimum, _INF, all_lefts, start, count) if start > 0 else None
+        u, low = rights[:needed], all_lefts[start : start + needed]
+        buffers = (
+            [(self.new(needed - 1), self.new(needed - 1)), (self.new(needed - 1), self.new(needed - 1))]
+            if width > 1
+            else []
+        )
+        result_u = self.new(count)
+        result_low = self.new(count) if width & (width - 1) else None  # needed only with 2+ blocks
+        scratch = self.new(count) if result_low is not None else None
+        first = True
+        offset = 0
+        block = 1
+        level = 0
+        while True:
+            if width & block:
+                u_part, low_part = u[offset : offset + count], low[offset : offset + count]
+                if first:
+                    result_u[...] = u_part
+                    if result_low is not None:
+                        result_low[...] = low_part
+                    first = False
+                else:
+                    assert result_low is not None and scratch is not None
+                    np.minimum(result_low, u_part, out=scratch)
+                    np.maximum(result_u, scratch, out=result_u)
+                    np.minimum(result_low, low_part, out=result_low)
+                offset += block
+            if block * 2 > width:
+                break
+            length = len(u) - block
+            next_u, next_low = buffers[level % 2]
+            next_u, next_low = next_u[:length], next_low[:length]
+            np.minimum(low[:length], u[block : block + length], out=next_u)
+            np.maximum(u[:length], next_u, out=next_u)
+            np.minimum(low[:length], low[block : block + length], out=next_low)
+            u, low = next_u, next_low
+            block *= 2
+            level += 1
+        if before is not None:
+            np.minimum(result_u, before, out=result_u)
+        return result_u
+
+    def _pad_undefined(self, values: np.ndarray, steps: int) -> np.ndarray:
+        """``values`` for the first steps, then NaN rows (undefined: windows past the end) up to ``steps``."""
+        if len(values) == steps:
+            return values
+        out = self.new(steps)
+        out[: len(values)] = values
+        out[len(values) :] = np.nan
+        return out
+
+
+def _recurrence_to_end(evaluator: _Evaluator, rights: np.ndarray, lefts: np.ndarray | None) -> np.ndarray:
+    """``V(r) = max(ψ(r), min(φ(r), V(r+1)))``, ``V(n−1) = ψ(n−1)``, for ``r < n = len(rights)``.
+
+    ``rights`` is ``ψ`` ``[n, B]``, ``lefts`` holds ``φ`` on at least the first ``n − 1`` rows.
+    A row-by-row loop would cost one Python step per time step; instead the rows are cut into
+    ``nb`` blocks of ``K ≈ √n`` rows and the recurrence runs on all blocks at once:
+
+    1. each block's summary, the recurrence inside it entered with ``−inf`` (``U``) and its left
+       minimum (``L``), loops over the ``K`` rows of every block together;
+    2. the value entering each block, ``V(start of block j+1)``, from the last block back:
+       ``V(start_j) = max(U_j, min(L_j, V(start_{j+1})))`` (``nb`` steps of one row each);
+    3. the recurrence inside every block again, entered with that value, writing ``V``.
+
+    Min and max only select values, so the result is exactly the row-by-row recurrence's
+    (NaN propagates to every earlier row, as there). About ``5n`` elementwise operations and
+    ``4√n`` Python steps; one output array and two ``[nb, B]`` rows of extra memory.
+    """
+    n = len(rights)
+    out = evaluator.new(n)
+    out[n - 1] = rights[n - 1]
+    if n == 1:
+        return out
+    assert lefts is not None and len(lefts) >= n - 1
+    size = max(int(math.isqrt(n - 1)), 1)
+    blocks = (n - 1) // size  # full blocks on rows [0, blocks·size); the rest is the tail
+    tail_start = blocks * size
+    for row in range(n - 2, tail_start - 1, -1):  # the tail, entered with V(n−1)
+        np.minimum(lefts[row], out[row + 1], out=out[row])
+        np.maximum(rights[row], out[row], out=out[row])
+    if blocks == 0:
+        return out
+    batch = rights.shape[1]
+    psi = rights[:tail_start].reshape(blocks, size, batch)
+    phi = lefts[:tail_start].reshape(blocks, size, batch)
+    result = out[:tail_start].reshape(blocks, size, batch)
+    summary = evaluator.new(blocks)  # U_j
+    summary[...] = psi[:, size - 1]
+    for k in range(size - 2, -1, -1):
+        np.minimum(phi[:, k], summary, out=summary)
+        np.maximum(psi[:, k], summary, out=summary)
+    low = np.minimum.reduce(phi, axis=1, out=evaluator.new(blocks))  # L_j
+    entering = evaluator.new(blocks)  # V at the first row after block j
+    entering[blocks - 1] = out[tail_start]
+    for j in range(blocks - 1, 0, -1):
+        np.minimum(low[j], entering[j], out=entering[j - 1])
+        np.maximum(summary[j], entering[j - 1], out=entering[j - 1])
+    np.minimum(phi[:, size - 1], entering, out=result[:, size - 1])
+    np.maximum(psi[:, size - 1], result[:, size - 1], out=result[:, size - 1])
+    for k in range(size - 2, -1, -1):
+        np.minimum(phi[:, k], result[:, k + 1], out=result[:, k])
+        np.maximum(psi[:, k], result[:, k], out=result[:, k])
+    return out
 
 
 def _monotone_source(node: Formula) -> tuple[Predicate, bool] | None:
@@ -444,89 +819,48 @@ def _monotone_source(node: Formula) -> tuple[Predicate, bool] | None:
     return None
 
 
-def _pad_undefined(values: np.ndarray, steps: int) -> np.ndarray:
-    """``values`` for the first steps, then NaN rows (undefined: windows past the end) up to ``steps``."""
-    if len(values) == steps:
-        return values
-    out = np.full((steps, values.shape[1]), np.nan)
-    out[: len(values)] = values
-    return out
+def _chain_key(node: Formula, increasing: bool) -> tuple:
+    """What a raw ``G``/``F`` chain computes: its windows, min-or-max kinds and signal."""
+    parts: list[object] = []
+    while isinstance(node, Always | Eventually):
+        parts.append((isinstance(node, Always) == increasing, node.interval))
+        node = node.child
+    assert isinstance(node, Predicate)
+    parts.append(node.terms[0][1])
+    return tuple(parts)
 
 
-def _reduce(combine: np.ufunc, arrays: list[np.ndarray]) -> np.ndarray:
-    result = combine(arrays[0], arrays[1])
-    for array in arrays[2:]:
-        combine(result, array, out=result)
-    return result
+def _node_keys(formula: Formula) -> dict[int, int]:
+    """``id(node)`` → an integer equal for structurally equal subformulas, for every node.
 
-
-def _sliding(combine: np.ufunc, identity: float, values: np.ndarray, width: int, count: int) -> np.ndarray:
-    """``out[i] = combine(values[i .. i+width−1])`` for ``i < count``, entries past the end = identity.
-
-    Doubling (sparse table): ``O(log width)`` passes over ``[steps, B]`` arrays.
+    Built bottom-up from each node's own fields and its children's integers, so each node is
+    hashed once in O(its own size) — hashing the frozen dataclasses themselves re-hashes whole
+    subtrees at every level.
     """
-    needed = count - 1 + width
-    if len(values) < needed:
-        padded = np.full((needed, values.shape[1]), identity)
-        padded[: len(values)] = values
-        values = padded
-    else:
-        values = values[:needed]
-    if width == 1:
-        return np.array(values[:count])
-    # level[i] = combine over values[i .. i+block−1]. Two buffers used in turn: writing a level
-    # over the one it is read from would make numpy copy the overlapping input first.
-    length = needed - 1
-    level = combine(values[:length], values[1 : length + 1])
-    spare = np.empty_like(level) if width >= 4 else level
-    block = 2
-    while block * 2 <= width:
-        length -= block
-        combine(level[:length], level[block : block + length], out=spare[:length])
-        level, spare = spare, level
-        block *= 2
-    return combine(level[:count], level[width - block : width - block + count])
-
-
-def _sliding_until(rights: np.ndarray, lefts: np.ndarray, width: int, count: int) -> np.ndarray:
-    """``out[i] = max_{k < width} min(rights[i+k], min_{j < k} lefts[i+j])`` for ``i < count``.
-
-    ``rights``/``lefts`` have at least ``count − 1 + width`` rows. Doubling over blocks of
-    ``2^m`` steps keeps ``(U_m, L_m)``: the until value and the left minimum over the block;
-    the window is then composed left to right from the blocks of the binary expansion of
-    ``width``.
-    """
-    levels = [(rights, lefts)]
-    block = 1
-    while block * 2 <= width:
-        u, low = levels[-1]
-        u_next = np.maximum(u[:-block], np.minimum(low[:-block], u[block:]))
-        low_next = np.minimum(low[:-block], low[block:])
-        levels.append((u_next, low_next))
-        block *= 2
-    result_u: np.ndarray | None = None
-    result_low: np.ndarray | None = None
-    offset = 0
-    for m in range(len(levels) - 1, -1, -1):
-        size = 1 << m
-        if not width & size:
+    ids: dict[int, int] = {}
+    classes: dict[tuple, int] = {}
+    stack: list[tuple[Formula, bool]] = [(formula, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if id(node) in ids:
             continue
-        u, low = levels[m]
-        u_part, low_part = u[offset : offset + count], low[offset : offset + count]
-        if result_u is None or result_low is None:
-            result_u, result_low = np.array(u_part), np.array(low_part)
-        else:
-            np.maximum(result_u, np.minimum(result_low, u_part), out=result_u)
-            np.minimum(result_low, low_part, out=result_low)
-        offset += size
-    assert result_u is not None  # width >= 1 has at least one bit set
-    return result_u
-
-
-#: Traces evaluated together: small enough that the temporaries of one chunk stay in cache and
-#: are reused from chunk to chunk (fresh multi-megabyte arrays cost more in page faults than in
-#: arithmetic), large enough that the per-node Python overhead is shared by many traces.
-CHUNK = 2048
+        children = node.children()
+        if not expanded and children:
+            stack.append((node, True))
+            stack.extend((child, False) for child in children if id(child) not in ids)
+            continue
+        match node:
+            case Predicate(terms=terms, op=op, bound=bound):
+                own: tuple = ("p", terms, op, bound)
+            case Const(value=value):
+                own = ("c", value)
+            case Always(interval=interval) | Eventually(interval=interval) | Until(interval=interval):
+                own = (type(node).__name__, interval)
+            case _:
+                own = (type(node).__name__,)
+        signature = (own, tuple(ids[id(child)] for child in children))
+        ids[id(node)] = classes.setdefault(signature, len(classes))
+    return ids
 
 
 def _evaluate(
@@ -540,21 +874,27 @@ def _evaluate(
         reads = {}
         _plan(formula, 0, last, last, reads, strict=False)
     result = np.empty((batch, last + 1) if trace else (batch,))
-    for chunk_start in range(0, batch, CHUNK):
-        chunk = array[chunk_start : chunk_start + CHUNK]
-        series = {}
-        for name, (first, final) in reads.items():
-            # One strided gather per signal into a contiguous time-major block.
-            values = np.array(chunk[:, first : final + 1, columns[name]].T, order="C")
-            if not np.isfinite(values).all():
-                _report_non_finite(chunk[:, first : final + 1], columns, name, first, chunk_start)
-            series[name] = (first, values)
-        evaluator = _Evaluator(series, last, chunk.shape[0], boolean)
-        stop = chunk_start + chunk.shape[0]
-        if trace:
-            result[chunk_start:stop] = evaluator.values(formula, 0, last).T
-        else:
-            result[chunk_start:stop] = evaluator.values(formula, 0, 0)[0]
+    keys = _node_keys(formula)
+    longest = max((final - first + 1 for first, final in reads.values()), default=1)
+    per_chunk = max(1, min(CHUNK, CHUNK_ELEMENTS // max(longest, last + 1 if trace else 1)))
+    pool = _pool()
+    for chunk_start in range(0, batch, per_chunk):
+        chunk = array[chunk_start : chunk_start + per_chunk]
+        evaluator = _Evaluator(last, chunk.shape[0], boolean, keys, pool)
+        try:
+            for name, (first, final) in reads.items():
+                # One strided gather per signal into a contiguous time-major block.
+                values = evaluator.gather(chunk, columns[name], first, final)
+                if not (np.isfinite(values.min()) and np.isfinite(values.max())):
+                    _report_non_finite(chunk[:, first : final + 1], columns, name, first, chunk_start)
+                evaluator.series[name] = (first, values)
+            stop = chunk_start + chunk.shape[0]
+            if trace:
+                result[chunk_start:stop] = evaluator.values(formula, 0, last).T
+            else:
+                result[chunk_start:stop] = evaluator.values(formula, 0, 0)[0]
+        finally:
+            evaluator.release()
     return result
 
 

@@ -301,14 +301,22 @@ class CompiledFormula(nn.Module):
         return f"{self.formula}, features={list(self.feature_names)}, beta={self.beta}, h={self.h}"
 
     def minimum_length(self) -> int:
-        """The fewest samples (T+1) on which the value at t = 0 is defined."""
-        for length in range(1, self.horizon_needed + 2):
+        """The fewest samples (T+1) on which the value at t = 0 is defined.
+
+        A binary search over ``1 .. horizon_needed + 1``: a longer signal only moves the end of
+        every window out, so once defined the value stays defined. Each probe is a check of
+        integer ranges (no signal is built), so a horizon of 10¹⁸ costs 60 probes.
+        """
+        low, high = 1, self.horizon_needed + 1  # defined at `high` (every window fits)
+        while low < high:
+            middle = (low + high) // 2
             try:
-                self._check_defined(length)
+                self._check_defined(middle)
             except EvaluationError:
-                continue
-            return length
-        return self.horizon_needed + 1
+                low = middle + 1
+            else:
+                high = middle
+        return low
 
     def forward(
         self, signals: torch.Tensor | np.ndarray, *, hard: bool = False, trace: bool = False
@@ -373,7 +381,9 @@ class CompiledFormula(nn.Module):
 
     def _check_defined(self, length: int) -> None:
         """Raise EvaluationError (the exact monitor's message) if t = 0 needs a window past the end."""
-        self._defined_steps(length)
+        from stlgan.formula.robustness import check_defined  # numpy only
+
+        check_defined(self.formula, length)
 
     def _defined_steps(self, length: int) -> np.ndarray:
         """bool ``[length]``: the steps whose value does not depend on a window past the end.
@@ -492,7 +502,14 @@ class _Evaluator:
         raise TypeError(f"unknown IR node {type(node).__name__}")
 
     def _bounds(self, start: int, end: int | None, lo: int) -> tuple[int, int]:
-        return (start, self.last - lo) if end is None else (start, end)
+        """``(a, b)`` of a window needed from step ``lo`` on, ``b`` clipped to the trace.
+
+        Every window from a step ``>= lo`` ends by ``T``, so a longer one reads nothing more:
+        clipping before any tensor is sized from it keeps ``G[0,10^18]`` as cheap as ``G[0,T]``.
+        """
+        if end is None:
+            return start, self.last - lo
+        return start, max(min(end, self.last - lo), start)
 
     def _pad_steps(self, values: torch.Tensor, steps: int) -> torch.Tensor:
         """Append placeholder zeros for the undefined steps after the defined ones."""

@@ -359,3 +359,173 @@ def test_temporal_chains_over_one_signal_match_the_reference_with_ties(formula: 
         got = robustness(formula, trace[None], NAMES, trace=True)[0]
         np.testing.assert_array_equal(got, [math.nan if v is None else v for v in want])
         assert satisfied(formula, trace[None], NAMES)[0] == reference(formula, trace, 0, NAMES, boolean=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Long traces, chunks, windows longer than the trace, memory
+
+
+@settings(max_examples=40, derandomize=True, deadline=None)
+@given(
+    formula=formulas(max_depth=2, max_horizon=30),
+    length=st.integers(30, 70),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_long_traces_in_small_chunks_match_the_plain_reference(
+    formula: Formula, length: int, seed: int
+) -> None:
+    # Traces longer than any window (the until's block recurrence runs several blocks, windows
+    # that reach the end and windows that do not both occur), and chunks of one trace.
+    module = importlib.import_module("stlgan.formula.robustness")
+    rng = np.random.default_rng(seed)
+    signals = np.round(rng.normal(0.0, 2.0, size=(2, length, len(SIGNALS))) * 2) / 2
+    expected = [[reference(formula, trace, t) for t in range(length)] for trace in signals]
+    want = np.array([[math.nan if v is None else v for v in row] for row in expected])
+    original = module.CHUNK_ELEMENTS
+    module.CHUNK_ELEMENTS = 8  # one trace per chunk
+    try:
+        if expected[0][0] is None:  # undefined at t = 0: refused (tested against rtamt elsewhere)
+            with pytest.raises(EvaluationError):
+                robustness(formula, signals, SIGNALS, trace=True)
+            return
+        got = robustness(formula, signals, SIGNALS, trace=True)
+    finally:
+        module.CHUNK_ELEMENTS = original
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("interval", "gap"),
+    [
+        (None, 0),
+        (Interval(0, 7), 0),
+        (Interval(0, 7), 4),
+        (Interval(3, 11), 4),
+        (Interval(2, 150), 0),
+        (Interval(2, 10**6), 0),  # every window reaches the end: the recurrence, after a = 2 steps
+    ],
+)
+def test_until_on_long_traces_matches_the_recurrence(interval: Interval | None, gap: int, rng) -> None:
+    # ρ(t) = max(ψ(t), min(φ(t), ρ(t+1))), ρ(T) = ψ(T), written out step by step, with the window
+    # [a, b] applied by brute force. ψ = G[gap, 6] (y < 1): with gap > 0 it is undefined (NaN) at
+    # the last steps, and so are the untils that need it there.
+    length = 600
+    signals = np.round(rng.normal(size=(3, length, 2)) * 2) / 2
+    left, right = pred("x", ">", -1.0), Always(pred("y", "<", 1.0), Interval(gap, 6))
+    got = robustness(Until(left, right, interval), signals, NAMES, trace=True)
+    phi = 1.0 + signals[:, :, 0]
+    psi = np.full((3, length), np.nan)
+    for t in range(length - gap):
+        psi[:, t] = np.min(1.0 - signals[:, t + gap : min(t + 6, length - 1) + 1, 1], axis=1)
+    a, b = (0, length) if interval is None else (interval.start, interval.end)
+    want = np.full((3, length), np.nan)
+    for t in range(length - a):
+        best = np.full(3, -np.inf)
+        hold = np.min(phi[:, t : t + a], axis=1) if a else np.full(3, np.inf)
+        for witness in range(t + a, min(t + b, length - 1) + 1):
+            best = np.maximum(best, np.minimum(psi[:, witness], hold))
+            hold = np.minimum(hold, phi[:, witness])
+        want[:, t] = best
+    np.testing.assert_array_equal(got, want)
+    assert np.isnan(got[:, -1]).all() == (gap > 0 or a > 0)
+
+
+def test_windows_longer_than_the_trace_are_clipped_before_allocating() -> None:
+    import tracemalloc
+
+    trace = signal([1.0, -2.0, 3.0, 0.5])
+    x = pred("x", ">", -100.0)
+    cases = [
+        (Always(x, Interval(0, 10**18)), Always(x, Interval(0, 3))),
+        (
+            Eventually(Always(x, Interval(0, 1_000_000)), Interval(0, 2)),
+            Eventually(Always(x), Interval(0, 2)),
+        ),
+        (Until(x, pred("y", ">", 0.0), Interval(1, 10**18)), Until(x, pred("y", ">", 0.0), Interval(1, 3))),
+    ]
+    for huge, clipped in cases:
+        tracemalloc.start()
+        try:
+            values = robustness(huge, trace, NAMES, trace=True)
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 1 << 20, huge
+        np.testing.assert_array_equal(values, robustness(clipped, trace, NAMES, trace=True))
+        assert satisfied(huge, trace, NAMES)[0] == satisfied(clipped, trace, NAMES)[0]
+
+
+@pytest.mark.parametrize(
+    "text", ["(x > 0) U[0,900] (y > 1)", "(x > 0) U[10,4000] (y > 1)", "(x > 0) U (y > 1)"]
+)
+@pytest.mark.parametrize("trace", [False, True])
+def test_memory_beside_the_input_is_bounded_by_the_chunk(text: str, trace: bool, monkeypatch) -> None:
+    import tracemalloc
+
+    from stlgan.formula.parser import parse
+
+    module = importlib.import_module("stlgan.formula.robustness")
+    monkeypatch.setattr(module, "CHUNK_ELEMENTS", 1 << 14)  # chunks of 3 traces of 5,001 steps
+    signals = np.random.default_rng(0).normal(size=(96, 5001, 2))
+    formula = parse(text)
+    tracemalloc.start()
+    try:
+        robustness(formula, signals, NAMES, trace=trace)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    result = signals.shape[0] * signals.shape[1] * 8 if trace else 0
+    chunk_array = (1 << 14) * 8  # bytes of one chunk-sized array
+    # A bounded number of chunk-sized arrays, whatever the window and the number of traces (the
+    # input is 7.7 MB, 60 chunk arrays).
+    assert peak - result < 16 * chunk_array
+
+
+def test_reused_buffers_never_leak_values_between_calls(rng) -> None:
+    import threading
+
+    formulas_and_signals = [
+        (Until(pred("x", ">", 0.0), pred("y", ">", 0.5), Interval(1, 6)), rng.normal(size=(40, 30, 2))),
+        (
+            Always(Eventually(pred("x", "<", 0.2), Interval(0, 3)), Interval(2, 9)),
+            rng.normal(size=(7, 30, 2)),
+        ),
+        (
+            Or((pred("x", ">", 1.0), Until(pred("y", ">", -1.0), pred("x", ">", 0.0)))),
+            rng.normal(size=(40, 31, 2)),
+        ),
+    ]
+    first = [robustness(f, s, NAMES, trace=True) for f, s in formulas_and_signals]
+    again = [robustness(f, s, NAMES, trace=True) for f, s in reversed(formulas_and_signals)][::-1]
+    for a, b in zip(first, again, strict=True):
+        np.testing.assert_array_equal(a, b)
+    results: dict[int, list[np.ndarray]] = {}
+
+    def work(index: int) -> None:
+        results[index] = [robustness(f, s, NAMES, trace=True) for f, s in formulas_and_signals * 5]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(3)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for index in range(3):
+        for got, want in zip(results[index], first * 5, strict=True):
+            np.testing.assert_array_equal(got, want)
+
+
+def test_a_wide_flat_formula_is_evaluated_whole() -> None:
+    # 100,000 conjuncts: the evaluation is linear in the formula (the nodes are keyed in O(1)).
+    conjuncts = tuple(pred("x", ">", -float(i)) for i in range(100_000))
+    trace = signal([1.0, 2.0])
+    assert robustness(And(conjuncts), trace, NAMES)[0] == 1.0
+    assert robustness(And((*conjuncts, pred("y", ">", 0.5))), trace, NAMES)[0] == -0.5
+
+
+def test_check_defined_needs_no_signal() -> None:
+    from stlgan.formula.robustness import check_defined
+
+    check_defined(Always(pred("x", ">", 0.0), Interval(0, 10**18)), 5)
+    check_defined(Eventually(pred("x", ">", 0.0), Interval(10**12, 10**12)), 10**12 + 1)
+    with pytest.raises(EvaluationError, match="past the end of the signal"):
+        check_defined(Eventually(pred("x", ">", 0.0), Interval(10**12, 10**12)), 10**12)

@@ -250,3 +250,38 @@ def test_example_driving_formula_compiles(rng):
     exact = robustness(formula, x, names)
     np.testing.assert_allclose(compiled(torch.tensor(x), hard=True).numpy(), exact, atol=1e-12)
     assert np.array_equal(np.sign(compiled(torch.tensor(x)).numpy()), np.sign(exact))
+
+
+def test_windows_longer_than_the_trace_are_clipped_before_allocating(rng):
+    # G[0,10^18] on 6 samples must cost what G[0,5] costs (it used to size tensors by the window).
+    x = torch.as_tensor(rng.normal(size=(3, 6, len(SIGNALS))))
+    cases = [
+        (Always(gt("x", -100.0), Interval(0, 10**18)), Always(gt("x", -100.0), Interval(0, 5))),
+        (
+            Eventually(Always(gt("x", 0.0), Interval(0, 1_000_000)), Interval(0, 2)),
+            Eventually(Always(gt("x", 0.0)), Interval(0, 2)),
+        ),
+        (
+            Until(gt("x", 0.0), lt("y", 0.5), Interval(1, 10**18)),
+            Until(gt("x", 0.0), lt("y", 0.5), Interval(1, 5)),
+        ),
+    ]
+    for huge, clipped in cases:
+        a, b = compile_formula(huge, SIGNALS), compile_formula(clipped, SIGNALS)
+        for hard in (True, False):
+            torch.testing.assert_close(a(x, hard=hard), b(x, hard=hard), rtol=0, atol=0)
+            torch.testing.assert_close(
+                a(x, hard=hard, trace=True), b(x, hard=hard, trace=True), rtol=0, atol=0, equal_nan=True
+            )
+        assert a.minimum_length() == 1 if huge.interval.start == 0 else a.minimum_length() == 2
+
+
+def test_minimum_length_of_a_far_window_is_found_without_building_signals():
+    far = compile_formula(Eventually(gt("x", 0.0), Interval(10**12, 10**12 + 5)), SIGNALS)
+    assert far.minimum_length() == 10**12 + 1
+    nested = compile_formula(Always(Eventually(gt("x", 0.0), Interval(3, 3)), Interval(0, 5)), SIGNALS)
+    assert nested.minimum_length() == 9  # G needs F up to step 5, F reads step 5 + 3 = 8
+    for length in range(1, 9):
+        with pytest.raises(EvaluationError):
+            nested(torch.zeros(1, length, len(SIGNALS)))
+    nested(torch.zeros(1, 9, len(SIGNALS)))

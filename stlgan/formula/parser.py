@@ -115,8 +115,15 @@ def _grammar_text() -> str:
 
 @functools.cache
 def _lark() -> Lark:
-    """The LALR parser, built once from the grammar (:func:`_grammar_text`)."""
-    return Lark(_grammar_text(), parser="lalr", propagate_positions=True, maybe_placeholders=True)
+    """The LALR parser of the grammar (:func:`_grammar_text`), made once per process.
+
+    Its tables come pre-built from :mod:`stlgan.formula.tables` (committed, a few milliseconds to
+    load) when they match the grammar and the installed lark; otherwise lark builds them from the
+    grammar.
+    """
+    from stlgan.formula.tables import load_parser
+
+    return load_parser(_grammar_text())
 
 
 def parse(text: str, *, source: str = "<formula>") -> Formula:

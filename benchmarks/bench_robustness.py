@@ -1,23 +1,40 @@
-"""Exact robustness throughput: stlgan's vectorised monitor against rtamt, side by side.
+"""Exact robustness: throughput against rtamt, against the memory-bandwidth bound, and on long traces.
 
-Two formulas from issue 2, each on the same N seeded random traces of 58 steps and 4 signals
-(``p_eg, v_eg, p_ot, v_ot``):
+Three measurements, each a mode of this script:
 
-- the self-driving formula of the paper's appendix (``examples/formulas/driving.stl``);
-- a nested one, ``G[0,40] F[0,10] (v_eg > 1)``.
+``rtamt`` (default)
+    Every formula of :data:`FORMULAS` on the same N seeded random traces of 58 steps and 4
+    signals (``p_eg, v_eg, p_ot, v_ot``). stlgan evaluates all N traces in one call (median of
+    several repeats); rtamt, an interpreter over Python lists, is timed on the first ``--rtamt-n``
+    traces (one ``evaluate`` per trace, the spec parsed once), and its values there are compared
+    with stlgan's.
 
-stlgan evaluates all N traces in one call (median of several repeats). rtamt, an interpreter over
-Python lists, is timed on the first ``--rtamt-n`` traces (one ``evaluate`` per trace, the spec
-parsed once), and its values there are compared with stlgan's to 1e-9.
+``bandwidth``
+    Every formula on 10⁶ traces (1.86 GB of float64), against the memory-bandwidth bound measured
+    here, on this machine, in the same process: the best rate of reading a large array
+    (``np.max`` and ``np.sum`` over the input itself). A formula must at least read the part of
+    the input it depends on once: the steps it reads, times all 4 signals, since the signals of
+    one step share cache lines. The bound is that many bytes at the measured rate; the fraction
+    is the bound's time over the call's time.
 
+``long``
+    Until, bounded and unbounded, on 1,000 traces of 50,001 steps and 4 signals (1.6 GB): the
+    peak resident memory of a fresh process that makes the input (in blocks) and calls the
+    monitor, as a multiple of the input, and the throughput (median over the calls, the first
+    included). ``--against-n`` gives the other checkout fewer traces where its memory would not
+    fit (its peak is a fixed multiple of the input, as all its work is one chunk).
+
+Every measurement runs in a fresh subprocess per formula. With ``--against DIR`` each one also
+runs with ``PYTHONPATH=DIR`` (another checkout of stlgan, e.g. the code before a change),
+interleaved with this tree's, so that both see the same load; the ratios are the figures.
 Both wall-clock and CPU (process) time are measured: on a shared machine other processes inflate
-wall time, while CPU time counts only the cycles this process used. The load average at the start
-is printed so that the figures can be judged.
+wall time, while CPU time counts only the cycles this process got. The load average is printed.
 
 Usage::
 
-    python benchmarks/bench_robustness.py            # N = 10,000, rtamt on 300
-    python benchmarks/bench_robustness.py --n 2000 --rtamt-n 50 --repeats 5   # quick
+    python benchmarks/bench_robustness.py                                   # vs rtamt, N = 10,000
+    python benchmarks/bench_robustness.py --mode bandwidth --against ../base
+    python benchmarks/bench_robustness.py --mode long --against ../base
 """
 
 from __future__ import annotations
@@ -27,31 +44,73 @@ import json
 import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from stlgan.formula import parse, parse_file, to_string
-from stlgan.formula.robustness import robustness
-
 NAMES = ("p_eg", "v_eg", "p_ot", "v_ot")
 STEPS = 58
+LONG_STEPS = 50_001
 ROOT = Path(__file__).resolve().parent.parent
 
+#: The exact-monitor cases: label → formula text (``@driving`` = examples/formulas/driving.stl).
+FORMULAS = {
+    "driving (appendix)": "@driving",
+    "nested G[0,40] F[0,10]": "G[0,40] F[0,10] (v_eg > 1)",
+    "linear, 2 signals": "G[0,50] (p_eg - p_ot > -30) | F[5,40] (v_eg - 0.5*v_ot < 1)",
+    "until, bounded": "(v_eg > 0.5) U[5,30] (p_eg - p_ot > 3)",
+    "until, unbounded": "(v_eg > 0.5) U (p_eg > 15)",
+}
+LONG_FORMULAS = {
+    "until, bounded [0,1000]": "(v_eg > 0.5) U[0,1000] (p_eg > 15)",
+    "until, bounded [10,40000]": "(v_eg > 0.5) U[10,40000] (p_eg > 15)",
+    "until, unbounded": "(v_eg > 0.5) U (p_eg > 15)",
+}
 
-def random_traces(n: int, seed: int = 0) -> np.ndarray:
-    """``[n, 58, 4]`` float64: positions integrate speeds; speeds are random walks around 0..6."""
+
+def random_traces(n: int, seed: int = 0, steps: int = STEPS) -> np.ndarray:
+    """``[n, steps, 4]`` float64: positions integrate speeds; speeds are random walks around 0..6.
+
+    Filled in blocks of traces, so that making the input never needs much more memory than it.
+    """
     rng = np.random.default_rng(seed)
-    speeds = np.clip(
-        rng.uniform(0.0, 6.0, size=(n, 1, 2)) + np.cumsum(rng.normal(0, 0.3, (n, STEPS, 2)), 1), -1, 8
-    )
-    positions = np.cumsum(speeds * 0.1, axis=1) + rng.uniform(0.0, 20.0, size=(n, 1, 2))
-    return np.stack([positions[..., 0], speeds[..., 0], positions[..., 1], speeds[..., 1]], axis=-1)
+    out = np.empty((n, steps, 4))
+    block = max(1, (1 << 22) // steps)
+    for first in range(0, n, block):
+        m = min(block, n - first)
+        speeds = rng.uniform(0.0, 6.0, size=(m, 1, 2)) + np.cumsum(rng.normal(0, 0.3, (m, steps, 2)), 1)
+        speeds = np.clip(speeds, -1, 8)
+        positions = np.cumsum(speeds * 0.1, axis=1) + rng.uniform(0.0, 20.0, size=(m, 1, 2))
+        out[first : first + m] = np.stack(
+            [positions[..., 0], speeds[..., 0], positions[..., 1], speeds[..., 1]], axis=-1
+        )
+    return out
 
 
-def time_stlgan(formula, signals: np.ndarray, repeats: int) -> tuple[float, float, np.ndarray]:
-    """Median wall and CPU seconds of one batched call over all traces, and its result."""
+def load_formula(text: str):
+    from stlgan.formula import parse, parse_file
+
+    if text == "@driving":
+        return parse_file(ROOT / "examples" / "formulas" / "driving.stl")
+    return parse(text)
+
+
+def steps_read(formula, steps: int) -> int:
+    """How many steps of the input the value at t = 0 depends on (first to last step read)."""
+    from stlgan.formula.robustness import _plan
+
+    reads: dict[str, tuple[int, int]] = {}
+    _plan(formula, 0, 0, steps - 1, reads, strict=True)
+    return max(final for _, final in reads.values()) - min(first for first, _ in reads.values()) + 1
+
+
+def timed_calls(formula, signals: np.ndarray, repeats: int) -> tuple[float, float, np.ndarray]:
+    """Median wall and CPU seconds of one call over all traces (after a warm-up), and its result."""
+    from stlgan.formula.robustness import robustness
+
     values = robustness(formula, signals, NAMES)  # warm-up
     wall, cpu = [], []
     for _ in range(repeats):
@@ -62,9 +121,25 @@ def time_stlgan(formula, signals: np.ndarray, repeats: int) -> tuple[float, floa
     return statistics.median(wall), statistics.median(cpu), values
 
 
+def read_rate(signals: np.ndarray, repeats: int = 5) -> tuple[float, float]:
+    """Bytes per second (wall, CPU) of the fastest full read of ``signals``: np.max or np.sum."""
+    best_wall = best_cpu = 0.0
+    for reduce in (np.max, np.sum):
+        for _ in range(repeats):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            reduce(signals)
+            cpu = time.process_time() - start_cpu
+            wall = time.perf_counter() - start
+            best_wall = max(best_wall, signals.nbytes / wall)
+            best_cpu = max(best_cpu, signals.nbytes / max(cpu, 1e-9))
+    return best_wall, best_cpu
+
+
 def time_rtamt(formula, signals: np.ndarray) -> tuple[float, float, np.ndarray]:
     """Wall and CPU seconds for rtamt to evaluate every trace (spec parsed once), and its values."""
     import rtamt
+
+    from stlgan.formula import to_string
 
     spec = rtamt.StlDiscreteTimeSpecification()
     for name in NAMES:
@@ -83,67 +158,144 @@ def time_rtamt(formula, signals: np.ndarray) -> tuple[float, float, np.ndarray]:
     return time.perf_counter() - start, cpu, np.array(values, dtype=float)
 
 
+# --------------------------------------------------------------------------------------------
+# Workers: one measurement in a fresh process
+
+
+def worker(job: dict) -> dict:
+    formula = load_formula(job["formula"])
+    if job["mode"] == "rtamt":
+        signals = random_traces(job["n"], job["seed"])
+        wall, cpu, ours = timed_calls(formula, signals, job["repeats"])
+        rtamt_wall, rtamt_cpu, theirs = time_rtamt(formula, signals[: job["rtamt_n"]])
+        return {
+            "traces_per_s": job["n"] / wall,
+            "traces_per_cpu_s": job["n"] / cpu,
+            "rtamt_traces_per_s": job["rtamt_n"] / rtamt_wall,
+            "rtamt_traces_per_cpu_s": job["rtamt_n"] / rtamt_cpu,
+            "max_abs_difference": float(np.max(np.abs(ours[: job["rtamt_n"]] - theirs))),
+        }
+    if job["mode"] == "bandwidth":
+        signals = random_traces(job["n"], job["seed"])
+        rate_wall, rate_cpu = read_rate(signals)
+        wall, cpu, _ = timed_calls(formula, signals, job["repeats"])
+        needed = job["n"] * steps_read(formula, STEPS) * len(NAMES) * 8
+        return {
+            "read_GB_per_s": rate_wall / 1e9,
+            "read_GB_per_cpu_s": rate_cpu / 1e9,
+            "bytes_needed": needed,
+            "ms_per_call": wall * 1e3,
+            "cpu_ms_per_call": cpu * 1e3,
+            "fraction_wall": (needed / rate_wall) / wall,
+            "fraction_cpu": (needed / rate_cpu) / cpu,
+        }
+    # long: peak memory (the process's peak resident size: the input is made in blocks, so before
+    # the call it holds little more than the input), then the throughput
+    import resource
+
+    from stlgan.formula.robustness import robustness
+
+    signals = random_traces(job["n"], job["seed"], LONG_STEPS)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    walls, cpus = [], []
+    for repeat in range(max(job["repeats"], 1)):
+        start, start_cpu = time.perf_counter(), time.process_time()
+        robustness(formula, signals, NAMES, trace=job["trace"])
+        cpus.append(time.process_time() - start_cpu)
+        walls.append(time.perf_counter() - start)
+        if repeat == 0:
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    return {
+        "input_GB": signals.nbytes / 1e9,
+        "peak_rss_over_input_before_call": before / signals.nbytes,
+        "peak_rss_over_input": peak / signals.nbytes,
+        "traces_per_s": job["n"] / statistics.median(walls),
+        "traces_per_cpu_s": job["n"] / statistics.median(cpus),
+    }
+
+
+def run_worker(job: dict, tree: Path | None) -> dict:
+    env = dict(os.environ)
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree)
+    out = subprocess.run(
+        [sys.executable, __file__, "--worker", json.dumps(job)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if out.returncode != 0:
+        raise SystemExit(f"worker failed ({tree or 'this tree'}): {out.stderr.strip()}")
+    return json.loads(out.stdout)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=10_000, help="traces for stlgan (default 10,000)")
+    parser.add_argument("--mode", choices=("rtamt", "bandwidth", "long"), default="rtamt")
+    parser.add_argument("--n", type=int, help="traces (default 10,000; bandwidth 10^6; long 1,000)")
     parser.add_argument("--rtamt-n", type=int, default=300, help="traces for rtamt (default 300)")
-    parser.add_argument("--repeats", type=int, default=15, help="timed repeats for stlgan (median)")
+    parser.add_argument("--repeats", type=int, help="timed repeats (median; default 15, 5, 3)")
+    parser.add_argument("--trace", action="store_true", help="long mode: the value at every step")
+    parser.add_argument("--against", type=Path, help="another stlgan checkout, measured interleaved")
+    parser.add_argument("--against-n", type=int, help="traces for the other checkout (default: --n)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    parser.add_argument("--worker", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.worker:
+        print(json.dumps(worker(json.loads(args.worker))))
+        return
 
-    signals = random_traces(args.n, args.seed)
-    formulas = {
-        "driving (appendix)": parse_file(ROOT / "examples" / "formulas" / "driving.stl"),
-        "nested G[0,40] F[0,10]": parse("G[0,40] F[0,10] (v_eg > 1)"),
-    }
-    load = os.getloadavg()[0]
+    n = args.n or {"rtamt": 10_000, "bandwidth": 1_000_000, "long": 1_000}[args.mode]
+    repeats = args.repeats or {"rtamt": 15, "bandwidth": 5, "long": 2}[args.mode]
+    formulas = LONG_FORMULAS if args.mode == "long" else FORMULAS
+    trees: dict[str, Path | None] = {"this tree": None}
+    if args.against:
+        trees["against"] = args.against.resolve()
+    load_start = os.getloadavg()
     rows = []
-    for label, formula in formulas.items():
-        ours_wall, ours_cpu, ours = time_stlgan(formula, signals, args.repeats)
-        rtamt_wall, rtamt_cpu, theirs = time_rtamt(formula, signals[: args.rtamt_n])
-        deviation = float(np.max(np.abs(ours[: args.rtamt_n] - theirs)))
-        rows.append(
-            {
-                "formula": label,
-                "stlgan_traces_per_s": args.n / ours_wall,
-                "stlgan_traces_per_cpu_s": args.n / ours_cpu,
-                "stlgan_ms_per_call": ours_wall * 1e3,
-                "rtamt_traces_per_s": args.rtamt_n / rtamt_wall,
-                "rtamt_traces_per_cpu_s": args.rtamt_n / rtamt_cpu,
-                "speedup_wall": (args.n / ours_wall) / (args.rtamt_n / rtamt_wall),
-                "speedup_cpu": (args.n / ours_cpu) / (args.rtamt_n / rtamt_cpu),
-                "max_abs_difference": deviation,
-                "agree_1e-9": deviation <= 1e-9,
-                "satisfied_fraction": float(np.mean(ours > 0)),
-            }
-        )
+    for label, text in formulas.items():
+        job = {
+            "mode": args.mode,
+            "formula": text,
+            "n": n,
+            "rtamt_n": args.rtamt_n,
+            "repeats": repeats,
+            "seed": args.seed,
+            "trace": args.trace,
+        }
+        row = {"formula": label}
+        for name, tree in trees.items():
+            row[name] = run_worker({**job, "n": args.against_n or n} if tree else job, tree)
+        rows.append(row)
+    load_end = os.getloadavg()
     python = f"Python {platform.python_version()}, numpy {np.__version__}"
     machine = f"{platform.machine()}, {os.cpu_count()} CPUs, {python}"
+    report = {
+        "mode": args.mode,
+        "n": n,
+        "trees": {name: str(tree or ROOT) for name, tree in trees.items()},
+        "machine": machine,
+        "load_average_start": load_start,
+        "load_average_end": load_end,
+        "rows": rows,
+    }
     if args.json:
-        report = {
-            "n": args.n,
-            "rtamt_n": args.rtamt_n,
-            "machine": machine,
-            "load_average": load,
-            "rows": rows,
-        }
         print(json.dumps(report, indent=2))
         return
-    print(f"N = {args.n} traces x {STEPS} steps x {len(NAMES)} signals; rtamt on {args.rtamt_n} traces")
-    print(f"{machine}; load average {load:.2f} at start")
-    print(
-        f"{'formula':<24} {'stlgan/s wall':>14} {'stlgan/s cpu':>13} "
-        f"{'rtamt/s wall':>13} {'rtamt/s cpu':>12} "
-        f"{'ratio wall':>11} {'ratio cpu':>10} {'max |diff|':>10}"
-    )
+    print(f"mode {args.mode}, N = {n}; {machine}")
+    print(f"load average {load_start[0]:.2f} at start, {load_end[0]:.2f} at end")
+    for name, tree in report["trees"].items():
+        print(f"  {name}: {tree}")
     for row in rows:
-        print(
-            f"{row['formula']:<24} {row['stlgan_traces_per_s']:>14,.0f} "
-            f"{row['stlgan_traces_per_cpu_s']:>13,.0f} "
-            f"{row['rtamt_traces_per_s']:>13,.0f} {row['rtamt_traces_per_cpu_s']:>12,.0f} "
-            f"{row['speedup_wall']:>10,.0f}x {row['speedup_cpu']:>9,.0f}x {row['max_abs_difference']:>10.1e}"
-        )
+        print(row["formula"])
+        for name in trees:
+            cells = ", ".join(
+                f"{key} {value:,.3g}" if isinstance(value, float) else f"{key} {value}"
+                for key, value in row[name].items()
+            )
+            print(f"  {name:10s} {cells}")
 
 
 if __name__ == "__main__":

@@ -1,46 +1,71 @@
 """Start-up time of ``stlgan fmt`` against ``python -c pass``, and in-process parse/print speed.
 
 ``stlgan fmt`` must not import torch, so a shell pipeline of formula commands starts fast. This
-prints the median wall time (and the spread) of each command over ``--runs`` fresh processes, run
-round-robin so that a burst of load on the machine hits every command alike.
+prints, for each command over ``--runs`` fresh processes run round-robin (so that a burst of load
+on the machine hits every command alike), the median wall time and the median CPU time of the
+child process (user + system, from the kernel's accounting: on a shared machine it counts only
+the cycles the process got), each also as a multiple of ``python -c pass``.
+
+With ``--against DIR`` the stlgan commands also run with ``PYTHONPATH=DIR`` (another checkout,
+e.g. the code before a change), interleaved with this tree's.
 
 Run when the machine is quiet::
 
-    python benchmarks/bench_startup.py --runs 15
+    python benchmarks/bench_startup.py --runs 15 --against ../base
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 DRIVING = ROOT / "examples" / "formulas" / "driving.stl"
+NEUTRAL = Path(tempfile.gettempdir())  # a folder with no stlgan package in it
 
 
-def commands() -> dict[str, list[str]]:
+def commands(against: Path | None = None) -> dict[str, tuple[list[str], dict[str, str]]]:
+    """Label → (argv, environment) of every timed command.
+
+    They run from a neutral folder: ``python -m`` puts the current folder first on ``sys.path``,
+    which would shadow ``PYTHONPATH``.
+    """
     python = sys.executable
-    return {
-        "python -c pass": [python, "-c", "pass"],
+    here = {**os.environ, "PYTHONPATH": str(ROOT)}
+    stlgan = {
         "stlgan --help (CLI alone)": [python, "-m", "stlgan", "--help"],
         "stlgan fmt driving.stl": [python, "-m", "stlgan", "fmt", str(DRIVING)],
         "stlgan edit driving.stl --simplify": [python, "-m", "stlgan", "edit", str(DRIVING), "--simplify"],
-        "python -c 'import torch' (reference)": [python, "-c", "import torch"],
     }
+    table = {"python -c pass": ([python, "-c", "pass"], here)}
+    for label, argv in stlgan.items():
+        table[label] = (argv, here)
+        if against is not None:
+            table[f"{label} [against]"] = (argv, {**os.environ, "PYTHONPATH": str(against)})
+    table["python -c 'import torch' (reference)"] = ([python, "-c", "import torch"], here)
+    return table
 
 
-def time_processes(runs: int) -> dict[str, list[float]]:
-    timings: dict[str, list[float]] = {name: [] for name in commands()}
+def time_processes(runs: int, against: Path | None = None) -> dict[str, list[tuple[float, float]]]:
+    """Label → [(wall seconds, child CPU seconds)] over ``runs`` round-robin rounds."""
+    table = commands(against)
+    timings: dict[str, list[tuple[float, float]]] = {name: [] for name in table}
     for _ in range(runs):
-        for name, argv in commands().items():
+        for name, (argv, env) in table.items():
+            before = os.times()
             start = time.perf_counter()
-            subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
-            timings[name].append(time.perf_counter() - start)
+            subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, cwd=NEUTRAL, env=env)
+            wall = time.perf_counter() - start
+            after = os.times()
+            cpu = after.children_user - before.children_user + after.children_system - before.children_system
+            timings[name].append((wall, cpu))
     return timings
 
 
@@ -65,20 +90,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=15, help="fresh processes per command (>= 10)")
     parser.add_argument("--repeats", type=int, default=2000, help="in-process parse/print repetitions")
+    parser.add_argument("--against", type=Path, help="another stlgan checkout, timed interleaved")
     args = parser.parse_args()
 
     print(
-        f"machine: {platform.machine()}, {platform.processor() or 'cpu'}, Python {platform.python_version()}"
+        f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}; "
+        f"load average {os.getloadavg()[0]:.2f} at start"
     )
-    timings = time_processes(args.runs)
-    baseline = statistics.median(timings["python -c pass"])
-    print(f"\n{'command':40s} {'median ms':>10s} {'min ms':>8s} {'max ms':>8s} {'- baseline':>11s}")
+    timings = time_processes(args.runs, args.against.resolve() if args.against else None)
+    base_wall = statistics.median(w for w, _ in timings["python -c pass"])
+    base_cpu = statistics.median(c for _, c in timings["python -c pass"])
+    print(
+        f"\n{'command':48s} {'wall ms':>8s} {'min':>6s} {'max':>6s} {'× pass':>7s} "
+        f"{'cpu ms':>7s} {'× pass':>7s}"
+    )
     for name, values in timings.items():
-        median = statistics.median(values)
+        walls, cpus = [w for w, _ in values], [c for _, c in values]
+        wall, cpu = statistics.median(walls), statistics.median(cpus)
         print(
-            f"{name:40s} {median * 1e3:10.1f} {min(values) * 1e3:8.1f} {max(values) * 1e3:8.1f} "
-            f"{(median - baseline) * 1e3:+10.1f}"
+            f"{name:48s} {wall * 1e3:8.0f} {min(walls) * 1e3:6.0f} {max(walls) * 1e3:6.0f} "
+            f"{wall / base_wall:7.2f} {cpu * 1e3:7.0f} {cpu / base_cpu:7.2f}"
         )
+    print(f"load average {os.getloadavg()[0]:.2f} at end")
     per_parse, per_print = time_in_process(args.repeats)
     print(
         f"\nin process, driving formula: parse {per_parse * 1e6:.0f} µs, ascii print {per_print * 1e6:.0f} µs"

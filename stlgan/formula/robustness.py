@@ -885,7 +885,7 @@ def _evaluate(
             for name, (first, final) in reads.items():
                 # One strided gather per signal into a contiguous time-major block.
                 values = evaluator.gather(chunk, columns[name], first, final)
-                if not (np.isfinite(values.min()) and np.isfinite(values.max())):
+                if not np.isfinite(values).all():
                     _report_non_finite(chunk[:, first : final + 1], columns, name, first, chunk_start)
                 evaluator.series[name] = (first, values)
             stop = chunk_start + chunk.shape[0]

@@ -17,6 +17,10 @@ Three measurements, each a mode of this script:
     one step share cache lines. The bound is that many bytes at the measured rate; the fraction
     is the bound's time over the call's time.
 
+``faults``
+    Every formula on one batch of 2,048 traces, called repeatedly: the minor page faults per call
+    (after a warm-up call), i.e. fresh memory the call had the kernel map in.
+
 ``long``
     Until, bounded and unbounded, on 1,000 traces of 50,001 steps and 4 signals (1.6 GB): the
     peak resident memory of a fresh process that makes the input (in blocks) and calls the
@@ -189,6 +193,18 @@ def worker(job: dict) -> dict:
             "fraction_wall": (needed / rate_wall) / wall,
             "fraction_cpu": (needed / rate_cpu) / cpu,
         }
+    if job["mode"] == "faults":
+        import resource
+
+        from stlgan.formula.robustness import robustness
+
+        signals = random_traces(job["n"], job["seed"])
+        robustness(formula, signals, NAMES)  # warm-up
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        for _ in range(job["repeats"]):
+            robustness(formula, signals, NAMES)
+        faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / job["repeats"]
+        return {"minor_faults_per_call": faults, "faulted_bytes_over_input": faults * 4096 / signals.nbytes}
     # long: peak memory (the process's peak resident size: the input is made in blocks, so before
     # the call it holds little more than the input), then the throughput
     import resource
@@ -232,7 +248,7 @@ def run_worker(job: dict, tree: Path | None) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--mode", choices=("rtamt", "bandwidth", "long"), default="rtamt")
+    parser.add_argument("--mode", choices=("rtamt", "bandwidth", "long", "faults"), default="rtamt")
     parser.add_argument("--n", type=int, help="traces (default 10,000; bandwidth 10^6; long 1,000)")
     parser.add_argument("--rtamt-n", type=int, default=300, help="traces for rtamt (default 300)")
     parser.add_argument("--repeats", type=int, help="timed repeats (median; default 15, 5, 3)")
@@ -247,8 +263,8 @@ def main() -> None:
         print(json.dumps(worker(json.loads(args.worker))))
         return
 
-    n = args.n or {"rtamt": 10_000, "bandwidth": 1_000_000, "long": 1_000}[args.mode]
-    repeats = args.repeats or {"rtamt": 15, "bandwidth": 5, "long": 2}[args.mode]
+    n = args.n or {"rtamt": 10_000, "bandwidth": 1_000_000, "long": 1_000, "faults": 2_048}[args.mode]
+    repeats = args.repeats or {"rtamt": 15, "bandwidth": 5, "long": 2, "faults": 20}[args.mode]
     formulas = LONG_FORMULAS if args.mode == "long" else FORMULAS
     trees: dict[str, Path | None] = {"this tree": None}
     if args.against:

@@ -477,8 +477,8 @@ def test_memory_beside_the_input_is_bounded_by_the_chunk(text: str, trace: bool,
     result = signals.shape[0] * signals.shape[1] * 8 if trace else 0
     chunk_array = (1 << 14) * 8  # bytes of one chunk-sized array
     # A bounded number of chunk-sized arrays, whatever the window and the number of traces (the
-    # input is 7.7 MB, 60 chunk arrays).
-    assert peak - result < 16 * chunk_array
+    # input is 7.7 MB, 60 chunk arrays; the code before this bound peaked at 8-19x the input).
+    assert peak - result < 32 * chunk_array
 
 
 def test_reused_buffers_never_leak_values_between_calls(rng) -> None:

@@ -15,10 +15,19 @@ key                shape / type    meaning
 ``meta``           str             optional; JSON object text (seed, generator, ...)
 =================  ==============  ======================================================
 
-Every array must be finite. :func:`load_demonstrations` checks all of this and reports each
-problem as one :class:`~stlgan.errors.SchemaError` naming the file and the key;
-:func:`save_demonstrations` writes atomically and reproducibly (the same content gives the same
-bytes).
+Every array must be finite. Feature names must be names a formula can use: the grammar's
+identifiers (``[A-Za-z_][A-Za-z0-9_]*``) minus its keywords (``and``, ``G``, ``true``, ...), checked
+with :func:`stlgan.formula.parser.signal_name_problem`, so ``infer`` can never print a formula that
+``fmt`` and ``monitor`` would reject.
+
+Limits (docs/data.md, "Limits"): ``meta`` nests at most :data:`MAX_META_DEPTH` levels and holds
+integers of at most 64 bits and finite floats; each text member (names, ``env``, ``meta``) is at
+most :data:`MAX_TEXT_MEMBER_BYTES` in the archive.
+
+:func:`load_demonstrations` checks all of this and reports each problem as one
+:class:`~stlgan.errors.SchemaError` naming the file and the key (a file that is not a ``.npz``
+archive at all is named for what it starts with); :func:`save_demonstrations` writes atomically
+and reproducibly (the same content gives the same bytes).
 """
 
 from __future__ import annotations
@@ -26,6 +35,8 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
+import stat
 import zipfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -36,6 +47,7 @@ import numpy as np
 
 from stlgan.artifacts import atomic_open
 from stlgan.errors import SchemaError
+from stlgan.formula.parser import signal_name_problem
 
 __all__ = ["Demonstrations", "load_demonstrations", "save_demonstrations"]
 
@@ -45,6 +57,16 @@ KEYS = REQUIRED_KEYS + OPTIONAL_KEYS
 
 #: A fixed timestamp for every archive member, so that saving is byte-for-byte reproducible.
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+#: How deep ``meta`` may nest (objects and lists inside one another).
+MAX_META_DEPTH = 32
+#: The largest magnitude of an integer in ``meta`` (64-bit, as every consumer can hold it).
+MAX_META_INT = 2**63 - 1
+#: The largest text member (``feature_names``, ``state_names``, ``env``, ``meta``) in an archive.
+MAX_TEXT_MEMBER_BYTES = 64 * 2**20
+_TEXT_KEYS = ("feature_names", "state_names", "env", "meta")
+#: A system name: what ``stlgan envs`` lists (``navigation``, ``mujoco-pendulum``).
+_ENV_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.:-]{0,99}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,6 +109,13 @@ class Demonstrations:
         if dims == 0:
             raise SchemaError(f"'features' has shape {list(features.shape)}: no feature columns (D = 0)")
         names = _names("feature_names", self.feature_names, dims, f"the D = {dims} columns of 'features'")
+        for index, name in enumerate(names):
+            problem = signal_name_problem(name)
+            if problem is not None:
+                raise SchemaError(
+                    f"'feature_names'[{index}]: {problem}, so no formula could read that column; "
+                    "rename the feature"
+                )
         labels = _labels(self.labels, n)
         states, state_names = None, None
         if self.states is not None:
@@ -114,13 +143,18 @@ class Demonstrations:
                     f"'actions' has shape {list(actions.shape)}, expected [N, T, m] = [{n}, {steps - 1}, m] "
                     f"(one action per step before the last) to match 'features' {list(features.shape)}"
                 )
-        if self.env is not None and (not isinstance(self.env, str) or not self.env):
-            raise SchemaError(f"'env' must be a non-empty string, got {self.env!r}")
+        if self.env is not None and (not isinstance(self.env, str) or not _ENV_NAME.fullmatch(self.env)):
+            shown = repr(self.env)[:60]
+            raise SchemaError(
+                "'env' must be a system name: a non-empty string of letters, digits, '_', '.', ':' "
+                f"and '-' (100 at most), got {shown}"
+            )
         if not isinstance(self.meta, dict):
             raise SchemaError(f"'meta' must be a JSON object (dict), got {type(self.meta).__name__}")
+        _check_meta(self.meta)
         try:
             json.dumps(self.meta, allow_nan=False)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError) as exc:  # pragma: no cover - _check_meta refuses these first
             raise SchemaError(f"'meta' is not JSON-serialisable: {exc}") from None
         for name, value in (
             ("features", features),
@@ -353,13 +387,12 @@ def load_demonstrations(path: str | os.PathLike[str]) -> Demonstrations:
             violates the schema; the message starts with the file name and names the key.
     """
     source = Path(path)
-    if not source.is_file():
-        raise SchemaError(f"{source}: no such file (expected a demonstrations .npz file)")
+    _check_is_npz(source)
     try:
         archive = np.load(source, allow_pickle=False)
-    except Exception as exc:  # np.load raises assorted types for non-npz input
+    except Exception as exc:  # np.load raises assorted types for damaged archives
         raise SchemaError(f"{source}: not a demonstrations .npz file ({_first_line(exc)})") from None
-    if not isinstance(archive, np.lib.npyio.NpzFile):
+    if not isinstance(archive, np.lib.npyio.NpzFile):  # pragma: no cover - _check_is_npz saw a zip
         raise SchemaError(f"{source}: this is a single .npy array, not a demonstrations .npz archive")
     with archive:
         keys = set(archive.files)
@@ -377,6 +410,13 @@ def load_demonstrations(path: str | os.PathLike[str]) -> Demonstrations:
             )
         raw: dict[str, np.ndarray] = {}
         for key in sorted(keys):
+            member = f"{key}.npy"
+            size = archive.zip.getinfo(member).file_size if member in archive.zip.namelist() else 0
+            if key in _TEXT_KEYS and size > MAX_TEXT_MEMBER_BYTES:
+                raise SchemaError(
+                    f"{source}: key {key!r} is {size:,} bytes; text keys hold at most "
+                    f"{MAX_TEXT_MEMBER_BYTES:,} (docs/data.md, Limits)"
+                )
             try:
                 raw[key] = archive[key]
             except Exception as exc:  # object arrays (pickles), truncated members, bad headers
@@ -397,6 +437,54 @@ def load_demonstrations(path: str | os.PathLike[str]) -> Demonstrations:
     if len(demos) == 0:
         raise SchemaError(f"{source}: the file holds no trajectories ('features' has N = 0)")
     return demos
+
+
+def _check_is_npz(source: Path) -> None:
+    """Refuse, in words, a path that is not a regular file holding a zip archive.
+
+    Looks at the first bytes only, so a device (``/dev/zero``), a pipe, a text file or a pickle
+    is named for what it is instead of reaching numpy (whose message for a text file talks about
+    loading pickles unsafely).
+    """
+    try:
+        mode = source.stat().st_mode
+    except FileNotFoundError:
+        raise SchemaError(f"{source}: no such file (expected a demonstrations .npz file)") from None
+    except OSError as exc:
+        raise SchemaError(f"{source}: cannot read it ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(mode):
+        raise SchemaError(f"{source}: is a folder, not a demonstrations .npz file")
+    if not stat.S_ISREG(mode):
+        raise SchemaError(
+            f"{source}: not a regular file (a device, pipe or socket); expected a demonstrations .npz file"
+        )
+    try:
+        with open(source, "rb") as handle:
+            head = handle.read(64)
+    except OSError as exc:
+        raise SchemaError(f"{source}: cannot read it ({exc.strerror or exc})") from None
+    if head.startswith((b"PK\x03\x04", b"PK\x05\x06")):
+        return
+    if head.startswith(b"\x93NUMPY"):
+        raise SchemaError(f"{source}: this is a single .npy array, not a demonstrations .npz archive")
+    raise SchemaError(f"{source}: not a .npz archive ({_describe_start(head)})")
+
+
+def _describe_start(head: bytes) -> str:
+    """What a file that is not a zip archive starts with, in words."""
+    if not head:
+        return "the file is empty"
+    if head[:1] == b"\x80" and len(head) > 1 and 2 <= head[1] <= 5:
+        return "it is a Python pickle, which stlgan never loads"
+    try:
+        text = head.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        text = head[: exc.start].decode("utf-8") if exc.start >= 8 else ""
+    if text and all(char.isprintable() or char in "\t\r\n" for char in text):
+        first = text.strip().splitlines()[0] if text.strip() else text
+        shown = first[:30] + ("…" if len(first) > 30 else "")
+        return f"it starts with text: {shown!r}"
+    return f"it starts with the bytes {head[:8].hex(' ')}"
 
 
 # --------------------------------------------------------------------------------------------
@@ -456,7 +544,7 @@ def _text_tuple(key: str, array: np.ndarray) -> tuple[str, ...]:
         raise SchemaError(
             f"{key!r} must be a 1-D array of strings, got dtype {array.dtype}, shape {list(array.shape)}"
         )
-    return tuple(item.decode("utf-8") if isinstance(item, bytes) else str(item) for item in array.tolist())
+    return tuple(_text(f"{key!r}[{index}]", item) for index, item in enumerate(array.tolist()))
 
 
 def _text_scalar(key: str, array: np.ndarray) -> str:
@@ -464,8 +552,26 @@ def _text_scalar(key: str, array: np.ndarray) -> str:
         raise SchemaError(
             f"{key!r} must be a single string, got dtype {array.dtype}, shape {list(array.shape)}"
         )
-    item = array.item()
-    return item.decode("utf-8") if isinstance(item, bytes) else str(item)
+    return _text(repr(key), array.item())
+
+
+def _text(where: str, item: str | bytes) -> str:
+    """A string member's item as text: bytes must be UTF-8, and text must be valid Unicode
+    (a ``U`` array can hold lone surrogates, which no file or terminal can take)."""
+    if isinstance(item, bytes):
+        try:
+            return item.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise SchemaError(
+                f"{where} is stored as bytes that are not UTF-8 text "
+                f"(byte {exc.start}: {item[exc.start : exc.start + 1]!r})"
+            ) from None
+    text = str(item)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise SchemaError(f"{where} holds an invalid character {text[exc.start]!r} at {exc.start}") from None
+    return text
 
 
 def _meta(array: np.ndarray) -> dict[str, Any]:
@@ -474,9 +580,60 @@ def _meta(array: np.ndarray) -> dict[str, Any]:
         meta = json.loads(text)
     except json.JSONDecodeError as exc:
         raise SchemaError(f"'meta' is not valid JSON ({exc})") from None
+    except RecursionError:
+        raise SchemaError(f"'meta' nests more than {MAX_META_DEPTH} levels deep") from None
+    except ValueError as exc:  # an integer too long for Python's int parser (more than 4300 digits)
+        raise SchemaError(f"'meta' holds a number stlgan cannot read ({_first_line(exc)})") from None
     if not isinstance(meta, dict):
         raise SchemaError(f"'meta' must be a JSON object, got a JSON {type(meta).__name__}")
     return meta
+
+
+def _check_meta(meta: dict[str, Any]) -> None:
+    """Check ``meta`` without recursion: JSON types only, at most :data:`MAX_META_DEPTH` deep,
+    integers within 64 bits, finite floats, string keys, valid Unicode.
+
+    Raises:
+        SchemaError: the first problem, with its path (``meta.system.dt``).
+    """
+    stack: list[tuple[Any, str, int]] = [(meta, "meta", 1)]
+    while stack:
+        value, where, depth = stack.pop()
+        if isinstance(value, dict | list | tuple):
+            if depth > MAX_META_DEPTH:
+                raise SchemaError(f"'meta' nests more than {MAX_META_DEPTH} levels deep (at {where})")
+            if isinstance(value, dict):
+                for key, item in value.items():
+                    if not isinstance(key, str):
+                        raise SchemaError(f"{where} has a key {key!r} that is not a string")
+                    _check_unicode(key, f"a key of {where}")
+                    stack.append((item, f"{where}.{key}"[:200], depth + 1))
+            else:
+                stack.extend((item, f"{where}[{index}]", depth + 1) for index, item in enumerate(value))
+        elif isinstance(value, bool) or value is None:
+            continue
+        elif isinstance(value, int):
+            if abs(value) > MAX_META_INT:
+                raise SchemaError(
+                    f"{where} is an integer of {value.bit_length()} bits; meta integers must fit in 64 bits"
+                )
+        elif isinstance(value, float):
+            if value != value or value in (float("inf"), float("-inf")):
+                raise SchemaError(f"{where} is {value}; meta numbers must be finite")
+        elif isinstance(value, str):
+            _check_unicode(value, where)
+        else:
+            raise SchemaError(
+                f"{where} holds a value of type {type(value).__name__}, which is not JSON "
+                "(meta holds objects, lists, strings, numbers, true/false and null)"
+            )
+
+
+def _check_unicode(text: str, where: str) -> None:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError as exc:
+        raise SchemaError(f"{where} holds an invalid character {text[exc.start]!r}") from None
 
 
 def _per_trace(value: Any, n: int) -> bool:

@@ -159,9 +159,9 @@ def test_construction_checks_quote_the_shapes(rng) -> None:
         Demonstrations.from_arrays(np.zeros((4, 3, 1)), ["x"], actions=np.zeros((4, 3, 1)))
     with pytest.raises(SchemaError, match="without 'state_names'"):
         Demonstrations.from_arrays(np.zeros((4, 3, 1)), ["x"], states=np.zeros((4, 3, 1)))
-    with pytest.raises(SchemaError, match="not JSON-serialisable"):
+    with pytest.raises(SchemaError, match="which is not JSON"):
         make(rng, meta={"seed": np.int64(3)})
-    with pytest.raises(SchemaError, match="non-empty string"):
+    with pytest.raises(SchemaError, match="a non-empty string of letters"):
         make(rng, env="")
 
 
@@ -249,14 +249,29 @@ def test_files_that_are_not_npz(tmp_path) -> None:
         load_demonstrations(missing)
     text = tmp_path / "text.npz"
     text.write_text("features,labels\n1,2\n")
-    with pytest.raises(SchemaError, match="not a demonstrations .npz file"):
+    with pytest.raises(
+        SchemaError, match=r"text.npz: not a .npz archive \(it starts with text: 'features,labels'\)$"
+    ):
         load_demonstrations(text)
     single = tmp_path / "single.npy"
     np.save(single, np.zeros((2, 3, 1)))
     with pytest.raises(SchemaError, match="single .npy array"):
         load_demonstrations(single)
-    with pytest.raises(SchemaError, match="no such file"):
-        load_demonstrations(tmp_path)  # a folder
+    with pytest.raises(SchemaError, match="is a folder"):
+        load_demonstrations(tmp_path)
+    empty = tmp_path / "empty.npz"
+    empty.write_bytes(b"")
+    with pytest.raises(SchemaError, match=r"not a .npz archive \(the file is empty\)"):
+        load_demonstrations(empty)
+    binary = tmp_path / "image.npz"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00")
+    with pytest.raises(SchemaError, match=r"starts with the bytes 89 50 4e 47 0d 0a 1a 0a"):
+        load_demonstrations(binary)
+
+
+def test_a_device_is_named_and_never_read_to_the_end() -> None:
+    with pytest.raises(SchemaError, match=r"^/dev/zero: not a regular file"):
+        load_demonstrations("/dev/zero")
 
 
 def test_truncated_archive(tmp_path, rng) -> None:
@@ -282,5 +297,109 @@ def test_pickled_content_is_refused(tmp_path) -> None:
         load_demonstrations(path)
     raw_pickle = tmp_path / "pickle.npz"
     raw_pickle.write_bytes(pickle.dumps({"features": np.zeros((1, 2, 1))}))
-    with pytest.raises(SchemaError, match="not a demonstrations .npz file"):
+    with pytest.raises(SchemaError, match="a Python pickle, which stlgan never loads"):
         load_demonstrations(raw_pickle)
+
+
+# --------------------------------------------------------------------------------------------
+# Hostile files: each gives one SchemaError naming the key (issue 18, item 5 and 12)
+
+
+@pytest.mark.parametrize(
+    ("meta", "message"),
+    [
+        ("[" * 10_000 + "]" * 10_000, "'meta' nests more than 32 levels deep"),  # json's own recursion
+        ('{"a": ' + "[" * 40 + "]" * 40 + "}", r"'meta' nests more than 32 levels deep \(at meta.a"),
+        ('{"seed": ' + "9" * 5000 + "}", "'meta' holds a number stlgan cannot read"),  # > 4300 digits
+        (
+            '{"seed": ' + "9" * 30 + "}",
+            "meta.seed is an integer of 100 bits; meta integers must fit in 64 bits",
+        ),
+        ('{"x": NaN}', "meta.x is nan; meta numbers must be finite"),
+        ('{"x": "\\ud800"}', r"meta.x holds an invalid character '\\ud800'"),
+    ],
+)
+def test_hostile_meta_is_refused_by_name(tmp_path, meta, message) -> None:
+    arrays = good_arrays()
+    arrays["meta"] = np.array(meta)
+    path = write(tmp_path, **arrays)
+    with pytest.raises(SchemaError, match=message) as info:
+        load_demonstrations(path)
+    assert str(info.value).startswith(f"{path}: ") and len(str(info.value)) < 300
+
+
+def test_meta_built_in_code_is_held_to_the_same_limits(rng) -> None:
+    deep: list = []
+    for _ in range(100):
+        deep = [deep]
+    with pytest.raises(SchemaError, match="nests more than 32 levels"):
+        make(rng, meta={"deep": deep})
+    with pytest.raises(SchemaError, match="meta.big is an integer of 70 bits"):
+        make(rng, meta={"big": 2**69})
+    assert make(rng, meta={"ok": [[1, 2.5, None, True, "t"]], "big": 2**63 - 1}).meta["big"] == 2**63 - 1
+
+
+def test_feature_names_that_are_not_utf8_are_refused(tmp_path) -> None:
+    arrays = good_arrays()
+    arrays["feature_names"] = np.array([b"x", b"\xff\xfe"])
+    path = write(tmp_path, **arrays)
+    with pytest.raises(SchemaError, match=r"'feature_names'\[1\] is stored as bytes that are not UTF-8 text"):
+        load_demonstrations(path)
+    arrays["feature_names"] = np.array([b"x", b"y"])  # plain ASCII bytes are fine
+    assert load_demonstrations(write(tmp_path, **arrays)).feature_names == ("x", "y")
+
+
+@pytest.mark.parametrize(
+    ("name", "message"),
+    [
+        ("and", "'and' is a keyword of the formula language"),
+        ("G", "'G' is a keyword"),
+        ("true", "'true' is a keyword"),
+        ("у", r"'у' is not a name a formula can use \(names match \[A-Za-z_\]"),  # Cyrillic u
+        ("p-x", "'p-x' is not a name a formula can use"),
+        ("2x", "'2x' is not a name"),
+        ("\x1b[31m", r"'\\x1b\[31m' is not a name"),  # a terminal escape is shown escaped
+    ],
+)
+def test_feature_names_a_formula_cannot_read_back_are_refused(tmp_path, name, message) -> None:
+    arrays = good_arrays()
+    arrays["feature_names"] = np.array(["x", name])
+    path = write(tmp_path, **arrays)
+    with pytest.raises(SchemaError, match=r"'feature_names'\[1\]: " + message):
+        load_demonstrations(path)
+    with pytest.raises(SchemaError, match="no formula could read that column"):
+        Demonstrations.from_arrays(np.zeros((1, 2, 2)), ["x", name])
+
+
+def test_names_the_grammar_allows_are_accepted() -> None:
+    names = ("x", "_private", "Gx", "and_then", "v_eg2", "U1")
+    assert Demonstrations.from_arrays(np.zeros((1, 2, len(names))), names).feature_names == names
+
+
+def test_a_huge_text_member_is_refused_before_it_is_read(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(data_module, "MAX_TEXT_MEMBER_BYTES", 1000)
+    arrays = good_arrays()
+    arrays["meta"] = np.array('{"note": "' + "x" * 2000 + '"}')
+    path = write(tmp_path, **arrays)
+    with pytest.raises(SchemaError, match=r"key 'meta' is [\d,]+ bytes; text keys hold at most 1,000"):
+        load_demonstrations(path)
+
+
+def test_a_lying_array_header_is_refused_without_allocating(tmp_path) -> None:
+    path = tmp_path / "lying.npz"
+    save_demonstrations(path, Demonstrations.from_arrays(np.zeros((2, 3, 1)), ["x"]))
+    honest = b"'shape': (2, 3, 1), }"
+    lying = b"'shape': (99999999, 99999, 9), }"  # about 720 TB of float64, in a 48-byte member
+    raw = path.read_bytes()
+    start = raw.index(honest)
+    padding = raw.index(b"\n", start) - start - len(honest)  # the header's spaces absorb the longer text
+    assert padding > len(lying) - len(honest)
+    spoiled = (
+        raw[:start]
+        + lying
+        + b" " * (padding - len(lying) + len(honest))
+        + raw[start + len(honest) + padding :]
+    )
+    path.write_bytes(spoiled)
+    with pytest.raises(SchemaError, match=f"^{path}: key 'features' cannot be read"):
+        load_demonstrations(path)

@@ -46,7 +46,10 @@ def generate(
         int, typer.Option("--negatives", metavar="N", help="Also add N negatives (labelled -1).")
     ] = 0,
     seed: Annotated[
-        int, typer.Option("--seed", metavar="SEED", help="Random seed: same seed → same file.")
+        int,
+        typer.Option(
+            "--seed", metavar="SEED", min=0, max=2**63 - 1, help="Random seed: same seed → same file."
+        ),
     ] = 0,
     cache: Annotated[
         Path | None,

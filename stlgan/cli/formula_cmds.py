@@ -6,7 +6,6 @@ Neither imports torch: they only need the parser and printer, so a pipeline such
 
 from __future__ import annotations
 
-import sys
 from enum import Enum
 from typing import Annotated, Any
 
@@ -87,8 +86,9 @@ def fmt_command(
         bool,
         typer.Option(
             "--check",
-            help="Print nothing; exit 1 if the file is not already in canonical form "
-            "(what fmt would print in --style), 0 if it is.",
+            help="Print nothing on stdout; exit 1 if the file is not already in canonical form "
+            "(what fmt would print in --style, byte for byte: LF line ends, no byte-order mark), "
+            "showing how it differs; 0 if it is.",
         ),
     ] = False,
 ) -> None:
@@ -96,8 +96,10 @@ def fmt_command(
 
     The comment lines at the top of the file are kept (ascii and unicode styles); comments inside
     the formula are dropped. A formula longer than 100 characters is printed with each top-level
-    & or | operand on its own line.
+    & or | operand on its own line. Files stlgan writes (edit, extract-formula -o, run folders'
+    formula.stl) are in this form.
     """
+    from stlgan.cli._pipes import write_stdout
     from stlgan.formula.parser import leading_comments, parse, read_formula_text
     from stlgan.formula.printer import file_text
 
@@ -105,23 +107,52 @@ def fmt_command(
     formula = parse(text, source=source)
     canonical = file_text(formula, style.value, leading_comments(text))
     if not check:
-        sys.stdout.write(canonical)
+        write_stdout(canonical)
         return
     if text != canonical:
         raise fail(
-            f"{source} is not in canonical {style.value} form: {_first_difference(text, canonical)}", 1
+            f"{source} is not in canonical {style.value} form{_differences(text, canonical, source)}", 1
         )
 
 
-def _first_difference(actual: str, expected: str) -> str:
-    """Where two texts first differ, in words (line number and both versions of the line)."""
-    actual_lines, expected_lines = actual.split("\n"), expected.split("\n")
-    for number, (found, wanted) in enumerate(zip(actual_lines, expected_lines, strict=False), 1):
-        if found != wanted:
-            return f"line {number} is {found!r}, expected {wanted!r} (run `stlgan fmt` to rewrite it)"
-    if len(actual_lines) > len(expected_lines):
-        return "extra lines at the end (run `stlgan fmt` to rewrite it)"
-    return "the file must end with one newline (run `stlgan fmt` to rewrite it)"
+#: The most diff lines ``fmt --check`` prints, and the longest line it shows in full.
+_DIFF_LINES, _DIFF_WIDTH = 60, 200
+
+
+def _differences(actual: str, expected: str, source: str) -> str:
+    """How a file differs from its canonical text: first what a diff cannot show (a byte-order
+    mark, CR LF line ends, a missing final newline), then a unified diff, cut to a screenful."""
+    import difflib
+
+    notes = []
+    if actual.startswith("\ufeff"):
+        notes.append("it starts with a byte-order mark (U+FEFF), which canonical files do not have")
+        actual = actual[1:]
+    if "\r\n" in actual:
+        notes.append("its lines end with CR LF (Windows); canonical files end lines with LF alone")
+        actual = actual.replace("\r\n", "\n")
+    if actual and not actual.endswith("\n"):
+        notes.append("its last line has no line end")
+    text = "".join(f"; {note}" for note in notes) + f" (run `stlgan fmt {source}` to see it)"
+    diff = list(
+        difflib.unified_diff(
+            _lines(actual), _lines(expected), f"{source}", f"{source} (canonical)", lineterm=""
+        )
+    )
+    if not diff:
+        return text
+    shown = [
+        line if len(line) <= _DIFF_WIDTH else line[: _DIFF_WIDTH - 1] + "…" for line in diff[:_DIFF_LINES]
+    ]
+    if len(diff) > _DIFF_LINES:
+        shown.append(f"… {len(diff) - _DIFF_LINES} more diff lines")
+    return text + ":\n" + "\n".join(shown)
+
+
+def _lines(text: str) -> list[str]:
+    """The lines of ``text`` as ``\n`` ends them (a final newline does not start an empty line)."""
+    lines = text.split("\n")
+    return lines[:-1] if lines[-1] == "" else lines
 
 
 @app.command("edit", cls=_EditCommand)
@@ -162,6 +193,7 @@ def edit_command(
     nothing is written when any edit fails. The comment lines at the top of FILE are kept.
     """
     from stlgan.artifacts import atomic_write_text
+    from stlgan.cli._pipes import write_stdout
     from stlgan.formula import edit
     from stlgan.formula.parser import leading_comments, parse, read_formula_text
     from stlgan.formula.printer import file_text
@@ -189,6 +221,6 @@ def edit_command(
     result = file_text(formula, style.value, leading_comments(text))
     target = file if in_place else output
     if target is None or target == "-":
-        sys.stdout.write(result)
+        write_stdout(result)
     else:
         atomic_write_text(target, result)

@@ -1,25 +1,48 @@
 """Commands: monitor — exact robustness of a formula on a demonstrations file (a CI gate).
 
-``stlgan monitor FORMULA_FILE DEMOS [--json] [--trace]`` evaluates the formula on every trajectory
-of the file at t = 0, prints a summary (or one JSON object) and exits 1 when any trajectory
-violates the formula, 0 when all satisfy it, 2 on bad input. It needs no neural network and never
-imports torch.
+``stlgan monitor FORMULA_FILE DEMOS [--expect labels|satisfied] [--json] [--trace]`` evaluates the
+formula on every trajectory of the file at t = 0, prints a summary (or one JSON object) and exits
+with the verdict:
+
+- ``--expect labels`` (the default): every trace must be classified as its label says, a positive
+  (+1) satisfying the formula and a negative (-1) violating it; exit 1 when any trace is
+  misclassified. On unlabelled or all-positive data this is "exit 1 when any trace violates".
+- ``--expect satisfied``: every trace must satisfy the formula, whatever its label.
+
+Exit 0 when the expectation holds, 1 when it does not, 2 on bad input, and never 1 for anything
+else: an unexpected failure while evaluating is reported as an error with exit 2, and a reader
+that closes the pipe early (``| head``) leaves the verdict's exit code as it is. It needs no neural
+network and never imports torch.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+from collections.abc import Iterator
+from enum import Enum
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from stlgan.cli.app import app
+from stlgan.cli.app import app, debug_enabled
 
 
-def summarize(formula: Any, demos: Any, *, trace: bool) -> dict[str, Any]:
-    """The monitor's verdicts and statistics as a JSON-ready dict (see :func:`monitor`)."""
+class Expect(str, Enum):  # noqa: UP042 - typer's choices need a str-valued Enum
+    """What ``monitor`` demands of the traces (see the module docstring)."""
+
+    labels = "labels"
+    satisfied = "satisfied"
+
+
+def summarize(formula: Any, demos: Any, *, trace: bool, expect: str = "labels") -> dict[str, Any]:
+    """The monitor's verdicts and statistics as a JSON-ready dict (see :func:`monitor`).
+
+    ``misclassified`` counts the traces whose verdict disagrees with ``expect`` (their label, or
+    "satisfied" for every trace); ``passed`` is True when there are none.
+    """
     import numpy as np
 
     from stlgan.formula.printer import to_string
@@ -30,10 +53,15 @@ def summarize(formula: Any, demos: Any, *, trace: bool) -> dict[str, Any]:
     positive = demos.labels == 1
     both_classes = bool(positive.any() and (~positive).any())
     n_satisfied = int(verdicts.sum())
+    wanted = positive if expect == "labels" else np.ones_like(positive)
+    misclassified = int(np.count_nonzero(verdicts != wanted))
     result: dict[str, Any] = {
         "formula": to_string(formula, "ascii"),
         "n": len(demos),
         "horizon": demos.horizon,
+        "expect": expect,
+        "passed": misclassified == 0,
+        "misclassified": misclassified,
         "satisfied": n_satisfied,
         "violated": len(demos) - n_satisfied,
         "n_positive": int(positive.sum()),
@@ -64,12 +92,47 @@ def _number(value: float) -> float | str | None:
     return value
 
 
+@contextlib.contextmanager
+def _never_a_verdict() -> Iterator[None]:
+    """Turn an unexpected failure into an error (exit 2): exit 1 is the verdict "violated", and a
+    crash must never read as one. ``--debug`` shows the traceback instead."""
+    from stlgan.errors import StlganError
+
+    try:
+        yield
+    except (StlganError, KeyboardInterrupt):
+        raise
+    except MemoryError:
+        if debug_enabled():
+            raise
+        raise StlganError(
+            "monitor ran out of memory evaluating the formula (fewer or shorter traces, or smaller "
+            "windows, need less)"
+        ) from None
+    except Exception as exc:
+        if debug_enabled():
+            raise
+        raise StlganError(
+            f"monitor failed unexpectedly ({type(exc).__name__}: {str(exc)[:200]}); no verdict was "
+            "reached (rerun with --debug for the traceback)"
+        ) from None
+
+
 @app.command("monitor")
 def monitor(
     formula_file: Annotated[
         str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads standard input.")
     ],
     demos_path: Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")],
+    expect: Annotated[
+        Expect,
+        typer.Option(
+            "--expect",
+            case_sensitive=False,
+            help="labels: positives must satisfy and negatives violate (unlabelled data: every "
+            "trace satisfies); satisfied: every trace must satisfy, whatever its label.",
+        ),
+    ] = Expect.labels,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
     trace: Annotated[
         bool,
@@ -82,27 +145,30 @@ def monitor(
 ) -> int:
     """Check a formula on every trajectory of a demonstrations file (exact robustness at t=0).
 
-    Exit code 0 when every trajectory satisfies the formula, 1 when any violates it, 2 on bad input.
+    Exit code 0 when every trace is as expected (--expect labels: positives satisfy, negatives
+    violate; --expect satisfied: all satisfy), 1 when any is not, 2 on bad input.
     """
     from stlgan.data import load_demonstrations
     from stlgan.errors import SignalError
     from stlgan.formula.parser import parse_file
 
-    formula = parse_file(formula_file)
-    demos = load_demonstrations(demos_path)
-    try:
-        result = summarize(formula, demos, trace=trace)
-    except SignalError as exc:
-        raise SignalError(f"{demos_path}: {exc}") from None
-    if as_json:
-        print(json.dumps(result, allow_nan=False))
-    else:
-        _render(result, demos, trace=trace)
-    return 1 if result["violated"] else 0
+    with _never_a_verdict():
+        formula = parse_file(formula_file)
+        demos = load_demonstrations(demos_path)
+        try:
+            result = summarize(formula, demos, trace=trace, expect=expect.value)
+        except SignalError as exc:
+            raise SignalError(f"{demos_path}: {exc}") from None
+        verdict = 0 if result["passed"] else 1
+        text = json.dumps(result, allow_nan=False) + "\n" if as_json else _render(result, demos, trace=trace)
+    from stlgan.cli._pipes import write_stdout
+
+    write_stdout(text)  # a reader that stops early (`| head`) does not change the verdict
+    return verdict
 
 
-def _render(result: dict[str, Any], demos: Any, *, trace: bool) -> None:
-    """A rich summary table on stdout; with ``trace``, one line of per-step robustness per trajectory."""
+def _render(result: dict[str, Any], demos: Any, *, trace: bool) -> str:
+    """A rich summary table; with ``trace``, one line of per-step robustness per trajectory."""
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
@@ -127,12 +193,36 @@ def _render(result: dict[str, Any], demos: Any, *, trace: bool) -> None:
         table.add_row("negatives violated", f"{result['negatives_violated']} / {result['n_negative']}")
         table.add_row("MCR (vs labels)", f"{result['mcr']:.4f}")
     console = Console(highlight=False)
-    console.print(f"formula: {escape(result['formula'])}", soft_wrap=True)
-    console.print(table)
+    with console.capture() as captured:  # rendered to text first: a closed pipe is handled in one place
+        console.print(f"formula: {escape(result['formula'])}", soft_wrap=True)
+        console.print(table)
+        console.print(_verdict_line(result), soft_wrap=True)
+    lines = [captured.get()]
     if trace:
-        console.print(f"robustness per step (trace, label, verdict, r(0) .. r({result['horizon']})):")
+        lines.append(f"robustness per step (trace, label, verdict, r(0) .. r({result['horizon']})):\n")
         for index, (label, verdict, row) in enumerate(
             zip(demos.labels.tolist(), result["verdicts"], result["trace"], strict=True)
         ):
             values = " ".join(fmt(v) if v is not None else "nan" for v in row)
-            print(f"{index} {label:+d} {'sat' if verdict else 'viol'} {values}")
+            lines.append(f"{index} {label:+d} {'sat' if verdict else 'viol'} {values}\n")
+    return "".join(lines)
+
+
+def _verdict_line(result: dict[str, Any]) -> str:
+    """``verdict: pass (...)`` or ``verdict: FAIL (...)``, saying what was expected."""
+
+    def count(number: int, noun: str, verb: str) -> str:
+        return f"{number} {noun}{'s' if number != 1 else ''} {verb}{'' if number != 1 else 's'} it"
+
+    if result["expect"] == "satisfied" or not result["n_negative"]:
+        wanted = "every trace satisfies the formula"
+        wrong = [count(result["violated"], "trace", "violate")]
+    else:
+        wanted = "positives satisfy the formula and negatives violate it"
+        bad_positives = result["n_positive"] - result["positives_satisfied"]
+        bad_negatives = result["n_negative"] - result["negatives_violated"]
+        wrong = [count(bad_positives, "positive", "violate")] if bad_positives else []
+        wrong += [count(bad_negatives, "negative", "satisfy")] if bad_negatives else []
+    if result["passed"]:
+        return f"verdict: pass ({wanted})"
+    return f"verdict: FAIL ({', '.join(wrong)}; expected: {wanted})"

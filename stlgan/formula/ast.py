@@ -17,6 +17,12 @@ Robustness conventions (discrete time, see :mod:`stlgan.formula.robustness`):
 
 Windows that run past the last step ``T`` are cut to the samples that exist; a window that starts
 past the end (``t + a > T``) has no samples, and evaluating it at ``t = 0`` is an error.
+
+Nesting is bounded: a node's :attr:`Formula.depth` (operators on the longest path down to a
+predicate or constant) is at most :data:`MAX_DEPTH`, checked once when the node is built
+(:class:`FormulaDepthError` otherwise). Every recursive walk over a formula (printer, edits, the
+exact monitor, the compiler) therefore stays far below Python's recursion limit. Width is not
+bounded: ``a & b & c & ...`` with any number of operands has depth 1.
 """
 
 from __future__ import annotations
@@ -24,6 +30,13 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Literal, TypeAlias
+
+from stlgan.errors import StlganError
+
+#: The deepest nesting a formula may have: operators on the longest path from the whole formula down
+#: to a predicate or constant (``G[0,5] (x > 1)`` has depth 1, ``!G[0,5] (x > 1) & (y < 2)`` depth 3).
+#: Real formulas stay below 20; the bound keeps every recursive walk safe (docs/formulas.md, "Limits").
+MAX_DEPTH = 100
 
 Comparison: TypeAlias = Literal["<", "<=", ">", ">="]
 COMPARISONS: tuple[Comparison, ...] = ("<", "<=", ">", ">=")
@@ -43,9 +56,27 @@ class Interval:
             raise ValueError(f"interval [{self.start}, {self.end}] must satisfy 0 <= start <= end")
 
 
+class FormulaDepthError(StlganError):
+    """A formula nested more than :data:`MAX_DEPTH` operators deep (built in code or by an edit)."""
+
+
 @dataclass(frozen=True)
 class Formula:
     """Base class of every node. Use the subclasses; this one is never instantiated directly."""
+
+    def __post_init__(self) -> None:
+        depth = 1 + max((child.depth for child in self.children()), default=-1)
+        if depth > MAX_DEPTH:
+            raise FormulaDepthError(
+                f"the formula is nested {depth} operators deep; at most {MAX_DEPTH} are allowed"
+            )
+        object.__setattr__(self, "_depth", depth)  # not a field: equality and hashing ignore it
+
+    @property
+    def depth(self) -> int:
+        """Operators on the longest path down to a predicate or constant (0 for those), at most
+        :data:`MAX_DEPTH`."""
+        return self._depth  # type: ignore[attr-defined]
 
     def children(self) -> tuple[Formula, ...]:
         """The direct subformulas, left to right."""
@@ -58,10 +89,16 @@ class Formula:
         return self
 
     def walk(self) -> Iterator[Formula]:
-        """Every node of the tree, this one first (pre-order)."""
-        yield self
-        for child in self.children():
-            yield from child.walk()
+        """Every node of the tree, this one first (pre-order, children left to right).
+
+        Iterative, so it costs O(size) however wide the formula is (a recursive generator would
+        pay for every level of nesting at every node it yields).
+        """
+        stack: list[Formula] = [self]
+        while stack:
+            node = stack.pop()
+            yield node
+            stack.extend(reversed(node.children()))
 
     def signals(self) -> frozenset[str]:
         """The names of all signals the formula reads."""
@@ -99,6 +136,7 @@ class Predicate(Formula):
     bound: float
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not self.terms:
             raise ValueError("a predicate needs at least one signal")
         if self.op not in COMPARISONS:
@@ -142,6 +180,7 @@ class _NAry(Formula):
     def __post_init__(self) -> None:
         if len(self.operands) < 2:
             raise ValueError(f"{type(self).__name__} needs at least two operands")
+        super().__post_init__()
 
     def children(self) -> tuple[Formula, ...]:
         return self.operands

@@ -12,6 +12,8 @@ edit distance between the printed forms.
 
 from __future__ import annotations
 
+import bisect
+
 from stlgan.errors import EditError
 from stlgan.formula.ast import (
     FALSE,
@@ -181,16 +183,17 @@ def _negate_simplified(child: Formula) -> Formula:
 
 def _simplify_nary(kind: type[And] | type[Or], operands: tuple[Formula, ...]) -> Formula:
     absorbing, neutral = (FALSE, TRUE) if kind is And else (TRUE, FALSE)
-    flat: list[Formula] = []
+    flat: dict[Formula, None] = {}  # insertion-ordered set: first copy kept, linear in the operands
     for child in operands:
         for item in child.operands if isinstance(child, kind) else (child,):
             if item == absorbing:
                 return absorbing
-            if item != neutral and item not in flat:
-                flat.append(item)
+            if item != neutral:
+                flat.setdefault(item)
     if not flat:
         return neutral
-    return flat[0] if len(flat) == 1 else kind(tuple(flat))
+    kept = tuple(flat)
+    return kept[0] if len(kept) == 1 else kind(kept)
 
 
 def negation_normal_form(formula: Formula) -> Formula:
@@ -242,25 +245,43 @@ def closest_subformulas(formula: Formula, target: Formula, limit: int = 3) -> li
     """The subformulas of ``formula`` most like ``target``, best first.
 
     Those that read a signal ``target`` reads come first; then those of the same operator; then
-    by edit distance between the printed (ascii) forms.
+    by edit distance between the printed (ascii) forms (ties: the first in pre-order). The length
+    difference of two texts bounds their edit distance from below, so candidates are tried in
+    that order and the search stops once no untried one can beat the ``limit``-th best: on a wide
+    formula only a few of its many subformulas pay for an exact distance.
     """
     target_text = to_string(target)
     target_signals = target.signals()
-    seen: dict[Formula, tuple[int, int, int]] = {}
-    for node in formula.walk():
+    bounded: list[tuple[tuple[int, int, int], int, Formula, str]] = []
+    seen: set[Formula] = set()
+    for index, node in enumerate(formula.walk()):
         if node in seen:
             continue
+        seen.add(node)
+        text = to_string(node)
         shares_signal = bool(node.signals() & target_signals)
-        seen[node] = (
-            0 if shares_signal else 1,
-            0 if type(node) is type(target) else 1,
-            _edit_distance(to_string(node), target_text),
-        )
-    return sorted(seen, key=seen.__getitem__)[:limit]
+        same_kind = type(node) is type(target)
+        lower = (0 if shares_signal else 1, 0 if same_kind else 1, abs(len(text) - len(target_text)))
+        bounded.append((lower, index, node, text))
+    bounded.sort(key=lambda item: (item[0], item[1]))
+    best: list[tuple[tuple[int, int, int], int, Formula]] = []  # sorted, at most `limit` long
+    for lower, index, node, text in bounded:
+        if len(best) >= limit and lower > best[-1][0]:
+            break  # every later candidate is at least this far
+        cutoff = best[-1][0][2] if len(best) >= limit and lower[:2] == best[-1][0][:2] else None
+        key = ((lower[0], lower[1], _edit_distance(text, target_text, cutoff)), index, node)
+        if len(best) < limit or key[:2] < best[-1][:2]:
+            bisect.insort(best, key, key=lambda item: item[:2])
+            del best[limit:]
+    return [node for _, _, node in best]
 
 
-def _edit_distance(a: str, b: str) -> int:
-    """Levenshtein distance (insertions, deletions, substitutions), O(len(a)·len(b))."""
+def _edit_distance(a: str, b: str, cutoff: int | None = None) -> int:
+    """Levenshtein distance (insertions, deletions, substitutions), O(len(a)·len(b)).
+
+    With ``cutoff``, stops as soon as the distance must exceed it and returns ``cutoff + 1``
+    (the minimum of a row of the table never decreases further down).
+    """
     if len(a) < len(b):
         a, b = b, a
     previous = list(range(len(b) + 1))
@@ -269,6 +290,8 @@ def _edit_distance(a: str, b: str) -> int:
         for j, char_b in enumerate(b, 1):
             current.append(min(previous[j] + 1, current[j - 1] + 1, previous[j - 1] + (char_a != char_b)))
         previous = current
+        if cutoff is not None and min(previous) > cutoff:
+            return cutoff + 1
     return previous[-1]
 
 
@@ -276,8 +299,10 @@ def _occurs(formula: Formula, sub: Formula) -> bool:
     return any(node == sub for node in formula.walk())
 
 
-def _quote(formula: Formula) -> str:
-    return f"'{to_string(formula)}'"
+def _quote(formula: Formula, limit: int = 200) -> str:
+    """The formula's ascii text in quotes, cut to ``limit`` characters (``…`` marks the cut)."""
+    text = to_string(formula)
+    return f"'{text if len(text) <= limit else text[: limit - 1] + '…'}'"
 
 
 def _absent(verb: str, formula: Formula, sub: Formula) -> EditError:

@@ -13,27 +13,42 @@ side: the parser moves every signal term to the left and every constant to the r
 swapped and the comparison mirrored (``1 < x`` becomes ``x > 1``). A signal written twice in one
 predicate has its coefficients added (``x + x > 1`` is ``2*x > 1``). A comparison without any
 signal (``0 < 1``) is decided at parse time and becomes ``true`` or ``false``.
+
+Limits (docs/formulas.md, "Limits"): a formula text holds at most :data:`MAX_FORMULA_BYTES`; it
+nests at most :data:`~stlgan.formula.ast.MAX_DEPTH` operators inside one another (any number side by
+side); a window bound is at most :data:`MAX_WINDOW_STEPS`. The tree is turned into the AST without
+recursion, so parsing costs time linear in the text however it is shaped, and a formula over a
+limit is refused with a :class:`~stlgan.errors.StlSyntaxError` or :class:`~stlgan.errors.StlganError`.
+A leading byte-order mark is ignored, and ``\r\n`` line ends read as ``\n``.
+
+Signal names follow the grammar's ``NAME`` terminal and exclude its keywords;
+:func:`signal_name_problem` checks a name against exactly that rule (the data loader uses it, so a
+file cannot declare a feature that no formula could name).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import re
 import sys
+from decimal import Decimal, InvalidOperation
 from importlib import resources
 from pathlib import Path
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer_NonRecursive, Tree, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken, VisitError
 
 from stlgan.errors import StlganError, StlSyntaxError
 from stlgan.formula.ast import (
     FALSE,
+    MAX_DEPTH,
     TRUE,
     Always,
     And,
     Eventually,
     Formula,
+    FormulaDepthError,
     Implies,
     Interval,
     Not,
@@ -42,7 +57,26 @@ from stlgan.formula.ast import (
     Until,
 )
 
-__all__ = ["leading_comments", "parse", "parse_file", "read_formula_text"]
+__all__ = [
+    "MAX_FORMULA_BYTES",
+    "MAX_WINDOW_STEPS",
+    "leading_comments",
+    "parse",
+    "parse_file",
+    "read_formula_text",
+    "signal_name_problem",
+]
+
+#: The largest formula text read or parsed: 2 MiB (about 170,000 conjuncts such as ``(p_y < 4)``).
+#: Parsing is linear in the text; the cap bounds its time and memory (docs/formulas.md, "Limits").
+MAX_FORMULA_BYTES = 2 * 1024 * 1024
+
+#: The largest window bound, in steps (``G[0,10^18]`` is allowed and means "to the end" of any real
+#: trace; a larger bound would not fit the 64-bit integers the evaluators index with).
+MAX_WINDOW_STEPS = 10**18
+
+#: How many characters of the offending line an error excerpt shows on each side of the caret.
+_EXCERPT_BEFORE, _EXCERPT_AFTER = 60, 40
 
 # Terminal names of the grammar, grouped by what they mean to a person reading an error.
 _PREFIX_OPERATORS = frozenset(
@@ -130,16 +164,26 @@ def parse(text: str, *, source: str = "<formula>") -> Formula:
     """Parse the text of one formula.
 
     Args:
-        text: the formula; may span several lines and contain ``#`` comments.
+        text: the formula; may span several lines and contain ``#`` comments. A leading
+            byte-order mark is ignored.
         source: where the text came from (a file name), used in error messages.
 
     Returns:
         The formula's frozen AST.
 
     Raises:
-        StlSyntaxError: the text is not a formula; the error carries line, column, a caret
-            excerpt and what was expected.
+        StlSyntaxError: the text is not a formula, or nests operators deeper than
+            :data:`~stlgan.formula.ast.MAX_DEPTH`; the error carries line, column, a caret excerpt
+            and what was expected.
+        StlganError: the text is longer than :data:`MAX_FORMULA_BYTES` characters.
     """
+    if len(text) > MAX_FORMULA_BYTES:
+        where = f"{source}: " if source != "<formula>" else ""
+        raise StlganError(
+            f"{where}the formula is {len(text):,} characters long; at most {MAX_FORMULA_BYTES:,} "
+            "are allowed (docs/formulas.md, Limits)"
+        )
+    text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the formula
     try:
         tree = _lark().parse(text)
     except UnexpectedInput as exc:
@@ -149,9 +193,34 @@ def parse(text: str, *, source: str = "<formula>") -> Formula:
     except VisitError as exc:
         if isinstance(exc.orig_exc, StlSyntaxError):
             raise exc.orig_exc from None
+        if isinstance(exc.orig_exc, FormulaDepthError):
+            line, column = _position(exc.obj)
+            raise _error_at(
+                text,
+                source,
+                line,
+                column,
+                f"operators nested more than {MAX_DEPTH} deep (from here on)",
+                f"at most {MAX_DEPTH} operators inside one another; write a long chain as one "
+                "'&' or '|' of its operands",
+            ) from None
         raise
-    except RecursionError:
-        raise _error_at(text, source, 1, 1, "the formula is nested too deeply to parse") from None
+
+
+def _position(tree: Tree) -> tuple[int, int]:
+    """Where a parse tree starts: its position meta (which counts the operator tokens the tree
+    leaves out), else its leftmost token (found iteratively: the tree may be deep)."""
+    meta = getattr(tree, "meta", None)
+    if meta is not None and not getattr(meta, "empty", True):
+        return meta.line, meta.column
+    stack: list[Tree | Token | None] = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, Token):
+            return node.line or 1, node.column or 1
+        if isinstance(node, Tree):
+            stack.extend(reversed(node.children))
+    return 1, 1
 
 
 def parse_file(path: str | Path) -> Formula:
@@ -159,7 +228,8 @@ def parse_file(path: str | Path) -> Formula:
 
     Raises:
         StlSyntaxError: the file's text is not a formula.
-        StlganError: the file cannot be read (missing, a folder, not UTF-8 text).
+        StlganError: the file cannot be read (missing, a folder, not UTF-8 text, larger than
+            :data:`MAX_FORMULA_BYTES`, standard input closed).
     """
     text, source = read_formula_text(path)
     return parse(text, source=source)
@@ -168,24 +238,51 @@ def parse_file(path: str | Path) -> Formula:
 def read_formula_text(path: str | Path) -> tuple[str, str]:
     """The text of a formula file (``"-"``: standard input) and its name for error messages.
 
+    The text is returned exactly as stored (a byte-order mark and ``\r\n`` line ends kept, so
+    ``stlgan fmt --check`` can see them); :func:`parse` ignores both. At most
+    :data:`MAX_FORMULA_BYTES` are read, so ``/dev/zero`` or an endless pipe is refused, not
+    read until memory runs out.
+
     Raises:
-        StlganError: the file cannot be read (missing, a folder, not UTF-8 text).
+        StlganError: the file cannot be read (missing, a folder, not UTF-8 text, too large,
+            standard input closed).
     """
+    limit = MAX_FORMULA_BYTES
     if str(path) == "-":
+        source = "<stdin>"
+        stream = sys.stdin
+        if stream is None or getattr(stream, "closed", False):
+            raise StlganError("standard input is closed; give a formula file instead of '-'")
+        binary = getattr(stream, "buffer", None)
         try:
-            return sys.stdin.read(), "<stdin>"
+            data: bytes | str = binary.read(limit + 1) if binary is not None else stream.read(limit + 1)
         except UnicodeDecodeError as exc:
             raise StlganError(f"standard input is not UTF-8 text (byte {exc.start})") from None
+        except (OSError, ValueError) as exc:
+            reason = getattr(exc, "strerror", None) or exc
+            raise StlganError(f"cannot read standard input: {reason}") from None
+    else:
+        source = str(path)
+        try:
+            with open(path, "rb") as handle:
+                data = handle.read(limit + 1)
+        except FileNotFoundError:
+            raise StlganError(f"formula file not found: {path}") from None
+        except IsADirectoryError:
+            raise StlganError(f"formula path is a folder, not a file: {path}") from None
+        except OSError as exc:
+            raise StlganError(f"cannot read formula file {path}: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise StlganError(
+            f"{source}: larger than {limit:,} bytes, the most a formula may hold (docs/formulas.md, Limits)"
+        )
+    if isinstance(data, str):
+        return data, source
     try:
-        return Path(path).read_text(encoding="utf-8-sig"), str(path)  # a BOM is not part of the text
-    except FileNotFoundError:
-        raise StlganError(f"formula file not found: {path}") from None
-    except IsADirectoryError:
-        raise StlganError(f"formula path is a folder, not a file: {path}") from None
+        return data.decode("utf-8"), source
     except UnicodeDecodeError as exc:
-        raise StlganError(f"formula file {path} is not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise StlganError(f"cannot read formula file {path}: {exc.strerror}") from None
+        what = "standard input is" if source == "<stdin>" else f"formula file {path} is"
+        raise StlganError(f"{what} not UTF-8 text (byte {exc.start})") from None
 
 
 def leading_comments(text: str) -> list[str]:
@@ -193,7 +290,7 @@ def leading_comments(text: str) -> list[str]:
     that are blank or start with ``#`` (trailing whitespace removed). ``stlgan fmt``/``edit`` keep it.
     """
     lines: list[str] = []
-    for line in text.splitlines():
+    for line in text.removeprefix("\ufeff").splitlines():
         stripped = line.strip()
         if stripped and not stripped.startswith("#"):
             break
@@ -201,13 +298,49 @@ def leading_comments(text: str) -> list[str]:
     return lines
 
 
+def signal_name_problem(name: object) -> str | None:
+    """Why ``name`` cannot be a signal name in a formula, in words; None when it can.
+
+    The rule is the grammar's own: ``name`` must match its ``NAME`` terminal and must not be one of
+    its keywords (``and``, ``G``, ``true``, ... : the string terminals that ``NAME`` would match).
+    Both are read from the loaded grammar, so this check and the parser cannot disagree.
+    """
+    pattern, keywords = _identifier_rule()
+    if not isinstance(name, str):
+        return f"{name!r} is not a string"
+    if name in keywords:
+        return f"'{name}' is a keyword of the formula language ({', '.join(sorted(keywords))})"
+    if not pattern.fullmatch(name):
+        shown = _shorten(name) if name.isprintable() else ascii(_shorten(name))[1:-1]
+        return f"'{shown}' is not a name a formula can use (names match {pattern.pattern})"
+    return None
+
+
+@functools.cache
+def _identifier_rule() -> tuple[re.Pattern[str], frozenset[str]]:
+    """The grammar's ``NAME`` pattern and its keywords: the string terminals ``NAME`` would match."""
+    terminals = {terminal.name: terminal.pattern for terminal in _lark().terminals}
+    name = re.compile(terminals["NAME"].to_regexp())
+    keywords = frozenset(
+        pattern.value
+        for pattern in terminals.values()
+        if pattern.type == "str" and name.fullmatch(pattern.value)
+    )
+    return name, keywords
+
+
 # --------------------------------------------------------------------------------------------
 # Tree → AST
 
 
 @v_args(inline=True)
-class _ToAst(Transformer):
-    """Builds the AST bottom-up. Raises StlSyntaxError (wrapped by lark in VisitError)."""
+class _ToAst(Transformer_NonRecursive):
+    """Builds the AST bottom-up, without recursion (a deep formula cannot exhaust the stack).
+
+    Raises StlSyntaxError or FormulaDepthError, wrapped by lark in VisitError.
+    """
+
+    __visit_tokens__ = False  # tokens are read by the rules that hold them
 
     def __init__(self, text: str, source: str):
         super().__init__()
@@ -301,42 +434,54 @@ class _ToAst(Transformer):
     def _number(self, token: Token) -> float:
         value = float(token)
         if not math.isfinite(value):
-            raise self._error(token, f"the number {token} is too large", "a finite number")
+            raise self._error(token, f"the number {_shorten(token)} is too large", "a finite number")
         return value
 
     # -- intervals -------------------------------------------------------------------------
 
-    def bound(self, *tokens: Token) -> tuple[Token, str, float | None]:
-        """A window bound → ``(first token, text as written, value)``; value None for a name."""
+    def bound(self, *tokens: Token) -> tuple[Token, str, Decimal | None]:
+        """A window bound → ``(first token, text as written, exact value)``; value None for a name."""
         text = "".join(tokens)
         if tokens[-1].type == "NAME":
             return tokens[0], text, None
-        return tokens[0], text, float(text)
+        try:
+            return tokens[0], text, Decimal(text)  # exact: 1e18 and 999999999999999999 stay apart
+        except InvalidOperation:  # pragma: no cover - NUMBER always reads as a Decimal
+            return tokens[0], text, Decimal("NaN")
 
     def interval(
         self,
         open_token: Token,
-        start: tuple[Token, str, float | None],
+        start: tuple[Token, str, Decimal | None],
         _sep: Token,
-        end: tuple[Token, str, float | None],
+        end: tuple[Token, str, Decimal | None],
         _close: Token,
     ) -> Interval:
         steps = []
         for token, text, value in (start, end):
+            shown = _shorten(text)
             if value is None:
                 raise self._error(
                     token,
-                    f"interval bound '{text}' is not a number of steps",
+                    f"interval bound '{shown}' is not a number of steps",
                     "a whole number of steps as in [0,24] (leave the interval out to mean 'to the end')",
                 )
-            if not (math.isfinite(value) and value == int(value)):
+            if value.is_finite() and value.adjusted() > 18:  # first: rounding 1e999999 exactly is slow
+                value = Decimal(MAX_WINDOW_STEPS + 1)
+            if not (value.is_finite() and value == value.to_integral_value()):
                 raise self._error(
                     token,
-                    f"interval bound {text} is not a whole number of steps",
+                    f"interval bound {shown} is not a whole number of steps",
                     "whole numbers as in [0,24]",
                 )
             if value < 0:
-                raise self._error(token, f"interval bound {text} is negative", "0 or more steps")
+                raise self._error(token, f"interval bound {shown} is negative", "0 or more steps")
+            if value > MAX_WINDOW_STEPS:
+                raise self._error(
+                    token,
+                    f"interval bound {shown} is larger than 10^18 steps",
+                    "a bound of at most 10^18 (leave the interval out to mean 'to the end')",
+                )
             steps.append(int(value))
         if steps[0] > steps[1]:
             raise self._error(
@@ -361,10 +506,29 @@ def _compare(left: float, op: str, right: float) -> bool:
 def _error_at(
     text: str, source: str, line: int, column: int, message: str, expected: str = ""
 ) -> StlSyntaxError:
-    lines = text.splitlines() or [""]
-    line = max(1, min(line, len(lines)))
-    source_line = lines[line - 1].expandtabs(1)  # keep the caret under the column
-    excerpt = f"  {source_line}\n  {' ' * (column - 1)}^"
+    """The error for ``line``/``column`` (1-based, counted as lark counts: lines end at ``\n``).
+
+    The excerpt is the offending line with a caret under the column, cut to a window of
+    characters around the caret (a 50 MB one-line file gives a short excerpt, not 100 MB), tabs
+    and other unprintable characters shown as one character each so the caret stays aligned.
+    """
+    line_start, current = 0, 1
+    while current < line:  # find the line without splitting the whole text
+        found = text.find("\n", line_start)
+        if found < 0:
+            break  # the text has fewer lines than asked: point at its last line
+        line_start, current = found + 1, current + 1
+    line = current
+    line_end = text.find("\n", line_start)
+    source_line = text[line_start : len(text) if line_end < 0 else line_end].removesuffix("\r")
+    column = max(1, min(column, len(source_line) + 1))
+    first = max(0, column - 1 - _EXCERPT_BEFORE)
+    last = min(len(source_line), column - 1 + _EXCERPT_AFTER)
+    shown = "".join(
+        char if char.isprintable() else " " if char == "\t" else "?" for char in source_line[first:last]
+    )
+    lead, tail = ("…" if first > 0 else ""), ("…" if last < len(source_line) else "")
+    excerpt = f"  {lead}{shown}{tail}\n  {' ' * (len(lead) + column - 1 - first)}^"
     if expected:
         message = f"{message}; expected {expected}"
     if source != "<formula>":
@@ -372,10 +536,10 @@ def _error_at(
     return StlSyntaxError(message, line=line, column=column, excerpt=excerpt, expected=expected)
 
 
-def _describe(token: Token) -> str:
-    if token.type == "$END":
-        return "the end of the formula"
-    return f"'{token}'"
+def _shorten(text: str, limit: int = 40) -> str:
+    """``text`` cut to ``limit`` characters (``…`` marks the cut), for quoting input in a message."""
+    text = str(text)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
 
 
 def _tokens_before(text: str, position: int) -> list[Token]:
@@ -428,8 +592,8 @@ def _syntax_error(text: str, exc: UnexpectedInput, source: str) -> StlSyntaxErro
     else:
         line, column = token.line or 1, token.column or 1
 
-    found = "the end of the formula" if at_end else f"'{token}'"
-    after = f" after '{previous}'" if previous is not None else ""
+    found = "the end of the formula" if at_end else f"'{_shorten(token)}'"
+    after = f" after '{_shorten(previous)}'" if previous is not None else ""
     operators = "an operator (&, |, ->, U)"
 
     def error(message: str, what: str = "") -> StlSyntaxError:

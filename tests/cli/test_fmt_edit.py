@@ -77,9 +77,61 @@ def test_fmt_check(cli, speed_file, tmp_path):
     bad = cli("fmt", str(messy), "--check")
     assert bad.exit_code == 1
     assert bad.stdout == ""
-    assert "messy.stl is not in canonical ascii form: line 2 is" in bad.stderr
-    assert "expected 'G[0,57] ((v_eg <= 10) & (v_eg > -1))'" in bad.stderr
+    assert bad.stderr == (
+        f"error: {messy} is not in canonical ascii form (run `stlgan fmt {messy}` to see it):\n"
+        f"--- {messy}\n"
+        f"+++ {messy} (canonical)\n"
+        "@@ -1,2 +1,2 @@\n"
+        " # speed rule\n"
+        "-G[0,57]((v_eg<=10) & (v_eg>-1))\n"
+        "+G[0,57] ((v_eg <= 10) & (v_eg > -1))\n"
+    )
     assert messy.read_text() == "# speed rule\nG[0,57]((v_eg<=10) & (v_eg>-1))\n"  # --check never writes
+
+
+@pytest.mark.parametrize(
+    ("content", "note"),
+    [
+        (SPEED.replace("\n", "\r\n").encode(), "its lines end with CR LF (Windows)"),
+        (b"\xef\xbb\xbf" + SPEED.encode(), "it starts with a byte-order mark (U+FEFF)"),
+        (SPEED.rstrip("\n").encode(), "its last line has no line end"),
+    ],
+)
+def test_fmt_check_sees_what_a_diff_cannot_show(cli, tmp_path, content, note):
+    path = tmp_path / "invisible.stl"
+    path.write_bytes(content)
+    result = cli("fmt", str(path), "--check")
+    assert result.exit_code == 1, result
+    assert note in result.stderr and "---" not in result.stderr  # the lines themselves are canonical
+    fixed = cli("fmt", str(path))  # fmt itself reads the file fine and prints it canonically
+    assert (fixed.exit_code, fixed.stdout) == (0, SPEED)
+
+
+def test_files_stlgan_writes_pass_fmt_check(cli, tmp_path):
+    """The writer every command uses (printer.file_text) is the canonical printer: one story."""
+    from stlgan.formula.printer import file_text
+
+    long = parse(" & ".join(f"G[0,{i}] (x_{i} < {i + 0.5})" for i in range(12)))  # wrapped: > 100 chars
+    for formula in (long, parse("x > 1"), parse("(x > 1) | (y < 2 & z > 3)")):
+        path = tmp_path / "written.stl"
+        path.write_text(file_text(formula))
+        checked = cli("fmt", str(path), "--check")
+        assert (checked.exit_code, checked.stderr) == (0, ""), checked.stderr
+    edited = cli(
+        "edit", str(path), "--add", " & ".join(f"F[0,{i}] (w > {i})" for i in range(10)), "-o", str(path)
+    )
+    assert edited.exit_code == 0 and "\n  & " in path.read_text()  # long: one operand per line
+    assert cli("fmt", str(path), "--check").exit_code == 0
+
+
+def test_fmt_check_diff_is_cut_to_a_screenful(cli, tmp_path):
+    path = tmp_path / "long.stl"
+    path.write_text(
+        "".join(f"# {i}\n" for i in range(3)) + " &\n".join(f"x{i}>{i}" for i in range(200)) + "\n"
+    )
+    result = cli("fmt", str(path), "--check")
+    assert result.exit_code == 1
+    assert result.stderr.count("\n") < 70 and "more diff lines" in result.stderr
 
 
 def test_fmt_output_is_a_fixed_point(cli, tmp_path):

@@ -1,4 +1,8 @@
-"""`stlgan monitor`: exit codes (0 all satisfy, 1 any violates, 2 bad input), --json, --trace, no torch."""
+"""`stlgan monitor`: the verdict (labels or --expect satisfied), exit codes, --json, --trace, no torch.
+
+Exit 0: every trace is as expected; 1: some trace is not; 2: bad input or any failure. A crash and
+a closed pipe never give 1.
+"""
 
 from __future__ import annotations
 
@@ -34,21 +38,14 @@ def formula_file(tmp_path, text: str):
     return str(path)
 
 
-def test_all_satisfied_exits_0(cli, tmp_path, demos_file) -> None:
-    path, _ = demos_file
-    result = cli("monitor", formula_file(tmp_path, "G[0,57] (v_eg <= 10)"), str(path))
-    assert result.exit_code == 0, result.stderr
-    assert "satisfied" in result.stdout and "6 (100.0%)" in result.stdout
-    assert "MCR" in result.stdout  # both classes present
-
-
-def test_any_violation_exits_1_and_reports_mcr(cli, tmp_path, demos_file) -> None:
+def test_labelled_data_passes_when_the_formula_separates_the_labels(cli, tmp_path, demos_file) -> None:
     path, demos = demos_file
-    rule = formula_file(tmp_path, "G[0,57] (v_eg <= 4)")
+    rule = formula_file(tmp_path, "G[0,57] (v_eg <= 4)")  # positives satisfy, negatives violate
     result = cli("monitor", rule, str(path), "--json")
-    assert result.exit_code == 1, result.stderr
+    assert result.exit_code == 0, result.stderr
     report = json.loads(result.stdout)
     assert report["n"] == 6 and report["satisfied"] == 3 and report["violated"] == 3
+    assert (report["expect"], report["passed"], report["misclassified"]) == ("labels", True, 0)
     assert report["mcr"] == 0.0  # the rule separates the labels exactly
     expected = robustness(
         Always(Predicate(((1.0, "v_eg"),), "<=", 4.0), Interval(0, 57)), demos.features, NAMES
@@ -56,10 +53,32 @@ def test_any_violation_exits_1_and_reports_mcr(cli, tmp_path, demos_file) -> Non
     assert report["robustness"] == pytest.approx(expected.tolist(), abs=1e-12)  # file order
     assert report["verdicts"] == [True, True, True, False, False, False]
     table = cli("monitor", rule, str(path))
-    assert table.exit_code == 1 and "violated" in table.stdout and "3 (50.0%)" in table.stdout
+    assert table.exit_code == 0 and "3 (50.0%)" in table.stdout
+    assert "verdict: pass (positives satisfy the formula and negatives violate it)" in table.stdout
+    demanding = cli("monitor", rule, str(path), "--expect", "satisfied")  # every trace must satisfy
+    assert demanding.exit_code == 1
+    assert (
+        "verdict: FAIL (3 traces violate it; expected: every trace satisfies the formula)" in demanding.stdout
+    )
 
 
-def test_mcr_is_null_with_one_class(cli, tmp_path, demos_file) -> None:
+def test_a_misclassified_trace_exits_1(cli, tmp_path, demos_file) -> None:
+    path, _ = demos_file
+    too_loose = cli("monitor", formula_file(tmp_path, "G[0,57] (v_eg <= 10)"), str(path))  # negatives pass
+    assert too_loose.exit_code == 1, too_loose.stderr
+    assert "verdict: FAIL (3 negatives satisfy it; expected: positives satisfy" in too_loose.stdout
+    assert "MCR" in too_loose.stdout  # both classes present
+    everyone = cli(
+        "monitor", formula_file(tmp_path, "G[0,57] (v_eg <= 10)"), str(path), "--expect", "satisfied"
+    )
+    assert everyone.exit_code == 0 and "6 (100.0%)" in everyone.stdout
+    too_tight = cli("monitor", formula_file(tmp_path, "G[0,57] (v_eg <= 2.5)"), str(path), "--json")
+    report = json.loads(too_tight.stdout)
+    assert too_tight.exit_code == 1 and not report["passed"]
+    assert report["misclassified"] == 3 - report["positives_satisfied"] > 0  # positives that violate
+
+
+def test_unlabelled_data_keeps_the_rule_every_trace_satisfies(cli, tmp_path, demos_file) -> None:
     path, demos = demos_file
     positives = tmp_path / "positives.npz"
     save_demonstrations(positives, demos.positives())
@@ -67,7 +86,52 @@ def test_mcr_is_null_with_one_class(cli, tmp_path, demos_file) -> None:
     report = json.loads(result.stdout)
     assert report["mcr"] is None and report["n"] == 3
     assert result.exit_code == (1 if report["violated"] else 0)
-    assert "MCR" not in cli("monitor", formula_file(tmp_path, "v_eg > 0"), str(positives)).stdout
+    assert report["misclassified"] == report["violated"]
+    satisfied = cli("monitor", formula_file(tmp_path, "v_eg > 0"), str(positives))
+    assert satisfied.exit_code == 0 and "MCR" not in satisfied.stdout
+    assert "verdict: pass (every trace satisfies the formula)" in satisfied.stdout
+    violated = cli("monitor", formula_file(tmp_path, "v_eg > 100"), str(positives))
+    assert violated.exit_code == 1 and "verdict: FAIL (3 traces violate it" in violated.stdout
+
+
+def test_a_crash_is_never_the_verdict_violated(tmp_path, demos_file, monkeypatch, capsys) -> None:
+    """Exit 1 means "violated"; an unexpected failure exits 2 with one error line instead."""
+    import stlgan.formula.robustness as exact
+    from stlgan.cli import main
+
+    path, _ = demos_file
+
+    def broken(*args, **kwargs):
+        raise IndexError("index 7 is out of bounds")
+
+    monkeypatch.setattr(exact, "robustness", broken)
+    monkeypatch.delenv("STLGAN_DEBUG", raising=False)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["monitor", formula_file(tmp_path, "v_eg > 0"), str(path)])
+    captured = capsys.readouterr()
+    assert exit_info.value.code == 2
+    assert captured.err.startswith(
+        "error: monitor failed unexpectedly (IndexError: index 7 is out of bounds)"
+    )
+    assert "Traceback" not in captured.err and captured.out == ""
+
+
+def test_a_closed_pipe_keeps_the_verdict(tmp_path, rng) -> None:
+    """`stlgan monitor f.stl big.npz --trace | head -1`: the reader leaves early, the exit code stays 0."""
+    features = rng.uniform(1.0, 2.0, size=(3000, 30, 1))
+    big = tmp_path / "big.npz"
+    save_demonstrations(big, Demonstrations.from_arrays(features, ["x"]))
+    rule = formula_file(tmp_path, "G[0,29] (x > 0)")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "stlgan", "monitor", rule, str(big), "--trace"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert process.stdout is not None and process.stdout.readline().startswith(b"formula: ")
+    process.stdout.close()  # like `head -1`: the rest of the output has nowhere to go
+    _, stderr = process.communicate(timeout=300)
+    assert process.returncode == 0, stderr
+    assert stderr == b""
 
 
 def test_trace_gives_every_step_with_null_where_undefined(cli, tmp_path, demos_file) -> None:
@@ -89,7 +153,7 @@ def test_trace_gives_every_step_with_null_where_undefined(cli, tmp_path, demos_f
 
 def test_formula_from_stdin(cli, demos_file) -> None:
     path, _ = demos_file
-    result = cli("monitor", "-", str(path), "--json", stdin="v_ot >= 0")
+    result = cli("monitor", "-", str(path), "--json", "--expect", "satisfied", stdin="v_ot >= 0")
     assert result.exit_code == 0 and json.loads(result.stdout)["satisfied"] == 6
 
 
@@ -128,7 +192,7 @@ def test_monitor_does_not_import_torch(tmp_path, demos_file) -> None:
     code = (
         "import sys\n"
         "from stlgan.cli import main\n"
-        f"try:\n    main(['monitor', {rule!r}, {str(path)!r}, '--json', '--trace'])\n"
+        f"try:\n    main(['monitor', {rule!r}, {str(path)!r}, '--json', '--trace', '--expect=satisfied'])\n"
         "except SystemExit as exit:\n    code = exit.code\n"
         "print('torch' in sys.modules, code, file=sys.stderr)\n"
     )

@@ -10,10 +10,12 @@ from stlgan.errors import StlganError, StlSyntaxError
 from stlgan.formula import parse, parse_file, to_string
 from stlgan.formula.ast import (
     FALSE,
+    MAX_DEPTH,
     TRUE,
     Always,
     And,
     Eventually,
+    FormulaDepthError,
     Implies,
     Interval,
     Not,
@@ -259,11 +261,48 @@ def test_error_carries_what_was_expected():
     assert info.value.expected == "']' to close the interval"
 
 
-def test_no_lark_exception_escapes_deep_nesting():
-    with pytest.raises(StlSyntaxError, match="nested too deeply"):
+def test_nesting_beyond_the_limit_is_one_syntax_error_pointing_where_it_starts():
+    with pytest.raises(StlSyntaxError, match="operators nested more than 100 deep") as info:
         parse("!" * 5000 + "(x > 1)")
-    deep = parse("!" * 50 + "(x > 1)")
-    assert sum(isinstance(node, Not) for node in deep.walk()) == 50
+    assert (info.value.line, info.value.column) == (1, 5000 - MAX_DEPTH)  # the 101st '!' from the inside
+    assert len(info.value.excerpt) < 250  # cut around the caret, not the whole 5000-character line
+    deep = parse("!" * MAX_DEPTH + "(x > 1)")
+    assert sum(isinstance(node, Not) for node in deep.walk()) == MAX_DEPTH
+    assert deep.depth == MAX_DEPTH
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "G[0,1] " * 350 + "(x > 1)",  # the hostile cases of issue 18: prefixes, parentheses, arrows
+        "(" * 250 + "x > 1" + "".join(f" & (y{i} < 2))" for i in range(250)),
+        " -> ".join(f"(x{i} > 1)" for i in range(500)),
+        " U ".join(f"(x{i} > 1)" for i in range(300)),
+    ],
+)
+def test_deep_formulas_of_every_shape_are_refused_without_recursion(text):
+    with pytest.raises(StlSyntaxError, match="nested more than 100 deep"):
+        parse(text)
+
+
+def test_deep_but_allowed_formulas_parse_and_round_trip():
+    text = " -> ".join(f"(x{i} > 1)" for i in range(MAX_DEPTH + 1))  # 100 arrows: depth 100
+    formula = parse(text)
+    assert formula.depth == MAX_DEPTH
+    assert parse(to_string(formula)) == formula
+
+
+def test_wide_formulas_have_depth_one():
+    formula = parse(" & ".join(f"(x{i % 7} > {i})" for i in range(5000)))
+    assert isinstance(formula, And) and len(formula.operands) == 5000 and formula.depth == 1
+
+
+def test_an_ast_built_in_code_is_bounded_too():
+    node = X
+    for _ in range(MAX_DEPTH):
+        node = Not(node)
+    with pytest.raises(FormulaDepthError, match="nested 101 operators deep"):
+        Always(node)
 
 
 # -- fuzzing: any text either parses or raises StlSyntaxError ---------------------------------

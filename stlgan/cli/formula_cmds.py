@@ -194,7 +194,9 @@ def edit_command(
     """
     from stlgan.artifacts import atomic_write_text
     from stlgan.cli._pipes import write_stdout
+    from stlgan.errors import EditError
     from stlgan.formula import edit
+    from stlgan.formula.ast import FormulaDepthError
     from stlgan.formula.parser import leading_comments, parse, read_formula_text
     from stlgan.formula.printer import file_text
 
@@ -206,17 +208,10 @@ def edit_command(
     text, source = read_formula_text(file)
     formula = parse(text, source=source)
     for kind, value in ctx.meta[_EDIT_STEPS]:  # command-line order, see _EditCommand
-        if kind == "add":
-            formula = edit.add_conjunct(formula, parse(str(value), source="--add"))
-        elif kind == "replace":
-            old, new = value  # type: ignore[misc]
-            formula = edit.replace(
-                formula, parse(old, source="--replace OLD"), parse(new, source="--replace NEW")
-            )
-        elif kind == "remove":
-            formula = edit.remove(formula, parse(str(value), source="--remove"))
-        else:
-            formula = edit.simplify(formula)
+        try:
+            formula = _apply(edit, parse, formula, kind, value)
+        except FormulaDepthError as exc:  # the edit itself went past the limit (docs/formulas.md)
+            raise EditError(f"--{kind}: {exc}") from None
 
     result = file_text(formula, style.value, leading_comments(text))
     target = file if in_place else output
@@ -224,3 +219,15 @@ def edit_command(
         write_stdout(result)
     else:
         atomic_write_text(target, result)
+
+
+def _apply(edit: Any, parse: Any, formula: Any, kind: str, value: Any) -> Any:
+    """One edit step of ``stlgan edit`` (``kind``: add, replace, remove or simplify)."""
+    if kind == "add":
+        return edit.add_conjunct(formula, parse(str(value), source="--add"))
+    if kind == "replace":
+        old, new = value
+        return edit.replace(formula, parse(old, source="--replace OLD"), parse(new, source="--replace NEW"))
+    if kind == "remove":
+        return edit.remove(formula, parse(str(value), source="--remove"))
+    return edit.simplify(formula)

@@ -50,6 +50,8 @@ def summarize(formula: Any, demos: Any, *, trace: bool, expect: str = "labels") 
 
     values = robustness(formula, demos.features, demos.feature_names)
     verdicts = satisfied(formula, demos.features, demos.feature_names)
+    with np.errstate(over="ignore"):  # a mean of huge robustness values is inf, said as "inf"
+        mean = values.mean()
     positive = demos.labels == 1
     both_classes = bool(positive.any() and (~positive).any())
     n_satisfied = int(verdicts.sum())
@@ -71,7 +73,7 @@ def summarize(formula: Any, demos: Any, *, trace: bool, expect: str = "labels") 
         # MCR: the fraction of trajectories whose verdict disagrees with their label.
         "mcr": float(np.mean(verdicts != positive)) if both_classes else None,
         "min": _number(values.min()),
-        "mean": _number(values.mean()),
+        "mean": _number(mean),
         "max": _number(values.max()),
         "robustness": [_number(v) for v in values.tolist()],
         "verdicts": verdicts.tolist(),

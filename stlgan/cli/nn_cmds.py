@@ -178,13 +178,13 @@ def extract_formula(
     """Print (or write) the formula a trained inference model decodes to."""
     from stlgan.artifacts import atomic_write_text
     from stlgan.formula import to_string
+    from stlgan.formula.printer import file_text
     from stlgan.nn.inference_model import InferenceModel
 
     requested = None if style is None else style.value
     chosen = _style(requested) if output is None or requested is not None else "ascii"
     loaded = InferenceModel.load(model_file(model))
-    text = to_string(loaded.decode(), chosen)
     if output is not None:
-        atomic_write_text(output, text + "\n")
+        atomic_write_text(output, file_text(loaded.decode(), chosen))  # the form `fmt --check` expects
     else:
-        print(text)
+        print(to_string(loaded.decode(), chosen))

@@ -22,7 +22,8 @@ import numpy as np
 from stlgan import runs
 from stlgan.artifacts import atomic_write_text
 from stlgan.errors import ArtifactError, ConfigError
-from stlgan.formula import to_string
+from stlgan.formula import parse, to_string
+from stlgan.formula.printer import file_text
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import LSTMPolicy, save_policy
 from stlgan.train.policy import Objective, PolicyConfig, PolicyProgress, build_objective, train_policy
@@ -144,7 +145,7 @@ def run_finetune(
         with runs.writing(target, "nothing of the run it started from was changed"):
             save_policy(written, tuned, meta)
             if folder is not None:
-                atomic_write_text(target / "formula.stl", text + "\n")
+                atomic_write_text(target / "formula.stl", file_text(parse(text)))  # as `fmt --check` expects
                 for i, model in enumerate(models):
                     model.save(target / ("model.pt" if i == 0 else f"model_{i}.pt"), {"system": system.name})
                 folder.write_info(

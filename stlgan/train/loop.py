@@ -30,6 +30,7 @@ import torch
 from stlgan.artifacts import atomic_write_text
 from stlgan.errors import SignalError
 from stlgan.formula import parse, to_string
+from stlgan.formula.printer import file_text
 from stlgan.formula.robustness import robustness
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import load_policy, save_policy
@@ -297,7 +298,7 @@ class AdversarialLoop:
         folder = self.folder.iteration_dir(k)
         folder.mkdir(parents=True, exist_ok=True)
         meta = {"system": system.name, "iteration": k, "seed": seeds.seed, "formula": text}
-        atomic_write_text(folder / "formula.stl", text + "\n")
+        atomic_write_text(folder / "formula.stl", file_text(formula))  # the form `fmt --check` expects
         model.save(folder / "model.pt", meta)
         save_policy(folder / "policy.pt", policy, meta)
         self.folder.save_rollouts(k, new_negatives)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from stlgan.formula.ast import Always, Interval, Predicate
+from stlgan.formula.ast import MAX_DEPTH, Always, Interval, Predicate
 from stlgan.formula.parser import parse
 from stlgan.formula.size import formula_size
 
@@ -25,7 +25,12 @@ def test_a_single_clause_is_one_conjunct() -> None:
 
 def test_nested_temporal_depth_counts_every_level() -> None:
     formula = Predicate(((1.0, "x"),), ">", 0.0)
-    for _ in range(200):
+    for _ in range(MAX_DEPTH):  # the deepest formula there can be (ast.MAX_DEPTH)
         formula = Always(formula, Interval(0, 1))
     size = formula_size(formula)
-    assert (size.temporal_depth, size.nodes, size.predicates, size.conjuncts) == (200, 201, 1, 1)
+    assert (size.temporal_depth, size.nodes, size.predicates, size.conjuncts) == (
+        MAX_DEPTH,
+        MAX_DEPTH + 1,
+        1,
+        1,
+    )

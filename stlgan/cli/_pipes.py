@@ -21,6 +21,8 @@ def write_stdout(text: str) -> bool:
         True when it was written, False when the reader had closed the pipe (the text and any
         later output are then discarded).
     """
+    if sys.stdout is None:  # started with standard output closed (`>&-`): nowhere to write
+        return False
     try:
         sys.stdout.write(text)
         sys.stdout.flush()

@@ -79,9 +79,8 @@ PYTHON_SIZES = [
 
 #: README commands that exit non-zero by design, with the code they must exit with.
 EXPECTED_EXIT = {
-    # The negatives of driving.npz violate slow.stl by design, and `monitor` exits 1 when any
-    # trace violates the formula. (Issue 16, item 9, redefines the verdict on labelled data;
-    # when it lands, this entry changes with the README's comment on that line.)
+    # `monitor` exits 1 when a trace is misclassified (docs/data.md, the verdict): the experts of
+    # driving.npz cruise above 4 m/s, so these positives violate slow.stl's road-works limit.
     "stlgan monitor slow.stl driving.npz --json": 1,
 }
 

@@ -498,7 +498,7 @@ def ctrl_c_after(calls: int):
 INTERRUPTED = {
     **{name: name for name in ALL_WRITERS},
     "fmt": ["fmt", "{rule}"],
-    "monitor": ["monitor", "{rule}", "{drive}", "--json"],
+    "monitor": ["monitor", "{rule}", "{drive}", "--json", "--expect", "satisfied"],  # every trace passes
     "evaluate": ["evaluate", "{policy}", "--env", "driving", "-n", "4"],
     "adversarial": ["adversarial", "{nav}", "--env", "navigation", "-c", "{run}", "-o", "{out}"],
 }

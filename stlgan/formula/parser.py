@@ -386,10 +386,17 @@ class _ToAst(Transformer_NonRecursive):
             sign = -1.0 if tokens[0] == "-" else 1.0
             tokens = tokens[1:]
         if tokens[0].type == "NAME":
-            return sign, str(tokens[0])
+            return sign, self._signal(tokens[0])
         value = sign * self._number(tokens[0])
-        name = str(tokens[2]) if len(tokens) == 3 else None
+        name = self._signal(tokens[2]) if len(tokens) == 3 else None
         return value, name
+
+    def _signal(self, token: Token) -> str:
+        """A signal name; a keyword the lexer let through after a comparison (``0 < true``) is refused."""
+        problem = signal_name_problem(str(token))
+        if problem is not None:
+            raise self._error(token, problem, "a signal name")
+        return str(token)
 
     def sum(self, *items: tuple[float, str | None] | Token) -> list[tuple[float, str | None]]:
         terms: list[tuple[float, str | None]] = []

@@ -373,3 +373,9 @@ def test_mutated_prints_never_raise_anything_else(formula, data):
     insert = data.draw(st.sampled_from(["", "(", ")", "[", "]", "&", "G", "1", ",", "!", "x"]))
     cut = data.draw(st.integers(0, 2))
     _parse_or_syntax_error(text[:position] + insert + text[position + cut :])
+
+
+@pytest.mark.parametrize("text", ["0 < true", "x < false", "1 > 2*G", "x + and < 1"])
+def test_a_keyword_is_never_read_as_a_signal(text):
+    with pytest.raises(StlSyntaxError, match="keyword"):
+        parse(text)

@@ -60,6 +60,7 @@ def _demos(system: Any, path: str | None, n: int) -> Any:
 
 
 def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
+    from stlgan.config import LearnedDynamicsConfig
     from stlgan.envs import get_system
     from stlgan.nn.policy import load_policy
     from stlgan.runs import iteration_dir
@@ -106,11 +107,13 @@ def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
                     run_dir,
                     config=config,
                     seed=seed,
-                    rounds=args.rounds,
-                    real_rollouts=args.real_rollouts,
-                    dynamics_epochs=args.dynamics_epochs,
-                    selection_episodes=args.selection_episodes,
-                    exploration_episodes=args.exploration_episodes,
+                    settings=LearnedDynamicsConfig(
+                        rounds=args.rounds,
+                        real_rollouts=args.real_rollouts,
+                        dynamics_epochs=args.dynamics_epochs,
+                        selection_episodes=args.selection_episodes,
+                        exploration_episodes=args.exploration_episodes,
+                    ),
                 )
                 best = result["best_iteration"]
                 policy, _ = load_policy(iteration_dir(run_dir, best) / "policy.pt")

@@ -35,9 +35,9 @@ import numpy as np
 import torch
 import yaml
 
+from stlgan.config import TLINetSettings
 from stlgan.formula import parse, to_string
 from stlgan.formula.robustness import robustness
-from stlgan.nn.config import BooleanLayerConfig, default_config
 from stlgan.train.inference import train_inference
 
 NAV_NAMES = ("p_x", "p_y", "d_g1", "d_g2", "d_o")
@@ -152,18 +152,20 @@ def agreement(decoded, planted, traces: np.ndarray, names) -> float:
 
 def run_case(case: str, seed: int, n: int, epochs: int, overrides: dict | None = None) -> dict:
     rng = np.random.default_rng(seed)
+    keys = {"epochs": epochs, "batch_size": 32, "val_split": 0.2}
     if case == "navigation":
         names, planted, make = NAV_NAMES, NAV_FORMULA, navigation_data
-        config = default_config(5, 24, epochs=epochs, batch_size=32)
+        settings = TLINetSettings.from_dict({**keys, **(overrides or {})})
+        config = settings.architecture(5, 24)
     else:
         names, planted, make = DIS_NAMES, DIS_FORMULA, disjunction_data
         # each feature and direction twice, so a disjunct may reuse a feature
-        config = default_config(2, 30, epochs=epochs, batch_size=32, n_predicates=8)
-        config = config.replace(boolean=[BooleanLayerConfig(2), BooleanLayerConfig(1)])
-    config = config.replace(**(overrides or {}))
+        structure = {"n_predicates": 8, "boolean": [{"width": 2}, {"width": 1}]}
+        settings = TLINetSettings.from_dict({**keys, **structure, **(overrides or {})})
+        config = settings.architecture(2, 30)
     pos, neg = make(rng, n)
     start = time.perf_counter()
-    model, metrics = train_inference(config, pos, neg, names, seed=seed, val_split=0.2)
+    model, metrics = train_inference(config, pos, neg, names, training=settings.training(), seed=seed)
     seconds = time.perf_counter() - start
     fresh_pos, fresh_neg = make(np.random.default_rng(10_000 + seed), n)
     fresh = np.concatenate([fresh_pos, fresh_neg])

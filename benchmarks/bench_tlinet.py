@@ -24,6 +24,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from stlgan.config import TLINetTraining
 from stlgan.formula import to_string
 from stlgan.nn.config import BooleanLayerConfig, TemporalLayerConfig, TLINetConfig, default_config
 from stlgan.nn.smooth import averaged_max, time_window
@@ -44,15 +45,13 @@ def sine_data(rng: np.random.Generator, per_class: int = 1000, length: int = 60)
     return make(20), make(40)
 
 
-def sine_config(epochs: int) -> TLINetConfig:
+def sine_config() -> TLINetConfig:
     return TLINetConfig(
         n_features=1,
         horizon=59,
         n_predicates=3,
         temporal=[TemporalLayerConfig(), TemporalLayerConfig()],
         boolean=[BooleanLayerConfig(1)],
-        epochs=epochs,
-        batch_size=64,
     )
 
 
@@ -62,7 +61,8 @@ def bench_sine(seeds: int, epochs: int) -> None:
     for seed in range(seeds):
         pos, neg = sine_data(np.random.default_rng(seed))
         start = time.perf_counter()
-        model, metrics = train_inference(sine_config(epochs), pos, neg, ("x",), seed=seed, val_split=0.2)
+        training = TLINetTraining(epochs=epochs, batch_size=64, val_split=0.2)
+        model, metrics = train_inference(sine_config(), pos, neg, ("x",), training=training, seed=seed)
         mcrs.append(metrics["val_mcr"])
         print(
             f"seed {seed}: validation MCR {100 * metrics['val_mcr']:.2f}%  train MCR "

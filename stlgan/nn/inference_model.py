@@ -12,7 +12,6 @@ rule formulas, metrics); :meth:`InferenceModel.load` refuses anything else with 
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from collections.abc import Sequence
@@ -244,7 +243,7 @@ def check_bundle(
         config = TLINetConfig.from_dict(meta["config"], where="stored config")
     except (ConfigError, TypeError, ValueError, OverflowError) as exc:
         raise bad(str(exc)[:300]) from None
-    for name, value in dataclasses.asdict(config).items():
+    for name, value in config.to_dict().items():  # (the config refuses non-finite numbers too)
         if isinstance(value, float) and not math.isfinite(value):
             raise bad(f"config field {name} is {value}, expected a finite number")
     for i, layer in enumerate(config.temporal):

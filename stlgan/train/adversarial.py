@@ -29,148 +29,41 @@ uninterrupted one with the same seed exactly (on the CPU).
 from __future__ import annotations
 
 import time
-from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 from stlgan import runs
+from stlgan.config import AdversarialConfig, load_config
+from stlgan.config._base import Override
 from stlgan.errors import ArtifactError, ConfigError, SchemaError
 from stlgan.progress import Progress
 from stlgan.runs import RunFolder
 from stlgan.train.loop import SELECTION_KEYS as LOOP_SELECTION_KEYS
 from stlgan.train.loop import AdversarialLoop, LoopCallback, Selection
-from stlgan.train.policy import PolicyConfig, config_from_dict
 from stlgan.train.seeds import Seeds, derived_seed
 
 #: The loop reports :class:`~stlgan.progress.ProgressEvent` s (phases ``"negatives"``,
 #: ``"inference"``, ``"policy"``, ``"score"``, ``"done"``) to a :class:`~stlgan.progress.Progress`.
 AdversarialProgress = Progress
-__all__ = ["AdversarialLoop", "LoopCallback", "Selection", "derived_seed", "run_adversarial"]
+__all__ = [
+    "AdversarialConfig",
+    "AdversarialLoop",
+    "LoopCallback",
+    "Selection",
+    "derived_seed",
+    "load_adversarial_config",
+    "run_adversarial",
+]
 
 RUN_KIND = "adversarial"
-SELECTIONS = ("dtw", "last")
 #: which record field each selection maximises
 SELECTION_KEYS = LOOP_SELECTION_KEYS
-POLICY_OBJECTIVES = ("network", "formula")
 
 
-@dataclass
-class AdversarialConfig:
-    """Settings of the adversarial loop (a YAML file with these keys).
-
-    Attributes:
-        iterations: number of iterations.
-        boolean_layers: TLINet structure: 1 (navigation) or 2 (driving: an extra Boolean layer).
-        inference: TLINet config keys overriding :func:`stlgan.nn.config.default_config`
-            (``epochs``, ``lr``, ``batch_size``, ``beta`` ...).
-        policy: :class:`PolicyConfig` keys.
-        random_negatives: random-policy rollouts for iteration 0 (default: the number of positives).
-        rollouts_per_iteration: policy rollouts added to the pool each iteration (default: the
-            number of positives).
-        rules: formulas (text) conjoined to the learned one as frozen rules (``φ_θ ∧ φ_sl``).
-        warm_start_inference: continue training iteration ``k−1``'s TLINet (True) or start each
-            iteration from TLINet's data-driven search initialisation on the current data (False).
-        accumulate_formulas: counterexample-guided inference. Iteration ``k``'s model is
-            ``φ_θ ∧ φ_{k−1} ∧ … ∧ φ_0 ∧ rules``, the earlier iterations' learned formulas frozen as
-            rules, so the specification only ever tightens (every ``φ_j`` was fitted to hold on the
-            positives) and the policy cannot forget a conjunct it once learned. TLINet starts from
-            its search initialisation each iteration (it need not relearn what the frozen part
-            says) and trains against the pool's negatives that still satisfy the frozen part —
-            the counterexamples — topped up with a random sample of the others.
-        conjunct_coverage: after each TLINet training, loosen every conjunct of the decoded
-            formula until it accepts this share of the positives (conjunction-shaped networks
-            only), so that accumulated conjuncts do not reject ever more of the expert's
-            demonstrations; None keeps the trained thresholds.
-        tighten_conjuncts: with ``conjunct_coverage``, also tighten the conjuncts that accept more
-            than that share onto the demonstrations' envelope. TLINet puts a threshold halfway
-            between positives and negatives, so a formula can be far looser than what the expert
-            does (a fingertip "within 0.1 of the target" when the expert gets within 0.01), and a
-            policy that satisfies it need not be expert-like; tightened, the formula says what
-            the expert does.
-        selection: which iteration ``best/`` holds: ``"dtw"`` (the paper: the highest DTW score)
-            or ``"last"`` (the latest; natural with ``accumulate_formulas``, where the
-            specification only tightens).
-        policy_objective: what the policy maximises: ``"network"`` (the paper: the smooth TLINet
-            ∧ rules) or ``"formula"`` (the decoded, pruned formula — the one printed — compiled
-            into a frozen module, one hinge term per top-level conjunct).
-    """
-
-    iterations: int = 8
-    boolean_layers: int = 1
-    inference: dict[str, Any] = field(default_factory=dict)
-    policy: dict[str, Any] = field(default_factory=dict)
-    random_negatives: int | None = None
-    rollouts_per_iteration: int | None = None
-    rules: list[str] = field(default_factory=list)
-    warm_start_inference: bool = True
-    # The counterexample-guided loop by default; the paper's is
-    # ``accumulate_formulas: false, selection: dtw, policy_objective: network``.
-    accumulate_formulas: bool = True
-    conjunct_coverage: float | None = None
-    tighten_conjuncts: bool = False
-    selection: str = "last"
-    policy_objective: str = "formula"
-
-    def __post_init__(self) -> None:
-        if isinstance(self.iterations, bool) or not isinstance(self.iterations, int) or self.iterations < 1:
-            raise ConfigError(f"iterations must be a positive integer, got {self.iterations!r}")
-        if self.boolean_layers not in (1, 2):
-            raise ConfigError(f"boolean_layers must be 1 or 2, got {self.boolean_layers!r}")
-        for name in ("random_negatives", "rollouts_per_iteration"):
-            value = getattr(self, name)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-                raise ConfigError(f"{name} must be a positive integer, got {value!r}")
-        coverage = self.conjunct_coverage
-        if coverage is not None and (
-            isinstance(coverage, bool) or not isinstance(coverage, (int, float)) or not 0 < coverage <= 1
-        ):
-            raise ConfigError(f"conjunct_coverage must be a number in (0, 1] or null, got {coverage!r}")
-        for name, choices in (("selection", SELECTIONS), ("policy_objective", POLICY_OBJECTIVES)):
-            if getattr(self, name) not in choices:
-                raise ConfigError(f"{name} must be one of {', '.join(choices)}, got {getattr(self, name)!r}")
-        if not isinstance(self.inference, dict):
-            raise ConfigError("inference: expected a mapping of TLINet config keys")
-        for name in ("warm_start_inference", "accumulate_formulas", "tighten_conjuncts"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        if not isinstance(self.rules, list) or not all(isinstance(r, str) for r in self.rules):
-            raise ConfigError("rules: expected a list of formulas (strings)")
-        self.policy_config()  # validate early
-
-    def policy_config(self) -> PolicyConfig:
-        return PolicyConfig.from_dict(self.policy, "policy")
-
-    def tlinet_config(self, n_features: int, horizon: int) -> Any:
-        """The TLINet config: the default structure for the features, with :attr:`inference` applied."""
-        from stlgan.nn.config import TLINetConfig, default_config
-
-        base = default_config(n_features, horizon, self.boolean_layers).to_dict()
-        # No early stopping inside the loop unless its inference section asks for it: the loop's
-        # iterations keep training every epoch, as before TLINet had a patience.
-        base["patience"] = 0
-        return TLINetConfig.from_dict({**base, **self.inference}, where="inference")
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, where: str = "adversarial config") -> AdversarialConfig:
-        return config_from_dict(cls, data, where)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def load_adversarial_config(path: str | Path) -> AdversarialConfig:
-    """Read an adversarial config YAML file (``yaml.safe_load``; unknown keys are errors)."""
-    import yaml
-
-    source = Path(path)
-    try:
-        data = yaml.safe_load(source.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{source}: cannot read config ({exc.strerror or exc})") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{source}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return AdversarialConfig.from_dict(data or {}, where=str(source))
+def load_adversarial_config(path: str | Path | None, overrides: Iterable[Override] = ()) -> AdversarialConfig:
+    """Read an adversarial config YAML file with dotted overrides (:func:`stlgan.config.load_config`)."""
+    return load_config(path, AdversarialConfig, overrides)
 
 
 # ----------------------------------------------------------------------------- the entry point
@@ -207,7 +100,8 @@ def run_adversarial(
         data_path: the demonstrations file, recorded with its SHA-256 in ``run.json`` (on resume
             the hash must match).
         progress: called with a :class:`~stlgan.progress.ProgressEvent` as the work advances.
-        device: ``"cpu"`` or ``"cuda"`` for policy training.
+        device: ``"cpu"`` or ``"cuda"``: where TLINet and the policy train (as ``infer`` and
+            ``train-policy`` do).
         run_info: more keys for ``run.json``; on resume the run's keys are kept and these
             update them.
         callbacks: :class:`LoopCallback` hooks (learned-dynamics refits, ...).
@@ -300,9 +194,9 @@ def _settle_run(
             )
         config, seed = stored, int(info["seed"])
     config = config or AdversarialConfig()
-    total = int(iterations if iterations is not None else config.iterations)
-    if total < 1:
-        raise ConfigError(f"iterations must be a positive integer, got {total}")
+    if iterations is not None:  # a validated copy: the caller's config is never changed
+        config = config.replace(iterations=iterations)
+    total = config.iterations
     seeds = Seeds(seed)
     data = info.get("data") or {"path": data_path, "sha256": data_hash, "positives": n_pos}
     fields = {

@@ -13,57 +13,19 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
-from stlgan.errors import ConfigError, SchemaError
+from stlgan.config import BCConfig
+from stlgan.config.limits import check_policy_training
+from stlgan.errors import SchemaError
 from stlgan.nn.policy import LSTMPolicy
-from stlgan.train.policy import config_from_dict
 from stlgan.train.rollout import policy_input_size, policy_inputs, split_states
 
 #: ``progress(done, total, metrics)``: called after every epoch.
 BCProgress = Callable[[int, int, dict[str, float]], None]
-
-
-@dataclass
-class BCConfig:
-    """Settings of behavioural cloning (YAML keys of a ``bc:`` section or a whole file).
-
-    Attributes:
-        epochs: passes over the demonstrations.
-        batch_size: demonstrations per Adam step.
-        lr: Adam learning rate.
-        hidden_size: LSTM units per layer (paper: 64).
-        num_layers: LSTM layers (paper: 3).
-        val_split: share of demonstrations held out to pick the best epoch (0 = keep the last).
-    """
-
-    epochs: int = 200
-    batch_size: int = 64
-    lr: float = 3e-3
-    hidden_size: int = 64
-    num_layers: int = 3
-    val_split: float = 0.1
-
-    def __post_init__(self) -> None:
-        for name in ("epochs", "batch_size", "hidden_size", "num_layers"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"bc.{name} must be a positive integer, got {value!r}")
-        if not (isinstance(self.lr, (int, float)) and self.lr > 0):
-            raise ConfigError(f"bc.lr must be a positive number, got {self.lr!r}")
-        if not (isinstance(self.val_split, (int, float)) and 0 <= self.val_split < 1):
-            raise ConfigError(f"bc.val_split must be in [0, 1), got {self.val_split!r}")
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, where: str = "bc") -> BCConfig:
-        return config_from_dict(cls, data, where)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 def train_bc(
@@ -80,6 +42,8 @@ def train_bc(
     Raises:
         SchemaError: the demonstrations have no actions, no states, no positives, or another
             system's state or control sizes.
+        ConfigError: a batch would need more memory than the machine has (estimated before
+            anything is allocated).
 
     Returns:
         ``(policy, metrics)`` with ``train_mse``, ``val_mse`` (NaN without a validation split) and
@@ -99,6 +63,15 @@ def train_bc(
             f"has {len(system.control_low)} controls"
         )
     # x(0..T-1) → u(0..T-1), as the policy reads them
+    check_policy_training(
+        config.batch_size,
+        actions.shape[1],
+        policy_input_size(system),
+        config.hidden_size,
+        config.num_layers,
+        actions.shape[-1],
+        "behavioural cloning",
+    )
     states = policy_inputs(system, np.concatenate([x_ag, x_env], axis=-1)[:, :-1]).numpy()
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)

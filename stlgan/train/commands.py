@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stlgan.config import LearnedDynamicsConfig, load_config
 from stlgan.data import load_demonstrations
 from stlgan.errors import ConfigError
 from stlgan.formula import parse
@@ -29,7 +30,7 @@ class DynamicsOptions:
         refit_every: refit the model on the policy's real rollouts every K iterations (a
             divisor of the iterations; default: never, one round).
         real_rollouts, exploration_episodes, selection_episodes, dynamics_epochs: as in
-            :func:`~stlgan.train.learned_dynamics.run_with_learned_dynamics`.
+            :class:`~stlgan.config.LearnedDynamicsConfig`.
     """
 
     refit_every: int | None = None
@@ -115,9 +116,9 @@ def adversarial(
             raise ConfigError("--add on --resume: the run's rules are fixed; start a new run to add rules")
         for text in add:
             parse(text, source="--add")  # refuse a bad formula before anything runs
-        config = _with(config, rules=[*config.rules, *add])
+        config = config.replace(rules=[*config.rules, *add])
     if config is not None and iterations is not None:
-        config = _with(config, iterations=iterations)
+        config = config.replace(iterations=iterations)
     if not learned:
         return run_adversarial(
             system, demos, run_dir, config=config, seed=seed, resume=resume, iterations=iterations,
@@ -131,16 +132,14 @@ def adversarial(
         raise ConfigError(
             f"--refit-every {dynamics.refit_every}: must be a positive divisor of the {total} iterations"
         )
-    rounds = 1 if total is None or per_round is None else total // per_round  # on resume: the run's
+    settings = None  # on resume: the run's
+    if total is not None and per_round is not None:
+        settings = load_config(
+            {"rounds": total // per_round, "iterations_per_round": per_round, **dynamics.settings()},
+            LearnedDynamicsConfig,
+            where="learned-dynamics options",
+        )
     return run_with_learned_dynamics(
-        system, demos, run_dir, config=config, seed=seed, resume=resume, rounds=rounds,
-        iterations_per_round=per_round, data_path=str(demos_path), progress=progress, device=device,
-        **dynamics.settings(),
+        system, demos, run_dir, config=config, settings=settings, seed=seed, resume=resume,
+        data_path=str(demos_path), progress=progress, device=device,
     )  # fmt: skip
-
-
-def _with(config: Any, **changes: Any) -> Any:
-    """A copy of ``config`` with ``changes`` (validated again); the caller's config is never changed."""
-    if hasattr(config, "model_validate"):  # a pydantic model
-        return type(config).model_validate({**config.model_dump(), **changes})
-    return dataclasses.replace(config, **changes)

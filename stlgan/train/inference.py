@@ -29,6 +29,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlgan.config import TLINetTraining
+from stlgan.config.limits import check_memory, tlinet_training_bytes
 from stlgan.errors import SchemaError, StlganError
 from stlgan.nn.config import TLINetConfig, default_config
 from stlgan.nn.decode import fit_conjuncts_, greedy_prune, misclassified, snap_thresholds_
@@ -60,19 +62,20 @@ def l2_regulariser(groups: Sequence[torch.Tensor]) -> torch.Tensor:
 
 
 def inference_loss(
-    net: TLINet, robustness: torch.Tensor, labels: torch.Tensor
+    net: TLINet, robustness: torch.Tensor, labels: torch.Tensor, training: TLINetTraining | None = None
 ) -> tuple[torch.Tensor, dict[str, float]]:
     """The training loss of eq. (3) and its parts.
 
     Args:
-        net: the network (holds ε, κ's, p's and the config's weights).
+        net: the network (holds ε, κ's and p's).
         robustness: smooth robustness ``[B]``.
         labels: ``[B]`` in {+1, −1}, same dtype as ``robustness``.
+        training: the loss weights β1, β2, λ (default :class:`TLINetTraining`'s).
 
     Returns:
         ``(loss, metrics)`` with metrics ``loss, hinge, epsilon, bimodal, l2, accuracy`` (floats).
     """
-    cfg = net.config
+    cfg = training or TLINetTraining()
     hinge = margin_loss(robustness, labels, net.epsilon)
     bimodal = bimodal_regulariser(net.bimodal_groups()).to(robustness)
     l2 = l2_regulariser(net.activation_groups()).to(robustness)
@@ -137,32 +140,28 @@ def train_inference(
     negatives_features: Any,
     feature_names: Sequence[str],
     *,
-    epochs: int | None = None,
+    training: TLINetTraining | None = None,
     seed: int = 0,
-    batch_size: int | None = None,
     progress: ProgressCallback | None = None,
-    val_split: float | None = None,
     rules: Sequence[Any] = (),
-    lr: float | None = None,
-    eval_every: int | None = None,
     device: str | torch.device = "cpu",
     prune: bool = True,
     round_thresholds: bool = True,
     conjunct_coverage: float | None = None,
     tighten_conjuncts: bool = False,
-    patience: int | None = None,
 ) -> tuple[InferenceModel, dict[str, Any]]:
     """Train TLINet (∧ frozen rules) to separate positive from negative trajectories.
 
     Args:
         model_or_config: an :class:`InferenceModel` to continue training (warm start: its
-            parameters, normalisation and rules are kept), a :class:`TLINetConfig` for a fresh
-            model, or None for :func:`default_config` of the data.
+            parameters, normalisation and rules are kept), a :class:`TLINetConfig` (the
+            architecture) for a fresh model, or None for :func:`default_config` of the data.
         positives_features: ``[N+, T+1, D]`` features of the trajectories that satisfy the task.
         negatives_features: ``[N−, T+1, D]`` features of trajectories that do not.
         feature_names: the D names of the feature columns.
-        epochs, batch_size, lr, eval_every, val_split, patience: override the config's values
-            (``patience`` 0: train every epoch).
+        training: how to train (epochs, batch size, learning rate, loss weights, checkpointing,
+            validation split, early-stopping ``patience``, 0: train every epoch); default
+            :class:`TLINetTraining`.
         seed: seeds the initialisation, the split and the batch order.
         progress: called as ``progress(epoch, epochs, metrics)`` after each epoch.
         rules: formulas to conjoin with a fresh model (frozen); ignored for a warm start, which
@@ -183,8 +182,12 @@ def train_inference(
         ``epochs``, ``epochs_run`` (fewer when early stopping ended training), ``best_epoch``,
         ``epsilon``, ``n_train``, ``n_val`` and the final ``loss``.
 
+    The model comes back on the CPU whatever ``device`` it was trained on.
+
     Raises:
         StlganError: no negatives (or no positives), or data that does not fit the model.
+        ConfigError: the training would need more memory than the machine has (estimated from
+            the architecture, the batch size and the data, before anything is allocated).
     """
     pos = _as_features(positives_features, "positives")
     neg = _as_features(negatives_features, "negatives")
@@ -222,18 +225,10 @@ def train_inference(
             )
     if config.horizon != horizon:
         raise StlganError(f"the model has horizon {config.horizon}, the data {horizon}")
-    epochs = config.epochs if epochs is None else int(epochs)
-    batch_size = config.batch_size if batch_size is None else int(batch_size)
-    lr = config.lr if lr is None else float(lr)
-    eval_every = config.eval_every if eval_every is None else int(eval_every)
-    val_split = config.val_split if val_split is None else float(val_split)
-    patience = config.patience if patience is None else int(patience)
-    if conjunct_coverage is not None and not 0 < conjunct_coverage <= 1:
-        raise StlganError(f"conjunct_coverage must be in (0, 1], got {conjunct_coverage}")
-    if epochs < 0 or batch_size < 1 or eval_every < 1 or not 0 <= val_split < 1 or patience < 0:
-        raise StlganError(
-            "epochs and patience must be ≥ 0, batch_size and eval_every ≥ 1, val_split in [0, 1)"
-        )
+    training = training or TLINetTraining()
+    epochs, batch_size, lr = training.epochs, training.batch_size, training.lr
+    eval_every, val_split, patience = training.eval_every, training.val_split, training.patience
+    _check_memory(config, training, pos.shape[0] + neg.shape[0])
 
     rng = np.random.default_rng(seed)
     generator = torch.Generator().manual_seed(seed)
@@ -257,7 +252,7 @@ def train_inference(
     model.to(device)
     model.decode_masks = None  # the parameters will change; any earlier pruning is stale
 
-    optimiser = Adam(_parameter_groups(net, lr), lr=lr)  # torch.optim.Adam's update, no start-up
+    optimiser = Adam(_parameter_groups(net, lr, training.type_lr_scale), lr=lr)  # torch's update, no start-up
     n_train = x_train.shape[0]
     best: tuple[tuple[int, float], int, dict[str, torch.Tensor]] | None = None
     last_metrics: dict[str, float] = {}
@@ -300,7 +295,7 @@ def train_inference(
             # must accept every positive (even one a frozen rule rejects, or a conjunction of
             # learned rules would accept ever fewer), but need not reject what the rules reject.
             r = torch.where(labels > 0, learned, combined)
-            loss, stats = inference_loss(net, r, labels)
+            loss, stats = inference_loss(net, r, labels, training)
             optimiser.zero_grad()
             loss.backward()
             optimiser.step()
@@ -347,10 +342,26 @@ def train_inference(
         n_val=int(x_val.shape[0]),
     )
     model.meta = {**model.meta, "metrics": metrics}
+    model.to("cpu")
     return model, metrics
 
 
-def _parameter_groups(net: TLINet, lr: float) -> list[dict[str, Any]]:
+def _check_memory(config: TLINetConfig, training: TLINetTraining, n_traces: int) -> None:
+    """Refuse (ConfigError) a training that could never fit in memory, before building anything."""
+    needed = tlinet_training_bytes(
+        n_train=n_traces,
+        batch=training.batch_size,
+        length=config.horizon + 1,
+        n_features=config.n_features,
+        n_predicates=config.predicate_count,
+        sliding=len(config.temporal) > 1,
+        widths=[layer.width for layer in config.boolean],
+        itemsize=8 if config.dtype == "float64" else 4,
+    )
+    check_memory(needed, "training TLINet", "lower n_predicates, the Boolean widths or batch_size")
+
+
+def _parameter_groups(net: TLINet, lr: float, type_lr_scale: float) -> list[dict[str, Any]]:
     """Adam groups: the operator types κ learn at ``type_lr_scale · lr``, everything else at lr.
 
     A learned type flips the whole operator (∧ ↔ ∨, G ↔ F); at the full rate it oscillates between
@@ -361,7 +372,7 @@ def _parameter_groups(net: TLINet, lr: float) -> list[dict[str, Any]]:
     rest = [p for p in net.parameters() if p.requires_grad and id(p) not in ids]
     groups: list[dict[str, Any]] = [{"params": rest, "lr": lr}]
     if types:
-        groups.append({"params": types, "lr": lr * net.config.type_lr_scale})
+        groups.append({"params": types, "lr": lr * type_lr_scale})
     return groups
 
 

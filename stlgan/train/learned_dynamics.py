@@ -40,6 +40,7 @@ import torch
 
 from stlgan import runs
 from stlgan.artifacts import atomic_write_json
+from stlgan.config import LearnedDynamicsConfig
 from stlgan.errors import ArtifactError, StlganError
 from stlgan.nn.dynamics import Transitions, save_dynamics
 from stlgan.nn.policy import load_policy
@@ -56,14 +57,6 @@ from stlgan.train.seeds import Purpose
 
 #: run.json's key for the procedure's own settings, so that a resumed run uses the same ones
 RUN_INFO_KEY = "learned_dynamics"
-SETTINGS = (
-    "rounds",
-    "iterations_per_round",
-    "real_rollouts",
-    "dynamics_epochs",
-    "exploration_episodes",
-    "selection_episodes",
-)
 #: the record field the simulator selection maximises
 SIMULATOR_KEY = "simulator_dtw_score"
 DYNAMICS_FILE = "dynamics.pt"
@@ -83,35 +76,35 @@ class DynamicsRefits(LoopCallback):
     fit's metrics and (at the end) the simulator selection.
     """
 
-    def __init__(self, settings: dict[str, Any]) -> None:
+    def __init__(self, settings: LearnedDynamicsConfig) -> None:
         self.settings = settings
         self.fits: list[dict[str, Any]] = []
         self.extra: Transitions | None = None
 
     def run_info(self) -> dict[str, Any]:
-        return {RUN_INFO_KEY: self.settings}
+        return {RUN_INFO_KEY: self.settings.to_dict()}
 
     @property
     def per_round(self) -> int:
-        return int(self.settings["iterations_per_round"])
+        return int(self.settings.iterations_per_round or 1)  # filled in when the run starts
 
     def on_run_start(self, loop: AdversarialLoop) -> None:
         system, seeds, settings = loop.system, loop.seeds, self.settings
         done = len(loop.folder.metrics())
         self.extra = None
-        if settings["exploration_episodes"]:
+        if settings.exploration_episodes:
             self.extra = system.transitions(
-                system.negatives(settings["exploration_episodes"], seeds.rng(Purpose.EXPLORATION))
+                system.negatives(settings.exploration_episodes, seeds.rng(Purpose.EXPLORATION))
             )
         loop.report("dynamics", min(done, loop.iterations - 1))
         first = system.fit_dynamics(
             loop.demos,
-            epochs=settings["dynamics_epochs"],
+            epochs=settings.dynamics_epochs,
             seed=seeds(Purpose.DYNAMICS_FIT, 0),
             extra=self.extra,
         )
         self.fits = [{"round": 0, "real_transitions": 0 if self.extra is None else len(self.extra), **first}]
-        for r in range(settings["rounds"] - 1):  # the complete rounds' refits, replayed
+        for r in range(settings.rounds - 1):  # the complete rounds' refits, replayed
             if done < self.per_round * (r + 1):
                 break
             self._refit(loop, r)
@@ -119,14 +112,14 @@ class DynamicsRefits(LoopCallback):
     def on_iteration_end(self, loop: AdversarialLoop, record: IterationMetrics) -> None:
         end = record.iteration + 1
         r = end // self.per_round - 1
-        if end % self.per_round or r == self.settings["rounds"] - 1:
+        if end % self.per_round or r == self.settings.rounds - 1:
             return
         self._save_model(loop, r)
         self._refit(loop, r)
         loop.reset_pool()
 
     def on_run_end(self, loop: AdversarialLoop) -> None:
-        self._save_model(loop, self.settings["rounds"] - 1)
+        self._save_model(loop, self.settings.rounds - 1)
         self._write_record(loop, loop.selection_rows)
 
     def _refit(self, loop: AdversarialLoop, r: int) -> None:
@@ -136,13 +129,13 @@ class DynamicsRefits(LoopCallback):
         loop.report("dynamics", end - 1)
         policy, _ = load_policy(loop.folder.iteration_dir(end - 1) / "policy.pt")
         episodes, x_ag, _ = system.simulate_policy(
-            policy, settings["real_rollouts"], seed=seeds(Purpose.REAL_ROLLOUTS, r)
+            policy, settings.real_rollouts, seed=seeds(Purpose.REAL_ROLLOUTS, r)
         )
         new = Transitions.from_trajectories(x_ag, episodes.actions, episodes.lengths)
         self.extra = new if self.extra is None else self.extra.concat(new)
         metrics = system.fit_dynamics(
             loop.demos,
-            epochs=settings["dynamics_epochs"],
+            epochs=settings.dynamics_epochs,
             seed=seeds(Purpose.DYNAMICS_FIT, r + 1),
             extra=self.extra,
         )
@@ -164,7 +157,7 @@ class DynamicsRefits(LoopCallback):
     def _write_record(self, loop: AdversarialLoop, selection: list[dict[str, Any]]) -> None:
         atomic_write_json(
             loop.folder.path / RECORD_FILE,
-            {"settings": self.settings, "fits": self.fits, "simulator_selection": selection},
+            {"settings": self.settings.to_dict(), "fits": self.fits, "simulator_selection": selection},
         )
 
 
@@ -197,13 +190,8 @@ def run_with_learned_dynamics(
     run_dir: str | Path,
     *,
     config: AdversarialConfig | None = None,
+    settings: LearnedDynamicsConfig | None = None,
     seed: int = 0,
-    rounds: int = 2,
-    iterations_per_round: int | None = None,
-    real_rollouts: int = 100,
-    dynamics_epochs: int = 30,
-    exploration_episodes: int = 200,
-    selection_episodes: int = 200,
     resume: bool = False,
     data_path: str | None = None,
     progress: Progress | None = None,
@@ -217,15 +205,10 @@ def run_with_learned_dynamics(
         run_dir: the adversarial run folder to create (or, with ``resume``, to continue).
         config: an :class:`~stlgan.train.adversarial.AdversarialConfig` (default settings if None;
             on resume: None to reuse the run's).
+        settings: rounds, refits, exploration and selection (:class:`LearnedDynamicsConfig`;
+            default settings if None; ``iterations_per_round`` None: ``config.iterations``;
+            ignored on resume, which uses the run's).
         seed: the run's seed (on resume: taken from the run).
-        rounds: rounds of (adversarial iterations, then a dynamics refit); the last round does
-            not refit.
-        iterations_per_round: adversarial iterations per round (default: ``config.iterations``).
-        real_rollouts: real-simulator episodes of the current policy added after each round.
-        dynamics_epochs: epochs of each dynamics fit.
-        exploration_episodes: real episodes under uniformly random controls added to every fit.
-        selection_episodes: demonstrations whose first states start the real-simulator
-            selection of ``best/`` (0: keep the loop's own selection on the learned model).
         resume: continue the run in ``run_dir``. Its settings (``run.json``) are used; the
             fits of the complete rounds are replayed (the real rollouts of their saved policies
             and the refits are deterministic from the seed on the CPU), so a resumed run trains
@@ -244,24 +227,22 @@ def run_with_learned_dynamics(
         raise StlganError(f"system {system.name!r} has known dynamics; use the adversarial loop directly")
     run_path = Path(run_dir)
     if resume:
-        settings = runs.read_run(run_path).get(RUN_INFO_KEY)
-        if not isinstance(settings, dict) or set(settings) != set(SETTINGS):
+        stored = runs.read_run(run_path).get(RUN_INFO_KEY)
+        if not isinstance(stored, dict) or stored.get("iterations_per_round") is None:
             raise ArtifactError(
                 f"{run_path}: not a run with learned dynamics (run.json has no {RUN_INFO_KEY} settings: "
                 "a run of the loop alone, or of an older stlgan); start a new run"
             )
+        try:
+            settings = LearnedDynamicsConfig.from_dict(stored, where=f"{run_path}/run.json: {RUN_INFO_KEY}")
+        except StlganError as exc:  # a tampered run.json is a damaged file
+            raise ArtifactError(str(exc)) from None
     else:
-        settings = {
-            "rounds": rounds,
-            "iterations_per_round": int(iterations_per_round or (config or AdversarialConfig()).iterations),
-            "real_rollouts": real_rollouts,
-            "dynamics_epochs": dynamics_epochs,
-            "exploration_episodes": exploration_episodes,
-            "selection_episodes": selection_episodes,
-        }
-    _check_settings(settings)
+        settings = settings or LearnedDynamicsConfig()
+        if settings.iterations_per_round is None:
+            settings = settings.replace(iterations_per_round=(config or AdversarialConfig()).iterations)
     refits = DynamicsRefits(settings)
-    chooser = SimulatorSelection(settings["selection_episodes"]) if settings["selection_episodes"] else None
+    chooser = SimulatorSelection(settings.selection_episodes) if settings.selection_episodes else None
     result = run_adversarial(
         system,
         demos,
@@ -269,7 +250,7 @@ def run_with_learned_dynamics(
         config=config,
         seed=seed,
         resume=resume,
-        iterations=settings["rounds"] * settings["iterations_per_round"],
+        iterations=settings.rounds * refits.per_round,
         data_path=data_path,
         progress=progress,
         device=device,
@@ -278,17 +259,6 @@ def run_with_learned_dynamics(
     )
     selection = chooser.rows if chooser is not None else []
     return {**result, "dynamics": refits.fits, "simulator_selection": selection}
-
-
-def _check_settings(settings: dict[str, Any]) -> None:
-    for name in ("rounds", "iterations_per_round", "real_rollouts", "dynamics_epochs"):
-        value = settings[name]
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise StlganError(f"{name} must be a positive integer, got {value!r}")
-    for name in ("exploration_episodes", "selection_episodes"):
-        value = settings[name]
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise StlganError(f"{name} must be 0 or more, got {value!r}")
 
 
 def _select_in_simulator(

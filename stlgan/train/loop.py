@@ -22,12 +22,13 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch
 
 from stlgan.artifacts import atomic_write_text
+from stlgan.config import AdversarialConfig
 from stlgan.errors import SignalError
 from stlgan.formula import parse, to_string
 from stlgan.formula.printer import file_text
@@ -40,9 +41,6 @@ from stlgan.train.inference import train_inference
 from stlgan.train.policy import build_objective, top_level_conjuncts, train_policy
 from stlgan.train.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 from stlgan.train.seeds import Purpose, Seeds
-
-if TYPE_CHECKING:
-    from stlgan.train.adversarial import AdversarialConfig
 
 #: which metrics field each of the config's ``selection`` choices maximises
 SELECTION_KEYS = {"dtw": "dtw_score", "last": "iteration"}
@@ -153,7 +151,10 @@ class AdversarialLoop:
                 )
         self.rule_labels = {to_string(part) for rule in self.rules for part in top_level_conjuncts(rule)}
         self.tlinet_config = config.tlinet_config(len(system.feature_names), int(system.horizon))
-        self.policy_config = config.policy_config()
+        # No early stopping inside the loop unless its inference section asks for it: the loop's
+        # iterations keep training every epoch, as before TLINet had a patience.
+        self.tlinet_training = config.inference.training(default_patience=0)
+        self.policy_config = config.policy
         self.records: list[IterationMetrics] = []
         self.pool: list[np.ndarray] = []
         self.model: Any = None
@@ -249,18 +250,20 @@ class AdversarialLoop:
             counterexamples = None
             chosen = rng.choice(negatives.shape[0], size=min(self.n_pos, negatives.shape[0]), replace=False)
 
-        self.report("inference", k, 0, int(self.tlinet_config.epochs))
+        self.report("inference", k, 0, self.tlinet_training.epochs)
         warm = self.model is not None and config.warm_start_inference and not config.accumulate_formulas
         model, inf_metrics = train_inference(
             self.model if warm else self.tlinet_config,
             self.pos_features,
             negatives[chosen],
             tuple(system.feature_names),
+            training=self.tlinet_training,
             rules=frozen,
             conjunct_coverage=config.conjunct_coverage,
             tighten_conjuncts=config.tighten_conjuncts,
             seed=seeds(Purpose.INFERENCE, k),
             progress=self._reporter("inference", k),
+            device=self.device,
         )
         formula = model.decode()
 

@@ -32,13 +32,15 @@ import contextlib
 import copy
 import math
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import torch
 from torch import nn
 
+from stlgan.config import PolicyConfig
+from stlgan.config.limits import check_policy_training
 from stlgan.errors import ConfigError, SignalError
 from stlgan.nn.optim import Adam
 from stlgan.nn.policy import LSTMPolicy
@@ -53,107 +55,6 @@ from stlgan.train.rollout import (
 
 #: ``progress(done, total, metrics)``: called after every optimisation step.
 PolicyProgress = Callable[[int, int, dict[str, float]], None]
-
-OBJECTIVES = ("hinge", "mean", "expert")
-
-
-@dataclass
-class PolicyConfig:
-    """Settings of policy training (YAML section ``policy:``).
-
-    Attributes:
-        steps: Adam steps (each on a freshly sampled batch of rollouts).
-        batch_size: rollouts per step.
-        lr: Adam learning rate.
-        objective: ``"hinge"``, ``"mean"`` or ``"expert"`` (see the module docstring;
-            ``expert`` needs the demonstrations' features, ``reference_features``).
-        margin: the hinge's target robustness.
-        expert_quantile: the ``expert`` objective's target on each conjunct: this quantile of
-            the demonstrations' robustness on it (0.5: the typical demonstration's).
-        grad_clip: maximum gradient norm (0 = no clipping).
-        hidden_size: LSTM units per layer for a new policy (paper: 64).
-        num_layers: LSTM layers for a new policy (paper: 3).
-        eval_every: every this many steps, score the policy on a fixed validation batch and keep
-            the best one seen (0 = keep the last).
-        eval_size: size of that validation batch.
-        rule_weight: weight of the rules' hinge terms (``--add``, the adversarial config's) against
-            the learned or given formulas' (1): a rule a person adds is a requirement, and where
-            it conflicts with a learned conjunct (reach 28 m by t = 32 under a tightened speed
-            limit) the rule must win. The ``mean`` objective ignores it.
-        control_weight: weight ``w_u`` of a control-effort penalty added to the loss,
-            ``w_u · mean_{j,t} Σ_i (u_i / ū_i)²`` with ``ū_i = max(|low_i|, |high_i|)`` (unit-free).
-            Robustness is indifferent to *how* a formula is satisfied; the least-effort policy
-            is the usual tie-breaker of STL control synthesis, and on systems whose cost counts
-            effort (the MuJoCo reacher) it stops the policy from jerking. 0 (default): the
-            paper's objective, robustness only.
-    """
-
-    steps: int = 300
-    batch_size: int = 128
-    lr: float = 3e-3
-    objective: str = "hinge"
-    margin: float = 0.1
-    expert_quantile: float = 0.5
-    grad_clip: float = 1.0
-    hidden_size: int = 64
-    num_layers: int = 3
-    eval_every: int = 25
-    eval_size: int = 256
-    rule_weight: float = 10.0
-    control_weight: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.objective not in OBJECTIVES:
-            raise ConfigError(
-                f"policy.objective must be one of {', '.join(OBJECTIVES)}, got {self.objective!r}"
-            )
-        for name in ("steps", "batch_size", "hidden_size", "num_layers", "eval_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ConfigError(f"policy.{name} must be a positive integer, got {value!r}")
-        if self.eval_every < 0:
-            raise ConfigError(f"policy.eval_every must be >= 0, got {self.eval_every!r}")
-        # (name, whether 0 is allowed): real numbers, booleans refused
-        for name, zero_ok in (
-            ("lr", False),
-            ("rule_weight", False),
-            ("control_weight", True),
-            ("margin", True),
-        ):
-            value = getattr(self, name)
-            number = isinstance(value, (int, float)) and not isinstance(value, bool)
-            if not number or value < 0 or (value == 0 and not zero_ok):
-                wanted = "a number >= 0" if zero_ok else "a positive number"
-                raise ConfigError(f"policy.{name} must be {wanted}, got {value!r}")
-        quantile = self.expert_quantile
-        if isinstance(quantile, bool) or not isinstance(quantile, (int, float)) or not 0 <= quantile <= 1:
-            raise ConfigError(f"policy.expert_quantile must be a number in [0, 1], got {quantile!r}")
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any] | None, where: str = "policy") -> PolicyConfig:
-        """Build from a mapping, refusing unknown keys (``ConfigError`` naming them and the known ones)."""
-        return config_from_dict(cls, data, where)
-
-    def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
-
-
-def config_from_dict(cls: Any, data: dict[str, Any] | None, where: str) -> Any:
-    """A dataclass from a YAML mapping; unknown keys → ConfigError listing the known ones."""
-    if data is None:
-        return cls()
-    if not isinstance(data, dict):
-        raise ConfigError(f"{where}: expected a mapping of settings, got {type(data).__name__}")
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise ConfigError(
-            f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
-        )
-    try:
-        return cls(**data)
-    except TypeError as exc:
-        raise ConfigError(f"{where}: {exc}") from None
 
 
 class Objective(nn.Module):
@@ -448,12 +349,26 @@ def train_policy(
         progress: called after every step with ``(step, steps, metrics)``.
         device: ``"cpu"`` or ``"cuda"``.
 
+    Raises:
+        ConfigError: the rollouts of one step would need more memory than the machine has
+            (estimated from the config and the system's sizes, before anything is allocated).
+
     Returns:
         ``(policy, metrics)``: the trained policy (on the CPU, in eval mode) and
         ``{"steps", "loss", "robustness_mean", "satisfaction", "best_step"}`` where ``satisfaction``
         is the share of validation rollouts with positive smooth robustness.
     """
     config = config or PolicyConfig()
+    sizes = policy if policy is not None else config  # a warm start keeps its own sizes
+    check_policy_training(
+        max(config.batch_size, config.eval_size),
+        int(system.horizon),
+        policy_input_size(system),
+        sizes.hidden_size,
+        sizes.num_layers,
+        len(system.control_low),
+        "training the policy",
+    )
     expert = None
     if config.objective == "expert":
         if reference_features is None:

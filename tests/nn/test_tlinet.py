@@ -7,15 +7,11 @@ import math
 import numpy as np
 import pytest
 import torch
+import yaml
 
+from stlgan.config import TLINetSettings, TLINetTraining, load_config
 from stlgan.errors import ConfigError, SignalError
-from stlgan.nn.config import (
-    BooleanLayerConfig,
-    TemporalLayerConfig,
-    TLINetConfig,
-    default_config,
-    load_config,
-)
+from stlgan.nn.config import BooleanLayerConfig, TemporalLayerConfig, TLINetConfig, default_config
 from stlgan.nn.tlinet import BooleanLayer, TemporalLayer, TLINet
 from stlgan.train.inference import bimodal_regulariser, inference_loss
 
@@ -41,28 +37,54 @@ def test_config_yaml_round_trip(tmp_path):
         horizon=20,
         temporal=[TemporalLayerConfig("G", 0.5), TemporalLayerConfig()],
         boolean=[BooleanLayerConfig(2, "and"), BooleanLayerConfig(1, "or")],
-        lr=0.05,
+        beta=3.0,
     )
     path = tmp_path / "net.yaml"
-    path.write_text(config.to_yaml())
-    assert load_config(path) == config
+    path.write_text(yaml.safe_dump(config.to_dict(), sort_keys=False))
+    assert load_config(path, TLINetConfig) == config
+    assert TLINetConfig.from_dict(config.to_dict()) == config
 
 
 def test_config_file_may_leave_data_sizes_to_the_caller(tmp_path):
     path = tmp_path / "net.yaml"
     path.write_text("boolean:\n  - {width: 2}\n  - {width: 1}\nepochs: 3\n")
-    config = load_config(path, n_features=4, horizon=7)
-    assert (config.n_features, config.horizon, config.epochs) == (4, 7, 3)
+    settings = load_config(path, TLINetSettings)
+    config = settings.architecture(4, 7)
+    assert (config.n_features, config.horizon, len(config.boolean)) == (4, 7, 2)
+    assert settings.training().epochs == 3
+
+
+def test_architecture_and_training_are_apart():
+    settings = TLINetSettings(epochs=5, n_predicates=6, lr=0.5)
+    config = settings.architecture(3, 10, boolean_layers=2)
+    assert "epochs" not in config.to_dict() and "lr" not in config.to_dict()
+    assert [layer.width for layer in config.boolean] == [2, 1] and config.predicate_count == 6
+    assert settings.training() == TLINetTraining(epochs=5, lr=0.5)
+
+
+def test_a_bundle_config_of_the_old_format_still_loads():
+    # model bundles written before the split stored the training keys beside the architecture
+    old = {
+        **default_config(2, 10).to_dict(),
+        **TLINetTraining().to_dict(),
+        "temporal": [{"type": "F", "tau": 1}],
+    }
+    config = TLINetConfig.from_dict(old)
+    assert config.temporal[0].type == "F" and not hasattr(config, "epochs")
 
 
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("n_features: 2\nhorizon: 5\nlearning_rate: 0.1\n", "unknown key 'learning_rate'"),
-        ("n_features: 2\nhorizon: 5\ntemporal: [{type: F, slope: 2}]\n", "temporal[0]: unknown key 'slope'"),
+        ("n_features: 2\nhorizon: 5\nlearning_rate: 0.1\n", "learning_rate: unknown key; known keys:"),
+        ("n_features: 2\nhorizon: 5\ntemporal: [{type: F, slope: 2}]\n", "temporal[0].slope: unknown key"),
         ("n_features: 2\nhorizon: 5\nboolean: [{width: 2}]\n", "last Boolean layer must have width 1"),
-        ("n_features: 2\nhorizon: 5\ntemporal: [{type: X}]\n", "temporal[0].type must be one of"),
-        ("n_features: 2\n", "missing key(s) horizon"),
+        ("n_features: 2\nhorizon: 5\ntemporal: [{type: X}]\n", "temporal[0].type: must be one of"),
+        ("n_features: 2\nhorizon: 5\ntemporal: [{}, {}, {}]\n", "temporal: must have at most 2 item(s)"),
+        ("n_features: 2\nhorizon: 5\ncoords: [0, 2]\n", "coords must be feature indices in [0, 1], got 2"),
+        ("n_features: 2\n", "horizon: is required"),
+        ("n_features: 2\nhorizon: true\n", "horizon: must be an integer, got True"),
+        ("n_features: 2\nhorizon: 5\nbeta: '2'\n", "beta: must be a number, got '2'"),
         ("- 1\n- 2\n", "expected a mapping"),
         ("n_features: [\n", "not valid YAML"),
     ],
@@ -70,15 +92,16 @@ def test_config_file_may_leave_data_sizes_to_the_caller(tmp_path):
 def test_bad_config_files_name_the_problem(tmp_path, text, message):
     path = tmp_path / "bad.yaml"
     path.write_text(text)
-    with pytest.raises(ConfigError, match="allowed keys" if "unknown" in message else None) as info:
-        load_config(path)
-    assert message in str(info.value)
+    with pytest.raises(ConfigError) as info:
+        load_config(path, TLINetConfig)
+    assert message in str(info.value) and str(info.value).startswith(str(path))
 
 
 def test_unknown_key_lists_the_allowed_ones():
     with pytest.raises(ConfigError) as info:
-        TLINetConfig.from_dict({"n_features": 1, "horizon": 3, "betta": 2})
-    assert "'betta'" in str(info.value) and "beta" in str(info.value) and "epochs" in str(info.value)
+        TLINetSettings.from_dict({"betta": 2})
+    assert "betta: unknown key" in str(info.value)
+    assert "beta" in str(info.value) and "epochs" in str(info.value)
 
 
 # ------------------------------------------------------------------------------------------- layers

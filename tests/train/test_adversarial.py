@@ -207,16 +207,50 @@ def test_counterexamples_come_first_in_the_negative_sample():
 
 
 def test_config_refuses_unknown_keys():
-    with pytest.raises(ConfigError, match="unknown setting.*iteration"):
+    with pytest.raises(ConfigError, match="iteration: unknown key; known keys: iterations"):
         AdversarialConfig.from_dict({"iteration": 3})
-    with pytest.raises(ConfigError, match="policy.*unknown setting.*step"):
+    with pytest.raises(ConfigError, match="policy.step: unknown key"):
         AdversarialConfig.from_dict({"policy": {"step": 3}})
-    with pytest.raises(ConfigError, match="inference.*epoch"):
-        AdversarialConfig.from_dict({"inference": {"epoch": 3}}).tlinet_config(5, 24)
-    with pytest.raises(ConfigError, match="warm_start_inference must be true or false"):
+    with pytest.raises(ConfigError, match="inference.epoch: unknown key"):
+        AdversarialConfig.from_dict({"inference": {"epoch": 3}})
+    with pytest.raises(ConfigError, match="warm_start_inference: must be true or false"):
         AdversarialConfig.from_dict({"warm_start_inference": "no"})
-    with pytest.raises(ConfigError, match="accumulate_formulas must be true or false"):
+    with pytest.raises(ConfigError, match="accumulate_formulas: must be true or false"):
         AdversarialConfig.from_dict({"accumulate_formulas": 1})
+
+
+def test_the_loop_never_changes_the_callers_config(tmp_path, demos_path):
+    config = tiny_config(1)
+    before = config.to_dict()
+    result = run_adversarial(
+        get_system("navigation"),
+        load_demonstrations(demos_path),
+        tmp_path / "run",
+        config=config,
+        iterations=2,
+    )
+    assert result["iterations"] == 2 and config.to_dict() == before and config.iterations == 1
+
+
+def test_tlinet_and_the_policy_train_on_the_loops_device(tmp_path, demos_path, monkeypatch):
+    import stlgan.train.loop as loop
+
+    seen = []
+    real_inference, real_policy = loop.train_inference, loop.train_policy
+
+    def inference_on(*args, **kwargs):
+        seen.append(("tlinet", kwargs["device"], kwargs["training"].epochs))
+        return real_inference(*args, **kwargs)
+
+    def policy_on(*args, **kwargs):
+        seen.append(("policy", kwargs["device"], kwargs["config"].steps))
+        return real_policy(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "train_inference", inference_on)
+    monkeypatch.setattr(loop, "train_policy", policy_on)
+    demos = load_demonstrations(demos_path)
+    run_adversarial(get_system("navigation"), demos, tmp_path / "run", config=tiny_config(1), device="cpu")
+    assert seen == [("tlinet", "cpu", 3), ("policy", "cpu", 3)]
 
 
 def test_example_configs_load():
@@ -224,6 +258,7 @@ def test_example_configs_load():
 
     import yaml
 
+    from stlgan.config import TLINetSettings, load_config
     from stlgan.train.adversarial import load_adversarial_config
     from stlgan.train.bc import BCConfig
     from stlgan.train.policy import PolicyConfig
@@ -237,6 +272,8 @@ def test_example_configs_load():
     driving = load_adversarial_config(root / "adversarial_driving.yaml")
     assert len(driving.tlinet_config(4, 57).boolean) == 2 and driving.rules
     reacher = load_adversarial_config(root / "adversarial_reacher.yaml")
-    assert reacher.policy_config().objective == "expert" and reacher.policy_config().control_weight == 10
+    assert reacher.policy.objective == "expert" and reacher.policy.control_weight == 10
     PolicyConfig.from_dict(yaml.safe_load((root / "policy.yaml").read_text()))
     BCConfig.from_dict(yaml.safe_load((root / "bc.yaml").read_text()))
+    for name in ("tlinet.yaml", "tlinet-driving.yaml"):
+        load_config(root / name, TLINetSettings).architecture(4, 57)

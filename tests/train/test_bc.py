@@ -25,7 +25,7 @@ def test_cloning_fits_the_expert_actions_better_than_the_untrained_policy(demos)
     system = get_system("navigation")
     cfg = BCConfig(epochs=30, batch_size=6, hidden_size=16, num_layers=1, val_split=0.0, lr=1e-2)
     policy, metrics = train_bc(system, demos, config=cfg, seed=0)
-    untrained, _ = train_bc(system, demos, config=dataclasses.replace(cfg, epochs=1, lr=1e-9), seed=0)
+    untrained, _ = train_bc(system, demos, config=cfg.replace(epochs=1, lr=1e-9), seed=0)
     x_ag, x_env = split_states(system, demos)
     states = torch.as_tensor(np.concatenate([x_ag, x_env], -1)[:, :-1], dtype=torch.float32)
     actions = torch.as_tensor(demos.actions, dtype=torch.float32)
@@ -53,5 +53,5 @@ def test_demonstrations_without_actions_or_of_another_system_are_refused(demos):
 def test_config_rejects_bad_values():
     with pytest.raises(ConfigError, match="val_split"):
         BCConfig(val_split=1.5)
-    with pytest.raises(ConfigError, match="unknown setting"):
+    with pytest.raises(ConfigError, match="epoch: unknown key; known keys: epochs"):
         BCConfig.from_dict({"epoch": 2})

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from stlgan.config import TLINetTraining
 from stlgan.errors import SchemaError, StlganError
 from stlgan.formula import parse
 from stlgan.formula.robustness import robustness
@@ -15,6 +16,7 @@ from stlgan.train.inference import train_inference
 
 NAMES = ("x", "y")
 PLANTED = parse("G[0,8] (x < 1)")
+NO_EPOCHS = TLINetTraining(epochs=0)
 
 
 def planted_data(rng: np.random.Generator, n: int = 100) -> tuple[np.ndarray, np.ndarray]:
@@ -29,10 +31,11 @@ def test_learns_a_planted_formula(rng):
     pos, neg = planted_data(rng)
     seen = []
     model, metrics = train_inference(
-        default_config(2, 8, epochs=10, eval_every=5, batch_size=16),
+        default_config(2, 8),
         pos,
         neg,
         NAMES,
+        training=TLINetTraining(epochs=10, eval_every=5, batch_size=16),
         seed=0,
         progress=lambda epoch, epochs, m: seen.append((epoch, epochs, m)),
     )
@@ -52,10 +55,10 @@ def test_learns_a_planted_formula(rng):
 
 def test_same_seed_same_model_and_different_seed_different_start(rng):
     pos, neg = planted_data(rng, 40)
-    config = default_config(2, 8, epochs=3)
-    a, ma = train_inference(config, pos, neg, NAMES, seed=3)
-    b, mb = train_inference(config, pos, neg, NAMES, seed=3)
-    c, _ = train_inference(config, pos, neg, NAMES, seed=4)
+    config, training = default_config(2, 8), TLINetTraining(epochs=3)
+    a, ma = train_inference(config, pos, neg, NAMES, training=training, seed=3)
+    b, mb = train_inference(config, pos, neg, NAMES, training=training, seed=3)
+    c, _ = train_inference(config, pos, neg, NAMES, training=training, seed=4)
     assert ma == mb
     for key, value in a.tlinet.state_dict().items():
         assert torch.equal(value, b.tlinet.state_dict()[key]), key
@@ -64,18 +67,24 @@ def test_same_seed_same_model_and_different_seed_different_start(rng):
 
 def test_warm_start_continues_from_the_given_model(rng):
     pos, neg = planted_data(rng, 40)
-    model, _ = train_inference(default_config(2, 8, epochs=4), pos, neg, NAMES, seed=0)
+    model, _ = train_inference(
+        default_config(2, 8), pos, neg, NAMES, training=TLINetTraining(epochs=4), seed=0
+    )
     offset = model.tlinet.predicates.offset.clone()
-    same, metrics = train_inference(model, pos, neg, NAMES, epochs=0, seed=1, round_thresholds=False)
+    same, metrics = train_inference(
+        model, pos, neg, NAMES, training=TLINetTraining(epochs=0), seed=1, round_thresholds=False
+    )
     assert same is model and metrics["epochs"] == 0
     assert torch.equal(model.tlinet.predicates.offset, offset)  # normalisation kept, not refitted
     with pytest.raises(StlganError, match="reads features"):
-        train_inference(model, pos, neg, ("a", "b"), epochs=1)
+        train_inference(model, pos, neg, ("a", "b"), training=TLINetTraining(epochs=1))
 
 
 def test_checkpoint_with_the_best_decoded_accuracy_is_kept(rng):
     pos, neg = planted_data(rng, 60)
-    model, metrics = train_inference(default_config(2, 8, epochs=12, eval_every=3), pos, neg, NAMES, seed=2)
+    model, metrics = train_inference(
+        default_config(2, 8), pos, neg, NAMES, training=TLINetTraining(epochs=12, eval_every=3), seed=2
+    )
     assert metrics["best_epoch"] in (0, 3, 6, 9, 12)
     x = torch.as_tensor(np.concatenate([pos, neg]))
     labels = np.r_[np.ones(60), -np.ones(60)]
@@ -87,7 +96,9 @@ def test_checkpoint_with_the_best_decoded_accuracy_is_kept(rng):
 def test_rules_are_trained_with_and_reported_in_the_formula(rng):
     pos, neg = planted_data(rng, 40)
     rule = parse("G[0,8] (y < 5)")
-    model, _ = train_inference(default_config(2, 8, epochs=2), pos, neg, NAMES, rules=[rule], seed=0)
+    model, _ = train_inference(
+        default_config(2, 8), pos, neg, NAMES, training=TLINetTraining(epochs=2), rules=[rule], seed=0
+    )
     assert isinstance(model, InferenceModel) and model.rule_formulas == (rule,)
     assert rule in model.decode().children() or model.decode() == rule
 
@@ -95,7 +106,7 @@ def test_rules_are_trained_with_and_reported_in_the_formula(rng):
 def test_only_positives_is_a_clear_error(rng):
     pos, _ = planted_data(rng, 10)
     with pytest.raises(StlganError, match="needs negative trajectories"):
-        train_inference(None, pos, np.zeros((0, 9, 2)), NAMES, epochs=1)
+        train_inference(None, pos, np.zeros((0, 9, 2)), NAMES, training=TLINetTraining(epochs=1))
 
 
 @pytest.mark.parametrize(
@@ -109,14 +120,16 @@ def test_only_positives_is_a_clear_error(rng):
 )
 def test_bad_arrays_are_refused_with_one_message(pos, neg, message):
     with pytest.raises((SchemaError, StlganError), match=message):
-        train_inference(None, pos, neg, NAMES, epochs=1)
+        train_inference(None, pos, neg, NAMES, training=TLINetTraining(epochs=1))
 
 
 def test_search_initialisation_alone_places_the_planted_conjunct(rng):
     pos, neg = planted_data(rng)
-    model, metrics = train_inference(default_config(2, 8, epochs=0), pos, neg, NAMES, seed=0)
+    model, metrics = train_inference(default_config(2, 8), pos, neg, NAMES, training=NO_EPOCHS, seed=0)
     assert metrics["train_mcr"] <= 0.05, str(model.decode())
-    random, random_metrics = train_inference(default_config(2, 8, epochs=0, init="random"), pos, neg, NAMES)
+    random, random_metrics = train_inference(
+        default_config(2, 8, init="random"), pos, neg, NAMES, training=NO_EPOCHS
+    )
     assert random_metrics["train_mcr"] > metrics["train_mcr"]
 
 
@@ -130,8 +143,8 @@ def test_search_initialisation_finds_a_disjunction(rng):
     neg[: n // 2, :, 0] = rng.uniform(1.2, 3.0, size=(n // 2, 9))
     neg[np.arange(n // 2), rng.integers(0, 9, n // 2), 0] = rng.uniform(-0.5, 0.5, n // 2)
     pos = np.concatenate([pos_a, pos_b])
-    config = default_config(2, 8, boolean_layers=2, epochs=0, n_predicates=8)
-    model, metrics = train_inference(config, pos, neg, NAMES, seed=0)
+    config = default_config(2, 8, boolean_layers=2, n_predicates=8)
+    model, metrics = train_inference(config, pos, neg, NAMES, training=NO_EPOCHS, seed=0)
     assert metrics["train_mcr"] <= 0.05, str(model.decode())
     assert "|" in str(model.decode())
 

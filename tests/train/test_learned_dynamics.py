@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+from stlgan.config import LearnedDynamicsConfig
 from stlgan.envs.mujoco import PendulumSystem
 from stlgan.errors import ArtifactError, StlganError
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
@@ -53,11 +54,9 @@ def test_two_rounds_refit_the_model_on_real_rollouts(tmp_path, monkeypatch):
         run,
         config=config,
         seed=0,
-        rounds=2,
-        real_rollouts=3,
-        dynamics_epochs=1,
-        exploration_episodes=2,
-        selection_episodes=4,
+        settings=LearnedDynamicsConfig(
+            rounds=2, real_rollouts=3, dynamics_epochs=1, exploration_episodes=2, selection_episodes=4
+        ),
     )
     assert result["iterations"] == 2
     assert system.dynamics is None  # the loop fitted its own model, not the caller's system
@@ -84,9 +83,11 @@ def test_an_interrupted_run_resumes_through_the_same_models(tmp_path, monkeypatc
     use_tiny_ppo(monkeypatch)
     cache = str(tmp_path / "cache")
     demos = PendulumSystem(cache_dir=cache).expert(10, np.random.default_rng(0))
-    settings = dict(
-        rounds=2, real_rollouts=3, dynamics_epochs=1, exploration_episodes=2, selection_episodes=4
-    )
+    settings = {
+        "settings": LearnedDynamicsConfig(
+            rounds=2, real_rollouts=3, dynamics_epochs=1, exploration_episodes=2, selection_episodes=4
+        )
+    }
 
     class Interrupted(Exception):
         pass
@@ -114,7 +115,10 @@ def test_an_interrupted_run_resumes_through_the_same_models(tmp_path, monkeypatc
             PendulumSystem(cache_dir=cache), demos, cut, config=_tiny_config(), **settings
         )
     # resumed with other settings: the run's own (run.json) are used
-    resumed = run_with_learned_dynamics(PendulumSystem(cache_dir=cache), demos, cut, resume=True, rounds=5)
+    other = LearnedDynamicsConfig(rounds=5)
+    resumed = run_with_learned_dynamics(
+        PendulumSystem(cache_dir=cache), demos, cut, resume=True, settings=other
+    )
     assert resumed["iterations"] == 2
     drop = ("seconds", "train_seconds")
     for a, b in zip(whole["metrics"], resumed["metrics"], strict=True):

@@ -205,7 +205,7 @@ def test_same_seed_same_policy_and_warm_start_does_not_touch_the_original():
 
 
 def test_config_rejects_unknown_keys_and_bad_values():
-    with pytest.raises(ConfigError, match="unknown setting.*stepz"):
+    with pytest.raises(ConfigError, match="stepz: unknown key; known keys: steps"):
         PolicyConfig.from_dict({"stepz": 3})
     with pytest.raises(ConfigError, match="objective"):
         PolicyConfig(objective="max")
@@ -215,6 +215,9 @@ def test_config_rejects_unknown_keys_and_bad_values():
         PolicyConfig(rule_weight=0)
     with pytest.raises(ConfigError, match="control_weight"):
         PolicyConfig(control_weight=-1)
-    for bad in (1.5, -0.1, True, "half"):
+    for bad in (1.5, -0.1, True, "half", float("nan")):
         with pytest.raises(ConfigError, match="expert_quantile"):
             PolicyConfig(expert_quantile=bad)
+    for name, bad in (("grad_clip", "x"), ("lr", float("nan")), ("steps", True), ("hidden_size", 10**9)):
+        with pytest.raises(ConfigError, match=name):
+            PolicyConfig(**{name: bad})

@@ -13,6 +13,7 @@ from typing import Annotated, Any
 
 import typer
 
+from stlgan.cli._options import Device, DeviceOpt, SetOpt, check_device, overrides
 from stlgan.cli.app import app, progress_log
 from stlgan.cli.formula_cmds import Style, style_option
 from stlgan.errors import ConfigError
@@ -63,6 +64,7 @@ def infer(
     config: Annotated[
         Path | None, typer.Option("-c", "--config", metavar="PATH", help="TLINet YAML config.")
     ] = None,
+    set_: SetOpt = None,
     output: Annotated[
         Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the model here (.pt).")
     ] = None,
@@ -71,14 +73,20 @@ def infer(
     ] = 0,
     epochs: Annotated[
         int | None,
-        typer.Option("--epochs", metavar="N", help="Training epochs.", show_default="the config's"),
+        typer.Option(
+            "--epochs",
+            metavar="N",
+            help="Training epochs (same as --set epochs=N).",
+            show_default="the config's",
+        ),
     ] = None,
     patience: Annotated[
         int | None,
         typer.Option(
             "--patience",
             metavar="N",
-            help="Stop after N epochs without a better validation MCR or margin (0 trains every epoch).",
+            help="Stop after N epochs without a better validation MCR or margin (0 trains every epoch; "
+            "same as --set patience=N).",
             show_default="the config's, 40",
         ),
     ] = None,
@@ -87,12 +95,15 @@ def infer(
         typer.Option(
             "--val-split",
             metavar="FRACTION",
-            help="Fraction held out for validation.",
+            help="Fraction held out for validation (same as --set val_split=F).",
             show_default="the config's",
         ),
     ] = None,
     boolean_layers: Annotated[
-        int, typer.Option("--boolean-layers", metavar="N", help="1 or 2 Boolean layers (without -c).")
+        int,
+        typer.Option(
+            "--boolean-layers", metavar="N", help="1 or 2 Boolean layers (where the config gives none)."
+        ),
     ] = 1,
     add: Annotated[
         list[str] | None,
@@ -104,35 +115,27 @@ def infer(
         list[Path] | None,
         typer.Option("--rules", metavar="FILE", help="A formula file of frozen rules (repeatable)."),
     ] = None,
-    device: Annotated[str, typer.Option("--device", metavar="cpu|cuda", help="Device to train on.")] = "cpu",
+    device: DeviceOpt = Device.cpu,
     as_json: Annotated[
         bool, typer.Option("--json", help="Print the result as one JSON object on stdout.")
     ] = False,
 ) -> None:
     """Infer an STL formula that separates the positive from the negative trajectories."""
-    import torch
-
     from stlgan.artifacts import check_output_target, note_input
+    from stlgan.config import TLINetSettings, load_config
     from stlgan.data import load_demonstrations
     from stlgan.formula import parse, parse_file, to_string
-    from stlgan.nn.config import default_config, load_config
-    from stlgan.nn.threads import apply_thread_policy
     from stlgan.train.inference import train_inference
 
-    apply_thread_policy()  # the same thread policy as every training command
-    if device not in ("cpu", "cuda"):
-        raise ConfigError(f"--device must be cpu or cuda, got {device!r}")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ConfigError("--device cuda: no CUDA device is available here")
+    target = check_device(device)  # with the thread policy every training command applies
+    shortcuts = overrides(set_, epochs=epochs, patience=patience, val_split=val_split)
+    settings = load_config(config, TLINetSettings, shortcuts)
     data = load_demonstrations(demos)
     note_input(demos)  # `infer d.npz -o d.npz` is refused
     if output is not None:
         check_output_target(output)  # before the training, not after it
-    sizes = {"n_features": len(data.feature_names), "horizon": data.horizon}
-    if config is not None:
-        net_config = load_config(config, **sizes)
-    else:
-        net_config = default_config(sizes["n_features"], sizes["horizon"], boolean_layers)
+    where = str(config) if config is not None else None
+    net_config = settings.architecture(len(data.feature_names), data.horizon, boolean_layers, where=where)
     frozen = [parse_file(str(p)) for p in rules or []] + [parse(t, source="--add") for t in add or []]
     with progress_log("training TLINet") as update:
         model, metrics = train_inference(
@@ -140,12 +143,10 @@ def infer(
             data.positives().features,
             data.negatives().features,
             data.feature_names,
-            epochs=epochs,
-            patience=patience,
+            training=settings.training(),
             seed=seed,
-            val_split=val_split,
             rules=frozen,
-            device=device,
+            device=target,
             progress=_epoch_reporter(update),
         )
     model.to("cpu")

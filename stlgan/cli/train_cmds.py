@@ -16,6 +16,16 @@ from typing import Annotated, Any
 import typer
 
 from stlgan.artifacts import check_output_target, note_input
+from stlgan.cli._options import (
+    Device,
+    DeviceOpt,
+    EpochsOpt,
+    SetOpt,
+    StepsOpt,
+    check_device,
+    one_thread,
+    overrides,
+)
 from stlgan.cli.app import app, fail
 from stlgan.cli.app import progress_log as _progress_log  # a bar, or a line per tenth in pipes
 from stlgan.errors import ConfigError
@@ -34,7 +44,6 @@ SeedOpt = Annotated[
     int, typer.Option("--seed", metavar="SEED", help="Random seed (same seed → same result on the CPU).")
 ]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as one JSON object on stdout.")]
-DeviceOpt = Annotated[str, typer.Option("--device", metavar="cpu|cuda", help="Device to train on.")]
 FormulaOpt = Annotated[
     list[Path] | None,
     typer.Option("--formula", metavar="FILE", help="Formula file to satisfy (repeatable; conjoined)."),
@@ -54,24 +63,6 @@ ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", metavar="PATH"
 # ---------------------------------------------------------------------------------------- helpers
 def _note(message: str) -> None:
     print(message, file=sys.stderr)
-
-
-def _one_thread() -> None:
-    """Apply the torch thread policy (one thread unless ``STLGAN_TORCH_THREADS``; stlgan.nn.threads)."""
-    from stlgan.nn.threads import apply_thread_policy
-
-    apply_thread_policy()
-
-
-def _check_device(device: str) -> str:
-    import torch
-
-    _one_thread()
-    if device not in ("cpu", "cuda"):
-        raise ConfigError(f"--device must be cpu or cuda, got {device!r}")
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ConfigError("--device cuda: no CUDA device is available here")
-    return device
 
 
 def _system(name: str) -> Any:
@@ -160,32 +151,11 @@ def _policy_meta(system: Any, **extra: Any) -> dict[str, Any]:
     return policy_meta(system, **extra)
 
 
-def _policy_config(path: Path | None) -> Any:
+def _policy_config(path: Path | None, settings: list[Any]) -> Any:
     """PolicyConfig from a YAML file of its keys (or of an adversarial config's ``policy:`` section)."""
-    from stlgan.train.policy import PolicyConfig
+    from stlgan.config import PolicyConfig, load_config
 
-    if path is None:
-        return PolicyConfig()
-    data = _read_yaml(path)
-    if set(data) == {"policy"}:
-        data = data["policy"]
-    return PolicyConfig.from_dict(data, where=str(path))
-
-
-def _read_yaml(path: Path) -> dict[str, Any]:
-    import yaml
-
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config ({exc.strerror or exc})") from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path}: expected a mapping of settings, got {type(data).__name__}")
-    return data
+    return load_config(path, PolicyConfig, settings, section="policy")
 
 
 def _print_json(obj: Any) -> None:
@@ -226,8 +196,10 @@ def train_policy_cmd(
     output: Annotated[
         Path, typer.Option("-o", "--output", metavar="PATH", help="Policy file to write.")
     ] = Path("policy.pt"),
+    set_: SetOpt = None,
+    steps: StepsOpt = None,
     seed: SeedOpt = 0,
-    device: DeviceOpt = "cpu",
+    device: DeviceOpt = Device.cpu,
     as_json: JsonOpt = False,
 ) -> None:
     """Train a policy that maximises the robustness of models and formulas (conjoined)."""
@@ -235,13 +207,13 @@ def train_policy_cmd(
     from stlgan.train.policy import build_objective, train_policy
 
     system = _system_of(env, data, "--data DEMOS")
-    device = _check_device(device)
+    target = check_device(device)
+    cfg = _policy_config(config, overrides(set_, steps=steps))
     models = [_load_model(p) for p in model or []]
     formulas, rules = _formula_files(formula), _added_rules(add)
     if not models and not formulas and not rules:
         raise fail("give at least one objective: --model MODEL, --formula FILE or --add FORMULA")
     objective = build_objective(system, models=models, formulas=formulas, rules=rules)
-    cfg = _policy_config(config)
     env_pool = states = reference = None
     if data is not None:
         env_pool, states, reference = _demonstrations_for(system, data)
@@ -255,7 +227,7 @@ def train_policy_cmd(
             normalisation_states=states,
             reference_features=reference,
             progress=_policy_progress(update),
-            device=device,
+            device=target,
         )
     text = _objective_text(models, [*formulas, *rules])
     save_policy(output, policy, _policy_meta(system, objective=text, seed=seed, metrics=metrics))
@@ -273,7 +245,12 @@ DemosArg = Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations 
 RunDirOpt = Annotated[Path, typer.Option("-o", "--output", metavar="PATH", help="Run folder to write.")]
 IterationsOpt = Annotated[
     int | None,
-    typer.Option("--iterations", metavar="N", help="Number of iterations.", show_default="the config's"),
+    typer.Option(
+        "--iterations",
+        metavar="N",
+        help="Number of iterations (same as --set iterations=N).",
+        show_default="the config's",
+    ),
 ]
 ResumeOpt = Annotated[bool, typer.Option("--resume", help="Continue the run in the folder.")]
 RefitEveryOpt = Annotated[
@@ -321,10 +298,11 @@ DynamicsEpochsOpt = Annotated[
 @app.command("adversarial")
 def adversarial_cmd(
     demos_path: DemosArg, output: RunDirOpt, env: DemosEnvOpt = None, config: ConfigOpt = None,
+    set_: SetOpt = None,
     iterations: IterationsOpt = None, add: AddOpt = None, seed: SeedOpt = 0, resume: ResumeOpt = False,
     refit_every: RefitEveryOpt = None, real_rollouts: RealRolloutsOpt = None,
     exploration_episodes: ExplorationOpt = None, selection_episodes: SelectionEpisodesOpt = None,
-    dynamics_epochs: DynamicsEpochsOpt = None, device: DeviceOpt = "cpu", as_json: JsonOpt = False,
+    dynamics_epochs: DynamicsEpochsOpt = None, device: DeviceOpt = Device.cpu, as_json: JsonOpt = False,
 ) -> None:  # fmt: skip
     """The generative adversarial loop: infer a formula, train a policy, repeat; best/ holds one iteration.
 
@@ -332,20 +310,31 @@ def adversarial_cmd(
     the demonstrations and random-control episodes, refitted on the policy's real rollouts every
     --refit-every iterations, and best/ is chosen in the real simulator.
     """
-    from stlgan.train.adversarial import load_adversarial_config
     from stlgan.train.commands import DynamicsOptions, adversarial
 
-    system, device = _system_of(env, demos_path), _check_device(device)
-    cfg = load_adversarial_config(config) if config is not None else None
+    system, target = _system_of(env, demos_path), check_device(device)
+    cfg = _adversarial_config(config, overrides(set_, iterations=iterations), resume)
     options = DynamicsOptions(
         refit_every, real_rollouts, exploration_episodes, selection_episodes, dynamics_epochs
     )
     with _loop_display() as progress:
         result = adversarial(
             system, demos_path, output, config=cfg, iterations=iterations, add=add, seed=seed,
-            resume=resume, dynamics=options, device=device, progress=progress,
+            resume=resume, dynamics=options, device=target, progress=progress,
         )  # fmt: skip
     _print_run(output, result, as_json)
+
+
+def _adversarial_config(path: Path | None, settings: list[Any], resume: bool) -> Any:
+    """The loop's config: the file (or the defaults) with the overrides; None on ``--resume``
+    without ``-c`` (the run keeps its own; ``--iterations`` alone may extend it)."""
+    from stlgan.train.adversarial import load_adversarial_config
+
+    if path is None and resume:
+        if any(isinstance(s, str) for s in settings):
+            raise ConfigError("--set on --resume: the run keeps its config (--iterations extends it)")
+        return None
+    return load_adversarial_config(path, settings)
 
 
 def _print_run(output: Path, result: dict[str, Any], as_json: bool) -> None:
@@ -499,19 +488,20 @@ FinetuneOutputOpt = Annotated[
 def finetune_cmd(
     source: SourceArg, env: EnvOpt, formula: FormulaOpt = None, add: AddOpt = None,
     model: FinetuneModelOpt = None, config: ConfigOpt = None, data: CalibrationOpt = None,
-    output: FinetuneOutputOpt = Path("finetuned"), seed: SeedOpt = 0, device: DeviceOpt = "cpu",
-    as_json: JsonOpt = False,
+    output: FinetuneOutputOpt = Path("finetuned"), set_: SetOpt = None, steps: StepsOpt = None,
+    seed: SeedOpt = 0, device: DeviceOpt = Device.cpu, as_json: JsonOpt = False,
 ) -> None:  # fmt: skip
     """Continue training a policy on the learned (or edited) formula in another system variant."""
     from stlgan.train.finetune import run_finetune
 
-    system, device = _system(env), _check_device(device)
+    system, target = _system(env), check_device(device)
+    cfg = _policy_config(config, overrides(set_, steps=steps))
     reference = None if data is None else _demonstrations_for(system, data)[2]
     with _progress_log("fine-tuning policy") as update:
         result = run_finetune(
             system, source, output, model_paths=list(model or []), formulas=_formula_files(formula),
-            rules=_added_rules(add), config=_policy_config(config), reference_features=reference,
-            seed=seed, progress=_policy_progress(update), device=device,
+            rules=_added_rules(add), config=cfg, reference_features=reference,
+            seed=seed, progress=_policy_progress(update), device=target,
         )  # fmt: skip
     if as_json:
         return _print_json(result)
@@ -546,7 +536,7 @@ def evaluate_cmd(
     from stlgan.evaluate import evaluate_policy, ground_truth, policy_formula
 
     system = _system(env)
-    _one_thread()
+    one_thread()
     policy, meta, resolved = _load_policy_for(policy_path, system)
     judged = _formula_files([formula])[0] if formula is not None else None
     source: str | None = str(formula) if formula is not None else "ground truth"
@@ -590,28 +580,31 @@ def train_bc_cmd(
         Path, typer.Option("-o", "--output", metavar="PATH", help="Policy file to write.")
     ] = Path("bc.pt"),
     config: ConfigOpt = None,
+    set_: SetOpt = None,
+    epochs: EpochsOpt = None,
     seed: SeedOpt = 0,
-    device: DeviceOpt = "cpu",
+    device: DeviceOpt = Device.cpu,
     as_json: JsonOpt = False,
 ) -> None:
     """Behavioural cloning baseline: the same LSTM, supervised on the demonstrations' actions."""
+    from stlgan.config import BCConfig, load_config
     from stlgan.data import load_demonstrations
     from stlgan.nn.policy import save_policy
-    from stlgan.train.bc import BCConfig, train_bc
+    from stlgan.train.bc import train_bc
 
     system = _system_of(env, demos_path)
-    device = _check_device(device)
+    target = check_device(device)
+    cfg = load_config(config, BCConfig, overrides(set_, epochs=epochs))
     demos = load_demonstrations(demos_path)
     note_input(demos_path)  # an -o naming this file is refused
     check_output_target(output)  # before the training, not after it
-    cfg = BCConfig.from_dict(_read_yaml(config), where=str(config)) if config is not None else BCConfig()
     with _progress_log("behavioural cloning") as update:
         policy, metrics = train_bc(
             system,
             demos,
             config=cfg,
             seed=seed,
-            device=device,
+            device=target,
             progress=lambda done, total, m: update(done, total, f"mse {m['train_mse']:.4f}"),
         )
     save_policy(output, policy, _policy_meta(system, kind="bc", seed=seed, metrics=metrics))
@@ -666,6 +659,7 @@ def demo_cmd(
         bool,
         typer.Option("--full", help="The paper's sizes: 1000 demonstrations, 10 iterations (much longer)."),
     ] = False,
+    set_: SetOpt = None,
     seed: SeedOpt = 0,
     as_json: JsonOpt = False,
 ) -> None:
@@ -675,16 +669,17 @@ def demo_cmd(
     import numpy as np
     import torch
 
+    from stlgan.config import AdversarialConfig, load_config
     from stlgan.data import save_demonstrations
     from stlgan.evaluate import evaluate_features, evaluate_policy
     from stlgan.formula import to_string
     from stlgan.nn.policy import load_policy
     from stlgan.runs import resolve_policy_path
-    from stlgan.train.adversarial import AdversarialConfig
     from stlgan.train.rollout import rollout, split_states
 
-    _one_thread()
+    one_thread()
     settings = DEMO_FULL if full else DEMO_QUICK
+    cfg = load_config(settings["config"], AdversarialConfig, overrides(set_), where="the demo's settings")
     run_dir = output / "run"
     if run_dir.exists() and any(run_dir.iterdir()):
         raise fail(f"{run_dir}: already exists and is not empty; pick another -o folder")
@@ -696,7 +691,6 @@ def demo_cmd(
         demos = system.expert(n_demos, np.random.default_rng(seed), progress=lambda d, t: update(d, t))
     demos_path = output / "demos.npz"
     save_demonstrations(demos_path, demos)
-    cfg = AdversarialConfig.from_dict(json.loads(json.dumps(settings["config"])))
     _note(f"[2/4] adversarial training, {cfg.iterations} iterations → {run_dir}")
     result = _run_loop(system, demos, run_dir, cfg, seed, False, None, str(demos_path), "cpu")
     _note("[3/4] evaluating the learned policy and the expert on fresh episodes")

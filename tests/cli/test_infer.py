@@ -116,7 +116,7 @@ def test_infer_bad_config_key_is_a_clear_error(demos_file, run, tmp_path):
     config.write_text("epohcs: 3\n")
     result = run("infer", demos_file, "-c", str(config))
     assert result.exit_code == 2
-    assert "unknown key 'epohcs'" in result.stderr and "Traceback" not in result.stderr
+    assert "epohcs: unknown key; known keys:" in result.stderr and "Traceback" not in result.stderr
 
 
 class _Hostile:

@@ -151,12 +151,14 @@ def test_search_initialisation_finds_a_disjunction(rng):
 
 def test_patience_stops_once_validation_and_margin_stop_improving(rng):
     pos, neg = planted_data(rng, 60)
-    config = default_config(2, 8, epochs=60, eval_every=2, batch_size=16)
-    full, full_metrics = train_inference(config, pos, neg, NAMES, seed=0, patience=0)
+    config = default_config(2, 8)
+    base = TLINetTraining(epochs=60, eval_every=2, batch_size=16)
+    full, full_metrics = train_inference(config, pos, neg, NAMES, seed=0, training=base.replace(patience=0))
     seen: list[tuple[int, int]] = []
     early, metrics = train_inference(
-        config, pos, neg, NAMES, seed=0, patience=4, progress=lambda e, n, m: seen.append((e, n))
-    )
+        config, pos, neg, NAMES, seed=0, training=base.replace(patience=4),
+        progress=lambda e, n, m: seen.append((e, n)),
+    )  # fmt: skip
     assert full_metrics["epochs_run"] == 60 and metrics["epochs"] == 60
     # The planted formula is found within a few epochs; four epochs without progress end training.
     assert metrics["epochs_run"] < 60 and metrics["epochs_run"] % 2 == 0
@@ -165,16 +167,20 @@ def test_patience_stops_once_validation_and_margin_stop_improving(rng):
     assert metrics["val_mcr"] <= full_metrics["val_mcr"] + 0.05
     # The same run, cut at the same epoch, is the same training: early stopping changes nothing else.
     cut, cut_metrics = train_inference(
-        config, pos, neg, NAMES, seed=0, patience=0, epochs=metrics["epochs_run"]
+        config, pos, neg, NAMES, seed=0, training=base.replace(patience=0, epochs=metrics["epochs_run"])
     )
     assert str(cut.decode()) == str(early.decode())
     assert cut_metrics["val_mcr"] == metrics["val_mcr"] and cut_metrics["margin"] == metrics["margin"]
 
 
-def test_patience_is_a_config_setting_and_is_validated():
+def test_patience_is_a_training_setting_and_is_validated():
+    from stlgan.config import AdversarialConfig, TLINetSettings
     from stlgan.errors import ConfigError
 
-    assert default_config(2, 8).patience > 0  # on by default for `stlgan infer`
-    assert default_config(2, 8, patience=0).patience == 0
+    assert TLINetTraining().patience > 0  # on by default for `stlgan infer`
+    assert TLINetSettings().training().patience > 0 and TLINetSettings(patience=0).training().patience == 0
+    # the adversarial loop trains every epoch unless its inference section sets a patience
+    assert AdversarialConfig().inference.training(default_patience=0).patience == 0
+    assert AdversarialConfig(inference={"patience": 7}).inference.training(default_patience=0).patience == 7
     with pytest.raises(ConfigError, match="patience"):
-        default_config(2, 8, patience=-1)
+        TLINetTraining(patience=-1)

@@ -29,7 +29,10 @@ JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as one J
 DeviceOpt = Annotated[
     Device,
     typer.Option(
-        "--device", case_sensitive=False, help="Where every network (TLINet and the policy) trains."
+        "--device",
+        metavar="cpu|cuda",
+        case_sensitive=False,
+        help="Where every network (TLINet and the policy) trains.",
     ),
 ]
 ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", help="YAML config file.")]

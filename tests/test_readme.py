@@ -77,12 +77,10 @@ PYTHON_SIZES = [
     ("PolicyConfig(steps=200)", "PolicyConfig(steps=2, batch_size=8, eval_every=0, eval_size=8)"),
 ]
 
-#: README commands that exit non-zero by design, with the code they must exit with.
-EXPECTED_EXIT = {
-    # `monitor` exits 1 when a trace is misclassified (docs/data.md, the verdict): the experts of
-    # driving.npz cruise above 4 m/s, so these positives violate slow.stl's road-works limit.
-    "stlgan monitor slow.stl driving.npz --json": 1,
-}
+#: README commands that exit non-zero by design, with the code they must exit with. None today: the
+#: README's `monitor` line tolerates its verdict itself (`|| test $? -eq 1`: a misclassified trace
+#: is exit 1, a crash or bad input, exit 2, still stops a `set -e` script).
+EXPECTED_EXIT: dict[str, int] = {}
 
 
 def _blocks(language: str) -> list[str]:

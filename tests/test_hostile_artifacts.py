@@ -632,7 +632,9 @@ def test_a_file_size_limit_is_one_error_line_not_a_kill(tmp_path):
         preexec_fn=limit_file_size,
     )
     assert completed.returncode == 2, completed.stderr
-    assert completed.stderr == f"error: {out}: cannot write (File too large)\n"
+    # progress lines may come first; the failure is one error line at the end, and no traceback
+    assert completed.stderr.splitlines()[-1] == f"error: {out}: cannot write (File too large)"
+    assert "Traceback" not in completed.stderr
     assert list(tmp_path.iterdir()) == []
 
 

@@ -131,8 +131,9 @@ def monitor(
         typer.Option(
             "--expect",
             case_sensitive=False,
-            help="labels: positives must satisfy and negatives violate (unlabelled data: every "
-            "trace satisfies); satisfied: every trace must satisfy, whatever its label.",
+            metavar="labels|satisfied",
+            help="What passes: labels (positives satisfy and negatives violate; unlabelled data: "
+            "every trace satisfies) or satisfied (every trace satisfies, whatever its label).",
         ),
     ] = Expect.labels,
     as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,

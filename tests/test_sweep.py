@@ -233,15 +233,13 @@ def test_a_trial_matches_the_same_run_started_alone(finished_sweep, sweep_folder
     assert metrics(trial) == metrics(alone)
 
 
-def test_a_bad_override_fails_every_trial_with_the_commands_message(
-    ray_cluster, sweep_folder, tmp_path, capsys
-) -> None:
+def test_a_bad_config_key_is_refused_before_any_trial_runs(sweep_folder, tmp_path, capsys) -> None:
     out = tmp_path / "sweep"
     code = _sweep(str(sweep_folder / "sweep.yaml"), "-o", str(out), "--seeds", "1", "--set", "policy.stepz=3")
-    assert code == 1
-    records = [json.loads(p.read_text()) for p in (out / "trials").glob("*.json")]
-    assert len(records) == 2 and all(r["status"] == "failed" and r["exit_code"] == 2 for r in records)
-    assert "stepz" in records[0]["error"]
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "stepz" in err and "Traceback" not in err
+    assert not out.exists()  # nothing was written, no Ray was started
 
 
 def test_a_killed_sweep_finishes_on_rerun_without_training_twice(sweep_folder, tmp_path) -> None:

@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 import yaml
 
+from stlgan.config import parse_override, read_yaml_mapping
 from stlgan.errors import StlganError
 
 Command = Literal["adversarial", "infer", "train-policy", "finetune"]
@@ -83,7 +84,7 @@ def load_sweep(
             raise SweepError(f"{file}: grid.{key}: must be a non-empty list of values, got {values!r}")
     fixed = dict(_mapping(raw.get("set"), file, "set"))
     for item in overrides:
-        key, value = _override(item)
+        key, value = parse_override(item)
         fixed[key] = value
     after = _mapping(raw.get("after"), file, "after")
     for name, argv in after.items():
@@ -166,17 +167,6 @@ def _existing(value: Any, folder: Path, file: Path, key: str) -> Path | None:
     return path
 
 
-def _override(item: str) -> tuple[str, Any]:
-    key, sep, text = item.partition("=")
-    if not sep or not key.strip():
-        raise SweepError(f"--set {item!r}: expected KEY=VALUE, e.g. policy.steps=300")
-    try:
-        value = yaml.safe_load(text) if text.strip() else None
-    except yaml.YAMLError:
-        value = text
-    return key.strip(), value
-
-
 # --------------------------------------------------------------------------------------------
 # Trials
 
@@ -220,6 +210,7 @@ def plan_trials(spec: SweepSpec, sweep_dir: str | os.PathLike[str]) -> list[Tria
     for values in itertools.product(*(values for _, values in spec.grid)):
         setting = tuple(zip(keys, values, strict=True))
         config = _apply(base, [*spec.fixed, *setting])
+        _validate(spec.command, config, setting_label(setting))
         slug = _slug(setting)
         for seed in spec.seeds:
             trial_id = f"{slug}-seed{seed}"
@@ -244,15 +235,28 @@ def plan_trials(spec: SweepSpec, sweep_dir: str | os.PathLike[str]) -> list[Tria
 def _base_config(spec: SweepSpec) -> dict[str, Any]:
     if spec.config is None:
         return {}
-    try:
-        loaded = yaml.safe_load(spec.config.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
-        raise SweepError(f"{spec.config}: not a readable YAML config ({first_line(exc)})") from None
-    if loaded is None:
-        return {}
+    loaded = read_yaml_mapping(spec.config)  # the config layer's reader: safe, size- and depth-capped
     if not isinstance(loaded, dict):
         raise SweepError(f"{spec.config}: a config is a mapping of keys, got {type(loaded).__name__}")
     return loaded
+
+
+def _validate(command: str, config: dict[str, Any], label: str) -> None:
+    """Check a setting's config with the command's own model before any trial runs.
+
+    Raises:
+        ConfigError: the command would refuse it (an unknown key, a wrong type); the message
+            names the setting and the field path.
+    """
+    from stlgan.config import AdversarialConfig, PolicyConfig, TLINetSettings, load_config
+
+    where = f"setting {label}"
+    if command == "adversarial":
+        load_config(config, AdversarialConfig, where=where)
+    elif command == "infer":
+        load_config(config, TLINetSettings, where=where)
+    else:  # train-policy, finetune: a policy config, or an adversarial config's policy: section
+        load_config(config, PolicyConfig, where=where, section="policy")
 
 
 def _apply(config: Mapping[str, Any], overrides: Sequence[tuple[str, Any]]) -> dict[str, Any]:

@@ -312,7 +312,7 @@ def test_bad_seeds_and_thread_counts_are_usage_errors(tmp_path) -> None:
             env={"STLGAN_TORCH_THREADS": value},
         )
         check(threads, tmp_path, before)
-        assert threads.code == 2 and "STLGAN_TORCH_THREADS must be a positive integer" in threads.err
+        assert threads.code == 2 and "STLGAN_TORCH_THREADS must be an integer from 1 to 1024" in threads.err
 
 
 # -- real processes: a closed pipe and a closed standard input -----------------------------------

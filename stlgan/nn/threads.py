@@ -20,23 +20,28 @@ from stlgan.errors import ConfigError
 
 #: The environment variable that sets torch's intra-op thread count (default 1).
 THREADS_ENV = "STLGAN_TORCH_THREADS"
+#: The most threads it may ask for (more would only oversubscribe any machine stlgan runs on).
+MAX_THREADS = 1024
 
 
 def torch_threads() -> int:
     """The thread count the policy asks for: ``STLGAN_TORCH_THREADS`` (a positive integer), else 1.
 
     Raises:
-        ConfigError: the variable is set to something other than a positive integer.
+        ConfigError: the variable is set to something other than an integer in 1..MAX_THREADS.
     """
     raw = os.environ.get(THREADS_ENV, "").strip()
     if not raw:
         return 1
     try:
-        threads = int(raw)
+        threads = int(raw) if len(raw) <= 8 else 0  # a longer number is no thread count
     except ValueError:
         threads = 0
-    if threads < 1:
-        raise ConfigError(f"{THREADS_ENV} must be a positive integer (torch threads), got {raw!r}")
+    if not 1 <= threads <= MAX_THREADS:
+        shown = raw if len(raw) <= 40 else raw[:40] + "…"
+        raise ConfigError(
+            f"{THREADS_ENV} must be an integer from 1 to {MAX_THREADS} (torch threads), got {shown!r}"
+        )
     return threads
 
 

@@ -151,5 +151,5 @@ def test_infer_patience_option_and_thread_variable(demos_file, run, monkeypatch)
     assert run("infer", demos_file, "--patience", "-1").exit_code == 2
     monkeypatch.setenv("STLGAN_TORCH_THREADS", "lots")
     bad = run("infer", demos_file, "--epochs", "1")
-    assert bad.exit_code == 2 and "STLGAN_TORCH_THREADS must be a positive integer" in bad.stderr
+    assert bad.exit_code == 2 and "STLGAN_TORCH_THREADS must be an integer from 1 to 1024" in bad.stderr
     assert "Traceback" not in bad.stderr

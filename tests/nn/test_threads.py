@@ -16,11 +16,12 @@ def test_one_thread_by_default_and_the_variable_sets_more(monkeypatch):
     assert torch_threads() == 2
 
 
-@pytest.mark.parametrize("value", ["0", "-1", "two", "1.5"])
-def test_a_bad_value_is_one_clear_error(monkeypatch, value):
+@pytest.mark.parametrize("value", ["0", "-1", "two", "1.5", "1025", "9" * 30, "9" * 5000])
+def test_a_bad_value_is_one_clear_short_error(monkeypatch, value):
     monkeypatch.setenv(THREADS_ENV, value)
-    with pytest.raises(ConfigError, match=f"{THREADS_ENV} must be a positive integer"):
+    with pytest.raises(ConfigError, match=f"{THREADS_ENV} must be an integer from 1 to 1024") as raised:
         torch_threads()
+    assert len(str(raised.value)) < 160  # a 5,000-digit value is not echoed whole
 
 
 def test_apply_sets_torch_and_the_context_restores_it(monkeypatch):

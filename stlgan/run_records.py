@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -246,7 +247,13 @@ def acquire_lock(folder: Path) -> int | None:
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
-        holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+        # The holder writes its process id just after it takes the lock: give it a moment.
+        holder = ""
+        for _ in range(50):
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+            if holder.isdigit():
+                break
+            time.sleep(0.01)
         os.close(fd)
         who = f"process {holder}" if holder.isdigit() else "another process"
         raise ArtifactError(

@@ -91,6 +91,14 @@ def fmt_command(
             "showing how it differs; 0 if it is.",
         ),
     ] = False,
+    stats: Annotated[
+        bool,
+        typer.Option(
+            "--stats",
+            help="Print the formula's size instead (conjuncts, predicates, AST nodes, temporal depth, "
+            "characters).",
+        ),
+    ] = False,
 ) -> None:
     """Pretty-print a formula file, or check that it is in canonical form.
 
@@ -105,6 +113,11 @@ def fmt_command(
 
     text, source = read_formula_text(file)
     formula = parse(text, source=source)
+    if stats:
+        from stlgan.formula.size import formula_size
+
+        write_stdout(formula_size(formula).summary() + "\n")
+        return
     canonical = file_text(formula, style.value, leading_comments(text))
     if not check:
         write_stdout(canonical)
@@ -178,7 +191,34 @@ def edit_command(
         ),
     ] = None,
     simplify: Annotated[
-        bool, typer.Option("--simplify", help="Flatten &/|, drop duplicates, absorb true/false.")
+        bool,
+        typer.Option(
+            "--simplify",
+            help="Flatten &/|, drop duplicates and operands that another implies, absorb true/false.",
+        ),
+    ] = False,
+    minimize: Annotated[
+        str | None,
+        typer.Option(
+            "--minimize",
+            metavar="DEMOS",
+            help="After the other edits, drop the conjuncts and disjuncts whose removal misclassifies no "
+            "more labelled traces of DEMOS (.npz, both labels), then tighten the thresholds left.",
+        ),
+    ] = None,
+    tolerance: Annotated[
+        float,
+        typer.Option(
+            "--tolerance", metavar="T", help="With --minimize: let the MCR rise by at most T (0 to 1)."
+        ),
+    ] = 0.0,
+    as_json: Annotated[
+        bool,
+        typer.Option(
+            "--json",
+            help="With --minimize: print its report (sizes and MCR before and after, what was removed "
+            "and tightened) as one JSON object; the formula then goes only to -o or --in-place.",
+        ),
     ] = False,
     output: Annotated[
         str | None, typer.Option("--output", "-o", metavar="PATH", help="Write to PATH ('-': stdout).")
@@ -186,11 +226,12 @@ def edit_command(
     in_place: Annotated[bool, typer.Option("--in-place", "-i", help="Rewrite FILE (atomically).")] = False,
     style: StyleOption = Style.ascii,
 ) -> None:
-    """Edit a formula: add conjuncts, replace or remove subformulas, simplify.
+    """Edit a formula: add conjuncts, replace or remove subformulas, simplify, minimise against data.
 
     The edits apply one after the other in their command-line order (--simplify included, where
-    it stands). Output goes to stdout unless -o or --in-place; files are written atomically, and
-    nothing is written when any edit fails. The comment lines at the top of FILE are kept.
+    it stands); --minimize comes last. Output goes to stdout unless -o or --in-place; files are
+    written atomically, and nothing is written when any edit fails. The comment lines at the top
+    of FILE are kept.
     """
     from stlgan.artifacts import atomic_write_text
     from stlgan.cli._pipes import write_stdout
@@ -213,12 +254,43 @@ def edit_command(
         except FormulaDepthError as exc:  # the edit itself went past the limit (docs/formulas.md)
             raise EditError(f"--{kind}: {exc}") from None
 
+    report = None
+    if minimize is not None:
+        formula, report = _minimized(formula, minimize, tolerance)
+    elif as_json:
+        raise fail("--json reports a minimisation: use it with --minimize DEMOS", 2)
+
     result = file_text(formula, style.value, leading_comments(text))
     target = file if in_place else output
-    if target is None or target == "-":
+    if as_json:
+        import json
+
+        write_stdout(json.dumps(report, sort_keys=True) + "\n")
+        if target is not None and target != "-":
+            atomic_write_text(target, result)
+    elif target is None or target == "-":
         write_stdout(result)
     else:
         atomic_write_text(target, result)
+
+
+def _minimized(formula: Any, demos_path: str, tolerance: float) -> tuple[Any, dict[str, Any]]:
+    """``edit --minimize``: the minimised formula and the report (one line on stderr too)."""
+    import sys
+
+    from stlgan.data import load_demonstrations
+    from stlgan.formula.minimize import minimize
+
+    demos = load_demonstrations(demos_path)
+    result = minimize(formula, demos.features, demos.feature_names, demos.labels, tolerance=tolerance)
+    before, after = result.size_before, result.size_after
+    print(
+        f"minimised on {demos_path} ({len(demos.labels)} traces): {before.conjuncts} → {after.conjuncts} "
+        f"conjuncts, {before.predicates} → {after.predicates} predicates, MCR {result.mcr_before:.4f} → "
+        f"{result.mcr_after:.4f}; {len(result.removed)} removed, {len(result.tightened)} tightened",
+        file=sys.stderr,
+    )
+    return result.formula, {"data": demos_path, "tolerance": tolerance, **result.as_dict()}
 
 
 def _apply(edit: Any, parse: Any, formula: Any, kind: str, value: Any) -> Any:

@@ -30,6 +30,7 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
+from stlgan.formula.implication import drop_dominated
 from stlgan.formula.printer import to_string
 
 __all__ = [
@@ -122,8 +123,10 @@ def simplify(formula: Formula) -> Formula:
     ``false -> φ`` and ``φ -> true`` → ``true``, ``true -> φ`` → ``φ``, ``φ -> false`` → ``!φ``,
     ``G``/``F`` of a constant → that constant, ``φ U false`` → ``false``, ``true U[a,b] ψ`` →
     ``F[a,b] ψ``, ``φ U[0,b] true`` → ``true``, ``φ U[a,b] true`` → ``G[0,a-1] φ`` (a > 0),
-    ``false U[0,b] ψ`` → ``ψ``, ``false U[a,b] ψ`` → ``false`` (a > 0). These keep robustness
-    exactly wherever the original can be evaluated.
+    ``false U[0,b] ψ`` → ``ψ``, ``false U[a,b] ψ`` → ``false`` (a > 0). A conjunct that another
+    conjunct implies, and a disjunct that implies another disjunct, is dropped
+    (:mod:`stlgan.formula.implication`: ``G[0,24] (x < 6.13) & G[0,14] (x < 6.17)`` keeps the first
+    only). These keep robustness exactly wherever the original can be evaluated.
 
     Absorbing a constant under ``G``/``F``/``U`` drops that operator's window, so a simplified
     formula may look less far ahead than the original.
@@ -192,8 +195,8 @@ def _simplify_nary(kind: type[And] | type[Or], operands: tuple[Formula, ...]) ->
                 flat.setdefault(item)
     if not flat:
         return neutral
-    kept = tuple(flat)
-    return kept[0] if len(kept) == 1 else kind(kept)
+    kept = drop_dominated(list(flat), conjunction=kind is And)
+    return kept[0] if len(kept) == 1 else kind(tuple(kept))
 
 
 def negation_normal_form(formula: Formula) -> Formula:

@@ -39,7 +39,7 @@ from functools import lru_cache
 
 from stlgan.formula.ast import Always, And, Eventually, Formula, Interval, Not, Or, Predicate
 
-__all__ = ["dominates", "drop_implied"]
+__all__ = ["dominates", "drop_dominated", "drop_implied"]
 
 _Window = tuple[int, float]  # (start, end); end = inf for an unbounded operator
 
@@ -126,7 +126,7 @@ def drop_implied(formula: Formula) -> Formula:
     """
     if isinstance(formula, And | Or):
         operands = [drop_implied(operand) for operand in formula.operands]
-        kept = _drop_dominated(operands, conjunction=isinstance(formula, And))
+        kept = drop_dominated(operands, conjunction=isinstance(formula, And))
         return kept[0] if len(kept) == 1 else type(formula)(tuple(kept))
     children = formula.children()
     if not children:
@@ -134,8 +134,46 @@ def drop_implied(formula: Formula) -> Formula:
     return formula.with_children(tuple(drop_implied(child) for child in children))
 
 
-def _drop_dominated(operands: list[Formula], *, conjunction: bool) -> list[Formula]:
-    """Remove redundant operands one at a time, testing each against the operands still kept."""
+#: Operands compared pairwise: all of them up to this many, else within each group of clauses on
+#: one linear expression up to this many (larger groups are kept as they are), so simplifying a
+#: formula of 100,000 conjuncts stays linear in its size.
+PAIRWISE_LIMIT = 256
+
+
+def drop_dominated(operands: list[Formula], *, conjunction: bool) -> list[Formula]:
+    """The operands of one ``&`` (``conjunction``) or ``|`` without those another one makes redundant.
+
+    Each is compared with the operands still kept (see :data:`PAIRWISE_LIMIT`); of equivalent
+    operands the first stays.
+    """
+    if len(operands) <= PAIRWISE_LIMIT:
+        return _drop_pairwise(operands, conjunction=conjunction)
+    groups: dict[object, list[int]] = {}
+    for index, operand in enumerate(operands):
+        key = _expression_key(operand)
+        if key is not None:
+            groups.setdefault(key, []).append(index)
+    dropped: set[int] = set()
+    for indices in groups.values():
+        if 1 < len(indices) <= PAIRWISE_LIMIT:
+            kept = {id(f) for f in _drop_pairwise([operands[i] for i in indices], conjunction=conjunction)}
+            dropped.update(i for i in indices if id(operands[i]) not in kept)
+    return [operand for index, operand in enumerate(operands) if index not in dropped]
+
+
+def _expression_key(formula: Formula) -> object | None:
+    """The linear expression under a chain of ``G``/``F`` (both orientations alike), else None."""
+    node = formula
+    while isinstance(node, Always | Eventually):
+        node = node.child
+    if not isinstance(node, Predicate):
+        return None
+    terms, _ = _greater_form(node)
+    mirrored = tuple((-coef, name) for coef, name in terms)
+    return min(terms, mirrored)
+
+
+def _drop_pairwise(operands: list[Formula], *, conjunction: bool) -> list[Formula]:
     kept = list(operands)
     index = len(kept) - 1
     while index >= 0 and len(kept) > 1:  # from the back, so of two equivalents the first stays

@@ -189,7 +189,8 @@ def test_edit_applies_add_replace_remove_simplify_to_stdout(cli, speed_file):
         "--simplify",
     )
     assert result.exit_code == 0, result.stderr
-    assert result.stdout == "# speed rule\nG[0,57] ((v_eg <= 4) & (v_eg >= 0)) & G[0,57] (v_eg <= 4)\n"
+    # --simplify drops the added G[0,57] (v_eg <= 4): the edited rule implies it
+    assert result.stdout == "# speed rule\nG[0,57] ((v_eg <= 4) & (v_eg >= 0))\n"
     assert speed_file.read_text() == SPEED  # stdout only: the file is untouched
 
 
@@ -265,3 +266,69 @@ def test_fmt_and_edit_do_not_import_torch(speed_file, command):
         [sys.executable, "-c", _NO_TORCH, *args], capture_output=True, text=True, timeout=120
     )
     assert done.stderr.strip().splitlines()[-1] == "False False 0", done.stderr
+
+
+# -- sizes, implied operands, minimisation against data ------------------------------------------
+
+REDUNDANT = "G[0,14] (p_x < 6.17) & G[0,24] (p_x < 6.13) & F[3,9] (p_y > 0)\n"
+
+
+def test_fmt_stats_prints_the_size(cli, tmp_path):
+    path = tmp_path / "f.stl"
+    path.write_text(REDUNDANT)
+    result = cli("fmt", str(path), "--stats")
+    assert result.exit_code == 0, result.stderr
+    assert result.stdout.startswith("3 conjuncts, 3 predicates, 7 nodes, temporal depth 1, ")
+
+
+def test_edit_simplify_drops_a_conjunct_another_implies(cli, tmp_path):
+    path = tmp_path / "f.stl"
+    path.write_text(REDUNDANT)
+    result = cli("edit", str(path), "--simplify")
+    assert result.exit_code == 0, result.stderr
+    assert parse(result.stdout) == parse("G[0,24] (p_x < 6.13) & F[3,9] (p_y > 0)")
+
+
+def _labelled(tmp_path: Path, *, negatives: bool) -> Path:
+    import numpy as np
+
+    from stlgan.data import Demonstrations, save_demonstrations
+
+    rng = np.random.default_rng(7)
+    x = rng.uniform(-1.0, 0.8, size=(40, 6, 1))
+    labels = np.ones(40, dtype=np.int64)
+    if negatives:
+        x[20:, 3, 0] = 1.5
+        labels[20:] = -1
+    path = tmp_path / "labelled.npz"
+    save_demonstrations(path, Demonstrations(features=x, feature_names=("x",), labels=labels))
+    return path
+
+
+def test_edit_minimize_reports_and_writes_the_minimised_formula(cli, tmp_path):
+    import json
+
+    formula = tmp_path / "f.stl"
+    formula.write_text("G (x < 1.2) & G[0,2] (x < 9) & F (x > -5)\n")
+    out = tmp_path / "min.stl"
+    data = _labelled(tmp_path, negatives=True)
+    result = cli("edit", str(formula), "--minimize", str(data), "--json", "-o", str(out))
+    assert result.exit_code == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert report["size_before"]["conjuncts"] == 3 and report["size_after"]["conjuncts"] == 1
+    assert report["mcr_before"] == report["mcr_after"] == 0.0
+    minimised = parse(out.read_text())
+    assert str(minimised) == report["formula"] and minimised.child.bound < 1.2  # tightened
+    assert "3 → 1 conjuncts" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [(("--json",), ("--minimize",)), (("--minimize", "POSITIVES"), ("both classes",))],
+)
+def test_edit_minimize_bad_use_is_one_error(cli, tmp_path, args, words):
+    formula = tmp_path / "f.stl"
+    formula.write_text("G (x < 1.2)\n")
+    positives = _labelled(tmp_path, negatives=False)
+    result = cli("edit", str(formula), *[str(positives) if a == "POSITIVES" else a for a in args])
+    assert_clean_error(result, *words)

@@ -46,6 +46,7 @@ class IterationMetrics:
         policy_robustness, policy_satisfaction: the policy on its own objective.
         dtw_score: ``−Σ_i DTW(x^{i,π}, x^i)`` over the expert's starts (higher: closer; 0: equal).
         seconds: wall-clock time of the iteration.
+        (written, not stored) size: the formula's :class:`~stlgan.formula.size.FormulaSize`.
         success_rate, true_robustness_mean, situations: against the system's true formula, when
             it has one (``situations``: success rate per situation).
     """
@@ -91,6 +92,7 @@ class IterationMetrics:
             value = getattr(self, name)
             if value is not None:
                 data[name] = dict(value) if name == "situations" else value
+        data["size"] = _formula_size(self.formula)
         return data
 
     @classmethod
@@ -127,6 +129,18 @@ class IterationMetrics:
             true_robustness_mean=check.number("true_robustness_mean", optional=True),
             situations=situations,
         )
+
+
+def _formula_size(text: str) -> dict[str, int] | None:
+    """The size of a metrics line's formula (derived on writing; readers ignore it)."""
+    from stlgan.errors import StlganError
+    from stlgan.formula.parser import parse
+    from stlgan.formula.size import formula_size
+
+    try:
+        return formula_size(parse(text)).as_dict()
+    except StlganError:
+        return None
 
 
 def with_article(word: str) -> str:

@@ -154,7 +154,14 @@ def infer(
     if output is not None:
         model.save(output, {"metrics": metrics, "source": str(demos), "seed": seed})
     if as_json:
-        result = {"formula": to_string(formula, "ascii"), **metrics, "model": str(output) if output else None}
+        from stlgan.formula.size import formula_size
+
+        result = {
+            "formula": to_string(formula, "ascii"),
+            "size": formula_size(formula).as_dict(),
+            **metrics,
+            "model": str(output) if output else None,
+        }
         print(json.dumps(result, sort_keys=True))
         return
     print(
@@ -175,6 +182,9 @@ def extract_formula(
     output: Annotated[
         Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the formula here.")
     ] = None,
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the formula (ascii) and its size as one JSON object.")
+    ] = False,
 ) -> None:
     """Print (or write) the formula a trained inference model decodes to."""
     from stlgan.artifacts import atomic_write_text
@@ -187,5 +197,14 @@ def extract_formula(
     loaded = InferenceModel.load(model_file(model))
     if output is not None:
         atomic_write_text(output, file_text(loaded.decode(), chosen))  # the form `fmt --check` expects
-    else:
+    if as_json:
+        from stlgan.formula.size import formula_size
+
+        formula = loaded.decode()
+        print(
+            json.dumps(
+                {"formula": to_string(formula), "size": formula_size(formula).as_dict()}, sort_keys=True
+            )
+        )
+    elif output is None:
         print(to_string(loaded.decode(), chosen))

@@ -546,6 +546,11 @@ def evaluate_cmd(
     result = evaluate_policy(system, policy, judged, n=n, seed=seed)
     result["formula_source"] = source if result.get("formula") is not None else None
     if as_json:
+        if result.get("formula") is not None:
+            from stlgan.formula.parser import parse
+            from stlgan.formula.size import formula_size
+
+            result["size"] = formula_size(parse(result["formula"])).as_dict()
         _print_json(result)
         return
     if result["formula"] is None:
@@ -729,9 +734,20 @@ def demo_cmd(
         formula_label=f"learned formula (iteration {result['best_iteration']})",
     )
     seconds = time.perf_counter() - started
+    from stlgan.formula.robustness import satisfied
+    from stlgan.formula.size import formula_size
+
+    truth = system.true_formula
+    fresh = np.asarray(expert_demos.features, dtype=np.float64)
+    acceptance = float(satisfied(learned, fresh, expert_demos.feature_names).mean())
     summary = {
         "formula": to_string(learned),
         "formula_unicode": to_string(learned, "unicode"),
+        "formula_english": to_string(learned, "english"),
+        "size": formula_size(learned).as_dict(),
+        "true_formula": to_string(truth),
+        "true_size": formula_size(truth).as_dict(),
+        "expert_acceptance": acceptance,
         "policy_success_rate": ours["success_rate"],
         "expert_success_rate": expert["success_rate"],
         "best_iteration": result["best_iteration"],
@@ -742,8 +758,13 @@ def demo_cmd(
     if as_json:
         _print_json(summary)
         return
-    print(f"learned formula (iteration {result['best_iteration']}):")
-    print(f"  {summary['formula_unicode']}")
+    print(f"learned formula (iteration {result['best_iteration']}): {formula_size(learned).summary()}")
+    print(f"  ascii:    {summary['formula']}")
+    print(f"  in words: {summary['formula_english']}")
+    print(f"ground truth of navigation: {formula_size(truth).summary()}")
+    print(f"  ascii:    {summary['true_formula']}")
+    print(f"  in words: {to_string(truth, 'english')}")
+    print(f"the learned formula accepts {acceptance:.1%} of {n_expert} fresh expert trajectories")
     print(
         f"success rate against the true formula: learned policy {ours['success_rate']:.1%} "
         f"({n_ours} episodes), expert {expert['success_rate']:.1%} ({n_expert} episodes)"

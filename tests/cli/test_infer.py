@@ -12,6 +12,7 @@ import pytest
 from stlgan.data import Demonstrations, save_demonstrations
 from stlgan.formula import parse
 from stlgan.formula.robustness import robustness
+from stlgan.formula.size import formula_size
 
 NAMES = ("x", "y")
 
@@ -69,10 +70,11 @@ def test_infer_learns_the_planted_formula_and_reports_json(trained, demos_file):
     result, model = trained
     assert result.exit_code == 0, result.stderr
     report = json.loads(result.stdout)
-    assert {"formula", "train_mcr", "val_mcr", "margin"} <= set(report)
+    assert {"formula", "size", "train_mcr", "val_mcr", "margin"} <= set(report)
     assert report["train_mcr"] <= 0.05 and report["val_mcr"] <= 0.1, report
     assert model.is_file()
     formula = parse(report["formula"])
+    assert report["size"] == formula_size(formula).as_dict()
     with np.load(demos_file) as data:
         features, labels = data["features"], data["labels"]
     predicted = np.where(robustness(formula, features, NAMES) > 0, 1, -1)
@@ -90,6 +92,9 @@ def test_extract_formula_prints_and_writes_the_model_formula(trained, run, tmp_p
     written = run("extract-formula", str(model), "-o", str(target))
     assert written.exit_code == 0 and written.stdout == ""
     assert parse(target.read_text()) == parse(report["formula"])
+    as_json = run("extract-formula", str(model), "--json")
+    assert as_json.exit_code == 0, as_json.stderr
+    assert json.loads(as_json.stdout) == {"formula": report["formula"], "size": report["size"]}
     bad_style = run("extract-formula", str(model), "--style", "klingon")
     assert bad_style.exit_code == 2 and "'klingon'" in bad_style.stderr and "--style" in bad_style.stderr
 

@@ -62,6 +62,7 @@ def test_train_policy_then_evaluate_with_json(capsys, workdir, tmp_path):
     report = json.loads(stdout)
     assert report["n"] == 30 and 0.0 <= report["success_rate"] <= 1.0
     assert {"robustness_mean", "robustness_std"} <= set(report)
+    assert report["size"]["predicates"] >= 1  # the size of the formula it was judged by
     assert set(report["situations"]) == {"pedestrian", "none"}
     code, stdout, _ = run(capsys, "evaluate", str(out), "--env", "driving", "-n", "10")
     assert code == 0 and "pedestrian" in stdout and "success" in stdout
@@ -223,6 +224,11 @@ def test_demo_end_to_end_with_tiny_settings(capsys, monkeypatch, tmp_path):
     assert code == 0, err
     summary = json.loads(stdout)
     assert 0.0 <= summary["policy_success_rate"] <= 1.0 and summary["expert_success_rate"] == 1.0
+    assert 0.0 <= summary["expert_acceptance"] <= 1.0
+    assert summary["size"]["conjuncts"] >= 1 and summary["true_size"]["conjuncts"] == 5
+    assert summary["formula_english"] and summary["true_formula"]
+    metrics = (tmp_path / "demo" / "run" / "metrics.jsonl").read_text().splitlines()
+    assert json.loads(metrics[0])["size"]["predicates"] >= 1  # every metrics line carries the size
     assert (tmp_path / "demo" / "navigation.png").stat().st_size > 0
     assert (tmp_path / "demo" / "run" / "best" / "policy.pt").is_file()
     assert "[2/4] adversarial training" in err

@@ -481,10 +481,7 @@ def plot_sweep_curves(curves: dict[str, dict[str, list[list[float]]]], path: str
         axis.grid(alpha=0.3)
     axes[0].legend(fontsize="small")
     fig.tight_layout()
-    with atomic_open(target, "wb") as handle:
-        fig.savefig(handle, format=target.suffix.lower().lstrip("."), dpi=150)
-    plt.close(fig)
-    return target
+    return _save(fig, target)
 
 
 def count_conjuncts(text: str) -> int:

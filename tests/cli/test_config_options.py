@@ -9,9 +9,9 @@ import pytest
 import torch
 import yaml
 
-from stlgan.cli.app import main
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
+from tests.cli.support import run_main as run
 
 torch.set_num_threads(1)
 
@@ -24,18 +24,6 @@ TINY_POLICY = {
     "eval_size": 8,
 }
 TINY_RUN = {"iterations": 1, "inference": {"epochs": 2, "batch_size": 16}, "policy": TINY_POLICY}
-
-
-def run(capsys, *args: str) -> tuple[int, str, str]:
-    """``stlgan ARGS`` in-process: (exit code, stdout, stderr)."""
-    capsys.readouterr()
-    try:
-        main(list(args))
-        code = 0
-    except SystemExit as exc:
-        code = int(exc.code or 0)
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 @pytest.fixture(scope="module")

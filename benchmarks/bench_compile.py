@@ -29,7 +29,7 @@ import torch
 
 from stlgan.formula.ast import Always, And, Eventually, Formula, Not, Or, Predicate, Until
 from stlgan.formula.parser import parse, parse_file
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.nn.compile import compile_formula
 
 FEATURES = ("v_eg", "v_ot", "d_ped", "a_eg")

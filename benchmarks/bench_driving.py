@@ -34,7 +34,7 @@ GO = "G[0,57] (v_eg > 1)"
 
 def shares(system, policy, limit: float, n: int, seed: int) -> dict:
     from stlgan.formula import parse
-    from stlgan.formula.robustness import satisfied
+    from stlgan.formula.semantics import satisfied
     from stlgan.train.rollout import rollout, sample_starts
 
     starts = sample_starts(system, n, np.random.default_rng(seed))

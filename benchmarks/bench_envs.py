@@ -20,7 +20,7 @@ import torch
 
 from stlgan.envs import get_system
 from stlgan.envs.generate import generate_demonstrations
-from stlgan.formula.robustness import robustness, satisfied
+from stlgan.formula.semantics import robustness, satisfied
 
 
 def expert_quality(name: str, episodes: int, seed: int) -> None:

@@ -1,7 +1,7 @@
 """`stlgan infer` at the size of the naval-surveillance benchmark: 1,600 traces × 61 steps × 2 signals.
 
 The data is a seeded planted-formula set made with the project's own code (labels by the exact
-monitor, :func:`stlgan.formula.robustness.robustness`), written with
+monitor, :func:`stlgan.formula.robustness`), written with
 :func:`stlgan.data.save_demonstrations`: vessels ``(x, y)`` approach a harbour from the open sea;
 the planted rule is ::
 
@@ -52,7 +52,7 @@ def vessel_traces(rng: np.random.Generator, n: int) -> np.ndarray:
 def planted_data(seed: int, per_class: int = 800):
     """``(positives, negatives)`` ``[per_class, 61, 2]`` each, labelled by the exact monitor."""
     from stlgan.formula import parse
-    from stlgan.formula.robustness import robustness
+    from stlgan.formula.semantics import robustness
 
     formula = parse(PLANTED)
     rng = np.random.default_rng(seed)

@@ -30,7 +30,7 @@ def run_seed(args: argparse.Namespace) -> dict:
     from stlgan.envs import get_system
     from stlgan.evaluate import evaluate_features, evaluate_policy
     from stlgan.formula import parse_file, to_string
-    from stlgan.formula.robustness import robustness
+    from stlgan.formula.semantics import robustness
     from stlgan.nn.inference_model import InferenceModel
     from stlgan.nn.policy import load_policy
     from stlgan.train.adversarial import AdversarialConfig, run_adversarial
@@ -125,7 +125,7 @@ def _expert_acceptance(results: list[dict], n: int = 500) -> list[float]:
     """Per result: the share of ``n`` fresh expert trajectories (seeded by its seed) its formula accepts."""
     from stlgan.envs import get_system
     from stlgan.formula import parse
-    from stlgan.formula.robustness import robustness
+    from stlgan.formula.semantics import robustness
 
     system = get_system("navigation")
     names = tuple(system.feature_names)

@@ -37,7 +37,7 @@ import yaml
 
 from stlgan.config import TLINetSettings
 from stlgan.formula import parse, to_string
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.train.inference import train_inference
 
 NAV_NAMES = ("p_x", "p_y", "d_g1", "d_g2", "d_o")

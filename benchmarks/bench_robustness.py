@@ -104,7 +104,7 @@ def load_formula(text: str):
 
 def steps_read(formula, steps: int) -> int:
     """How many steps of the input the value at t = 0 depends on (first to last step read)."""
-    from stlgan.formula.robustness import _plan
+    from stlgan.formula.semantics import _plan
 
     reads: dict[str, tuple[int, int]] = {}
     _plan(formula, 0, 0, steps - 1, reads, strict=True)
@@ -113,7 +113,7 @@ def steps_read(formula, steps: int) -> int:
 
 def timed_calls(formula, signals: np.ndarray, repeats: int) -> tuple[float, float, np.ndarray]:
     """Median wall and CPU seconds of one call over all traces (after a warm-up), and its result."""
-    from stlgan.formula.robustness import robustness
+    from stlgan.formula.semantics import robustness
 
     values = robustness(formula, signals, NAMES)  # warm-up
     wall, cpu = [], []
@@ -196,7 +196,7 @@ def worker(job: dict) -> dict:
     if job["mode"] == "faults":
         import resource
 
-        from stlgan.formula.robustness import robustness
+        from stlgan.formula.semantics import robustness
 
         signals = random_traces(job["n"], job["seed"])
         robustness(formula, signals, NAMES)  # warm-up
@@ -209,7 +209,7 @@ def worker(job: dict) -> dict:
     # the call it holds little more than the input), then the throughput
     import resource
 
-    from stlgan.formula.robustness import robustness
+    from stlgan.formula.semantics import robustness
 
     signals = random_traces(job["n"], job["seed"], LONG_STEPS)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024

@@ -136,7 +136,7 @@ def policy_formula(policy_path: str | os.PathLike[str], meta: dict[str, Any]) ->
 
 def robustness_summary(formula: Any, features: np.ndarray, feature_names: tuple[str, ...]) -> dict[str, Any]:
     """Exact robustness mean ± std and success rate of ``formula`` on features ``[B, T+1, D]``."""
-    from stlgan.formula.robustness import robustness, satisfied
+    from stlgan.formula.semantics import robustness, satisfied
 
     rob = robustness(formula, features, feature_names)
     ok = satisfied(formula, features, feature_names)
@@ -172,7 +172,7 @@ def evaluate_features(
         ``{"n", "success_rate", "robustness_mean", "robustness_std", "situations": {name: summary}}``
         (``situations`` only when the system defines them).
     """
-    from stlgan.formula.robustness import robustness, satisfied
+    from stlgan.formula.semantics import robustness, satisfied
 
     names = tuple(system.feature_names)
     rob = robustness(formula, features, names)

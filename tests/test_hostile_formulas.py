@@ -284,7 +284,7 @@ def test_monitor_exit_codes_are_only_the_verdict(tmp_path, demos, monkeypatch) -
     formula.write_text("G (x > 0)\n")  # separates the labels exactly
     assert run("monitor", str(formula), str(demos)).code == 0
     assert run("monitor", str(formula), str(demos), "--expect", "satisfied").code == 1
-    import stlgan.formula.robustness as exact
+    import stlgan.formula.semantics as exact
 
     def out_of_memory(*args, **kwargs):
         raise MemoryError

@@ -46,7 +46,7 @@ def summarize(formula: Any, demos: Any, *, trace: bool, expect: str = "labels") 
     import numpy as np
 
     from stlgan.formula.printer import to_string
-    from stlgan.formula.robustness import robustness, satisfied
+    from stlgan.formula.semantics import robustness, satisfied
 
     values = robustness(formula, demos.features, demos.feature_names)
     verdicts = satisfied(formula, demos.features, demos.feature_names)

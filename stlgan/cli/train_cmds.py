@@ -734,7 +734,7 @@ def demo_cmd(
         formula_label=f"learned formula (iteration {result['best_iteration']})",
     )
     seconds = time.perf_counter() - started
-    from stlgan.formula.robustness import satisfied
+    from stlgan.formula.semantics import satisfied
     from stlgan.formula.size import formula_size
 
     truth = system.true_formula

@@ -284,7 +284,7 @@ class DrivingSystem(System):
         Experts must satisfy :func:`driving_rules`, every other behaviour must violate it (checked
         with the exact monitor). Returns ``(agent states, env trajectories, controls, labels)``.
         """
-        from stlgan.formula.robustness import satisfied
+        from stlgan.formula.semantics import satisfied
 
         n = kinds.shape[0]
         labels = np.where(kinds == BEHAVIOURS.index("expert"), 1, -1)

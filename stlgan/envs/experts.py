@@ -190,7 +190,7 @@ class _ControlOptimiser:
         Robustness above the margin counts as equally good, and ties go to the later (smoother)
         controls.
         """
-        from stlgan.formula.robustness import robustness
+        from stlgan.formula.semantics import robustness
 
         with torch.no_grad():
             r = robustness(self.formula, self.features(z, rows).numpy(), self.system.feature_names)
@@ -219,7 +219,7 @@ class _ControlOptimiser:
         self.keep_best(z.detach(), rows)
 
     def result(self, settings: dict[str, Any]) -> ExpertResult:
-        from stlgan.formula.robustness import robustness, satisfied
+        from stlgan.formula.semantics import robustness, satisfied
 
         every = torch.arange(self.x0.shape[0])
         with torch.no_grad():

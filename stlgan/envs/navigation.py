@@ -207,7 +207,7 @@ class NavigationSystem(System):
         with a random speed; wandering is a random walk of the controls. Episodes that happen to
         satisfy the formula are redrawn.
         """
-        from stlgan.formula.robustness import satisfied
+        from stlgan.formula.semantics import satisfied
 
         n = check_count(n, "number of negatives")
         kinds = np.arange(n) % len(NEGATIVE_KINDS)

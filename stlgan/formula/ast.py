@@ -5,7 +5,7 @@ same tree. Temporal operators keep their interval explicitly (no expansion into 
 conjunctions), and ``interval=None`` means *unbounded*: from the current step to the end of the
 signal.
 
-Robustness conventions (discrete time, see :mod:`stlgan.formula.robustness`):
+Robustness conventions (discrete time, see :mod:`stlgan.formula.semantics`):
 
 - ``Predicate``: ``aᵀy ≥ b`` has robustness ``aᵀy − b``, ``aᵀy ≤ b`` has ``b − aᵀy``; the strict
   forms have the same robustness and differ only in the Boolean verdict at exactly 0.

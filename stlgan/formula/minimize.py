@@ -32,7 +32,7 @@ import numpy as np
 from stlgan.errors import SchemaError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Or, Predicate
 from stlgan.formula.implication import drop_implied
-from stlgan.formula.robustness import robustness, satisfied
+from stlgan.formula.semantics import robustness, satisfied
 from stlgan.formula.size import FormulaSize, formula_size
 
 __all__ = ["MinimizeResult", "minimize", "misclassification_rate"]
@@ -108,7 +108,7 @@ def minimize(
 
     Raises:
         SchemaError: labels of the wrong shape or values, only one class, or a bad tolerance.
-        SignalError, EvaluationError: as :func:`stlgan.formula.robustness.satisfied`.
+        SignalError, EvaluationError: as :func:`stlgan.formula.satisfied`.
     """
     labels = _checked_labels(labels, np.asarray(signals).shape[0] if np.ndim(signals) == 3 else -1)
     if not (np.any(labels == 1) and np.any(labels == -1)):

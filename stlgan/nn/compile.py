@@ -8,7 +8,7 @@ maps signals ``[B, T+1, D]`` to
   sparse softmax of :mod:`stlgan.nn.smooth`, differentiable w.r.t. the signals, and **sound** — it
   has the sign of the exact robustness wherever that is nonzero;
 - the *exact* robustness with ``hard=True`` (torch min/max; equal to
-  :func:`stlgan.formula.robustness.robustness`).
+  :func:`stlgan.formula.robustness`).
 
 The rules (``r̃`` smooth robustness, ``SSM``/``SSmin`` the sparse softmax max/min with binary
 weights, all reductions over the last axis)::
@@ -16,7 +16,7 @@ weights, all reductions over the last axis)::
     aᵀy ≥ b:  aᵀy(t) − b            aᵀy ≤ b:  b − aᵀy(t)            ¬φ:  −r̃(φ)
     φ1 ∧ … ∧ φn:  SSmin(r̃(φ1), …, r̃(φn))              φ1 ∨ … ∨ φn:  SSM(…)
     G[a,b] φ:  SSmin over t' ∈ [t+a, min(t+b, T)] of r̃(φ, t')     (F: SSM; unbounded: to T)
-    φ U[a,b] ψ:  the exact rule of robustness.py with every pairwise min/max smoothed:
+    φ U[a,b] ψ:  the exact rule of formula/semantics.py with every pairwise min/max smoothed:
         the window [t+a, t+b] is composed from blocks of 2^k steps, a block carrying (U, L) =
         (until value, running left minimum), U_AB = SSM(U_A, SSmin(L_A, U_B)), L_AB = SSmin(L_A, L_B);
         for a > 0 the result is SSmin(U, SSmin_{t ≤ t'' < t+a} r̃(φ, t'')).
@@ -381,7 +381,7 @@ class CompiledFormula(nn.Module):
 
     def _check_defined(self, length: int) -> None:
         """Raise EvaluationError (the exact monitor's message) if t = 0 needs a window past the end."""
-        from stlgan.formula.robustness import check_defined  # numpy only
+        from stlgan.formula.semantics import check_defined  # numpy only
 
         check_defined(self.formula, length)
 
@@ -393,7 +393,7 @@ class CompiledFormula(nn.Module):
         """
         cached = self._definedness.get(length)
         if cached is None:
-            from stlgan.formula.robustness import robustness  # numpy only; also raises the error
+            from stlgan.formula.semantics import robustness  # numpy only; also raises the error
 
             zeros = np.zeros((1, length, len(self.feature_names)))
             cached = ~np.isnan(robustness(self.formula, zeros, self.feature_names, trace=True)[0])

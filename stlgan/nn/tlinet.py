@@ -11,7 +11,7 @@ outer one is evaluated at t = 0. ``hard=True`` evaluates the network as the form
 (:mod:`stlgan.nn.decode`): binarised p (≥ 0.5) and κ (> 0.5 → F / ∨), hard windows
 ``{k : w_k ≥ 0.5}``, exact min/max, predicates in real units (``sign(a)·(y_c − θ)``, which has the
 sign of the soft predicate), an empty ∧ = +∞ (``true``) and an empty ∨ = −∞ (``false``). The hard
-output equals :func:`stlgan.formula.robustness.robustness` of the decoded formula.
+output equals :func:`stlgan.formula.robustness` of the decoded formula.
 
 Windows and validity: an inner operator at time ``i`` reads ``r(i+k)`` for window offsets ``k`` with
 ``i + k ≤ T``; if none is left (its window starts past the end) the value at ``i`` is *undefined*

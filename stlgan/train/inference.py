@@ -384,7 +384,7 @@ def evaluate_formula(
     y_val: torch.Tensor,
 ) -> dict[str, Any]:
     """Exact train/validation MCR and margin of the model's decoded formula (the exact monitor)."""
-    from stlgan.formula.robustness import robustness
+    from stlgan.formula.semantics import robustness
 
     formula = model.decode()
 

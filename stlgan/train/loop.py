@@ -32,7 +32,7 @@ from stlgan.config import AdversarialConfig
 from stlgan.errors import SignalError
 from stlgan.formula import parse, to_string
 from stlgan.formula.printer import file_text
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import load_policy, save_policy
 from stlgan.progress import Progress, ProgressEvent, stage_reporter

@@ -11,7 +11,7 @@ import pytest
 
 from stlgan.data import Demonstrations, save_demonstrations
 from stlgan.formula import parse
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.formula.size import formula_size
 
 NAMES = ("x", "y")

@@ -15,7 +15,7 @@ import pytest
 
 from stlgan.data import Demonstrations, save_demonstrations
 from stlgan.formula.ast import Always, Interval, Predicate
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 
 NAMES = ("p_eg", "v_eg", "p_ot", "v_ot")
 
@@ -96,7 +96,7 @@ def test_unlabelled_data_keeps_the_rule_every_trace_satisfies(cli, tmp_path, dem
 
 def test_a_crash_is_never_the_verdict_violated(tmp_path, demos_file, monkeypatch, capsys) -> None:
     """Exit 1 means "violated"; an unexpected failure exits 2 with one error line instead."""
-    import stlgan.formula.robustness as exact
+    import stlgan.formula.semantics as exact
     from stlgan.cli import main
 
     path, _ = demos_file

@@ -9,7 +9,7 @@ import torch
 from stlgan.envs import get_system
 from stlgan.envs.driving import CROSSWALK, driving_rules
 from stlgan.formula.ast import And
-from stlgan.formula.robustness import robustness, satisfied
+from stlgan.formula.semantics import robustness, satisfied
 
 
 @pytest.fixture

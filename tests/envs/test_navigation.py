@@ -10,7 +10,7 @@ import torch
 
 from stlgan.envs import get_system, simulate
 from stlgan.envs.experts import ExpertSettings, optimise_controls
-from stlgan.formula.robustness import robustness, satisfied
+from stlgan.formula.semantics import robustness, satisfied
 
 
 @pytest.fixture(params=["navigation", "navigation-ood"])

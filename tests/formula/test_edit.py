@@ -183,7 +183,7 @@ def _assert_same_semantics(original, rewritten, seed: int, *, exact_errors: bool
     both; otherwise (rewrites that may drop a window) only values the original defines are compared.
     """
     from stlgan.errors import EvaluationError
-    from stlgan.formula.robustness import robustness, satisfied
+    from stlgan.formula.semantics import robustness, satisfied
 
     rng = np.random.default_rng(seed)
     signals = rng.normal(0.0, 2.0, size=(5, 13, len(SIGNALS)))

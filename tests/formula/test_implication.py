@@ -11,7 +11,7 @@ from stlgan.errors import EvaluationError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Interval, Not, Or, Predicate
 from stlgan.formula.implication import dominates, drop_implied
 from stlgan.formula.parser import parse
-from stlgan.formula.robustness import robustness, satisfied
+from stlgan.formula.semantics import robustness, satisfied
 from tests.strategies import SIGNALS, formulas
 
 

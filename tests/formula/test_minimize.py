@@ -8,7 +8,7 @@ import pytest
 from stlgan.errors import SchemaError
 from stlgan.formula.minimize import minimize, misclassification_rate
 from stlgan.formula.parser import parse
-from stlgan.formula.robustness import satisfied
+from stlgan.formula.semantics import satisfied
 
 NAMES = ("x", "y")
 

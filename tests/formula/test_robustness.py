@@ -27,7 +27,7 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
-from stlgan.formula.robustness import robustness, satisfied
+from stlgan.formula.semantics import robustness, satisfied
 from tests.strategies import SIGNALS, formulas
 
 NAMES = ("x", "y")
@@ -198,7 +198,7 @@ def test_the_t0_result_reads_only_the_steps_it_needs() -> None:
 
 
 def test_batches_larger_than_a_chunk_match_trace_by_trace(monkeypatch, rng) -> None:
-    monkeypatch.setattr(importlib.import_module("stlgan.formula.robustness"), "CHUNK", 7)
+    monkeypatch.setattr(importlib.import_module("stlgan.formula.semantics"), "CHUNK", 7)
     signals = rng.normal(size=(30, 9, 2))
     formula = Or((Always(Eventually(pred("x", ">", 0.0), Interval(0, 2)), Interval(1, 4)), pred("y", "<", 0)))
     batched = robustness(formula, signals, NAMES)
@@ -323,12 +323,14 @@ def test_non_finite_values_name_the_trace_step_and_signal() -> None:
         satisfied(pred("x", ">", 0.0), signals, NAMES)
 
 
-def test_package_re_export_is_callable_in_any_import_order() -> None:
+def test_package_re_export_is_the_function_in_any_import_order() -> None:
     import stlgan.formula
+    import stlgan.formula.semantics
 
     trace = signal([1.0, 3.0])
     formula = Eventually(pred("x", ">", 0.0))
-    # The package attribute is the submodule here (already imported above): it still computes.
+    # The module (semantics) is imported already: the package attribute is still the function.
+    assert stlgan.formula.robustness is stlgan.formula.semantics.robustness
     assert stlgan.formula.robustness(formula, trace, NAMES)[0] == 3.0
     assert stlgan.formula.robustness(formula, trace, NAMES, trace=True).shape == (1, 2)
     assert stlgan.formula.satisfied(formula, trace, NAMES)[0]
@@ -376,7 +378,7 @@ def test_long_traces_in_small_chunks_match_the_plain_reference(
 ) -> None:
     # Traces longer than any window (the until's block recurrence runs several blocks, windows
     # that reach the end and windows that do not both occur), and chunks of one trace.
-    module = importlib.import_module("stlgan.formula.robustness")
+    module = importlib.import_module("stlgan.formula.semantics")
     rng = np.random.default_rng(seed)
     signals = np.round(rng.normal(0.0, 2.0, size=(2, length, len(SIGNALS))) * 2) / 2
     expected = [[reference(formula, trace, t) for t in range(length)] for trace in signals]
@@ -464,7 +466,7 @@ def test_memory_beside_the_input_is_bounded_by_the_chunk(text: str, trace: bool,
 
     from stlgan.formula.parser import parse
 
-    module = importlib.import_module("stlgan.formula.robustness")
+    module = importlib.import_module("stlgan.formula.semantics")
     monkeypatch.setattr(module, "CHUNK_ELEMENTS", 1 << 14)  # chunks of 3 traces of 5,001 steps
     signals = np.random.default_rng(0).normal(size=(96, 5001, 2))
     formula = parse(text)
@@ -523,7 +525,7 @@ def test_a_wide_flat_formula_is_evaluated_whole() -> None:
 
 
 def test_check_defined_needs_no_signal() -> None:
-    from stlgan.formula.robustness import check_defined
+    from stlgan.formula.semantics import check_defined
 
     check_defined(Always(pred("x", ">", 0.0), Interval(0, 10**18)), 5)
     check_defined(Eventually(pred("x", ">", 0.0), Interval(10**12, 10**12)), 10**12 + 1)

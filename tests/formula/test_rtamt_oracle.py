@@ -22,7 +22,7 @@ from stlgan.errors import EvaluationError
 from stlgan.formula.ast import Const, Formula, Predicate
 from stlgan.formula.parser import parse
 from stlgan.formula.printer import to_string
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from tests.strategies import SIGNALS, formulas
 
 rtamt = pytest.importorskip("rtamt")

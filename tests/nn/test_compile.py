@@ -24,7 +24,7 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.nn.compile import CompiledFormula, compile_formula
 from stlgan.nn.smooth import sparse_bound
 from tests.strategies import SIGNALS, formulas, traces

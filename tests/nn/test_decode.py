@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from stlgan.formula.ast import FALSE, TRUE, Always, And, Eventually, Interval, Or, Predicate
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.nn.config import BooleanLayerConfig, TemporalLayerConfig, TLINetConfig, default_config
 from stlgan.nn.decode import conjoin, decode_tlinet, disjoin, greedy_prune, misclassified
 from stlgan.nn.tlinet import TLINet

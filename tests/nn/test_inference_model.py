@@ -10,7 +10,7 @@ import torch
 
 from stlgan.errors import ArtifactError
 from stlgan.formula import parse
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.nn.compile import compile_formula
 from stlgan.nn.config import TemporalLayerConfig, default_config
 from stlgan.nn.inference_model import InferenceModel

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 from stlgan.errors import EvaluationError
 from stlgan.formula.ast import Always, And, Eventually, Implies, Interval, Not, Or, Predicate, Until
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.nn.compile import compile_formula
 from tests.strategies import SIGNALS, formulas, traces
 

@@ -152,7 +152,7 @@ def test_inference_warm_start_is_a_choice(tmp_path, demos_path, monkeypatch, war
 
 def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_path, demos_path):
     from stlgan.formula import parse
-    from stlgan.formula.robustness import robustness
+    from stlgan.formula.semantics import robustness
     from stlgan.nn.inference_model import InferenceModel
     from stlgan.train.policy import top_level_conjuncts
 

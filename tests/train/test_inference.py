@@ -9,7 +9,7 @@ import torch
 from stlgan.config import TLINetTraining
 from stlgan.errors import SchemaError, StlganError
 from stlgan.formula import parse
-from stlgan.formula.robustness import robustness
+from stlgan.formula.semantics import robustness
 from stlgan.nn.config import default_config
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.train.inference import train_inference

@@ -2,7 +2,7 @@
 
 Every error's message is written for the person at the terminal: where the problem is, what was
 found and what was expected. The CLI prints ``str(error)`` on stderr and exits with
-:attr:`StlganError.exit_code` (2: bad input or usage).
+:attr:`StlganError.exit_code` (2: bad input or usage; 1: a :class:`NegativeVerdict`).
 """
 
 from __future__ import annotations
@@ -71,3 +71,22 @@ class OutputError(StlganError, OSError):
 
     def __str__(self) -> str:
         return self.message
+
+
+class UsageError(StlganError):
+    """Options or arguments that do not fit together (``--in-place`` with ``-o``, no objective ...).
+
+    Raised by the CLI's commands for what typer's own parsing cannot see; exit 2 like every
+    bad input.
+    """
+
+
+class NegativeVerdict(StlganError):
+    """A check that ran to the end and said no (``monitor``, ``fmt --check``, failed sweep trials).
+
+    Not an error of the input: the CLI exits with 1, and prints ``error: MESSAGE`` only when the
+    verdict has a message (``monitor`` has already printed its report). ``--debug`` shows no
+    traceback for it.
+    """
+
+    exit_code = 1

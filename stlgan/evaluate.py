@@ -4,6 +4,10 @@
   reports the exact robustness of a formula (default: the system's ground truth) — mean ± std —
   and the success rate (share of rollouts whose Boolean semantics holds), overall and per
   situation where the system defines situations (driving: ``pedestrian`` / ``none``).
+- :func:`evaluate_policy_file` is ``stlgan evaluate``: a policy file (or run folder) judged by a
+  formula file, the system's ground truth, or the run's own learned formula.
+- :func:`monitor_summary` is ``stlgan monitor``'s verdict: the exact robustness of a formula on a
+  demonstrations file, the verdict statistics and the MCR (numpy only, no torch).
 - :func:`dtw_score` is the adversarial loop's model-selection score of paper §4.3:
   ``r(π) = −Σ_i DTW(x^{i,π}, x^i)`` over the expert demonstrations, each rollout started from the
   demonstration's initial state against its environment trajectory.
@@ -11,6 +15,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -265,3 +270,110 @@ def evaluate_expert(
 
         env = split_states(system, demos)[1]
     return evaluate_features(system, formula, np.asarray(demos.features, dtype=np.float64), env)
+
+
+def evaluate_policy_file(
+    system: Any,
+    policy_path: str | os.PathLike[str],
+    formula_path: str | os.PathLike[str] | None = None,
+    *,
+    n: int = 1000,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """``stlgan evaluate``: the policy at ``policy_path`` (a file or a run folder) on fresh episodes.
+
+    The formula is the one in ``formula_path``, else the system's ground truth. A simulator
+    system without one (MuJoCo) is judged by the run's own learned formula
+    (:func:`policy_formula`) when there is one, and reports its reward either way.
+
+    Returns:
+        :func:`evaluate_policy`'s result, plus ``"formula_source"`` (the formula file, ``"ground
+        truth"``, where the run's formula was found, or None when no formula judged) and, when a
+        formula judged, its ``"size"`` (:meth:`~stlgan.formula.size.FormulaSize.as_dict`).
+
+    Raises:
+        ArtifactError: no policy there, or one that does not fit ``system``.
+        StlSyntaxError: a formula that does not parse.
+    """
+    from stlgan.artifacts import note_input
+    from stlgan.formula import parse, parse_file
+    from stlgan.formula.size import formula_size
+    from stlgan.train.rollout import load_policy_for
+
+    policy, meta, resolved = load_policy_for(policy_path, system)
+    note_input(resolved)  # an -o naming it is refused
+    judged, source = None, "ground truth"
+    if formula_path is not None:
+        note_input(formula_path)
+        judged, source = parse_file(str(formula_path)), str(formula_path)
+    if judged is None and ground_truth(system) is None and hasattr(system, "evaluate_in_simulator"):
+        found = policy_formula(resolved, meta)
+        judged, source = found if found is not None else (None, None)
+    result = evaluate_policy(system, policy, judged, n=n, seed=seed)
+    result["formula_source"] = source if result.get("formula") is not None else None
+    if result.get("formula") is not None:
+        result["size"] = formula_size(parse(result["formula"])).as_dict()
+    return result
+
+
+def monitor_summary(
+    formula: Any, demos: Any, *, trace: bool = False, expect: str = "labels"
+) -> dict[str, Any]:
+    """``stlgan monitor``'s verdict and statistics of ``formula`` on ``demos``, as a JSON-ready dict.
+
+    ``expect``: ``"labels"`` (positives must satisfy, negatives violate; unlabelled data: every
+    trace satisfies) or ``"satisfied"`` (every trace must satisfy). ``misclassified`` counts the
+    traces whose verdict disagrees with ``expect``; ``passed`` is True when there are none.
+    ``mcr`` is the share of traces whose verdict disagrees with their label (None without both
+    labels). Robustness values are JSON-safe (:func:`json_number`); with ``trace``, also the
+    robustness at every step (``"trace"``, one list per trajectory).
+
+    Raises:
+        SignalError: the formula names a signal the demonstrations do not have.
+    """
+    from stlgan.formula.printer import to_string
+    from stlgan.formula.semantics import robustness, satisfied
+
+    values = robustness(formula, demos.features, demos.feature_names)
+    verdicts = satisfied(formula, demos.features, demos.feature_names)
+    with np.errstate(over="ignore"):  # a mean of huge robustness values is inf, said as "inf"
+        mean = values.mean()
+    positive = demos.labels == 1
+    both_classes = bool(positive.any() and (~positive).any())
+    n_satisfied = int(verdicts.sum())
+    wanted = positive if expect == "labels" else np.ones_like(positive)
+    misclassified = int(np.count_nonzero(verdicts != wanted))
+    result: dict[str, Any] = {
+        "formula": to_string(formula, "ascii"),
+        "n": len(demos),
+        "horizon": demos.horizon,
+        "expect": expect,
+        "passed": misclassified == 0,
+        "misclassified": misclassified,
+        "satisfied": n_satisfied,
+        "violated": len(demos) - n_satisfied,
+        "n_positive": int(positive.sum()),
+        "n_negative": int((~positive).sum()),
+        "positives_satisfied": int((verdicts & positive).sum()),
+        "negatives_violated": int((~verdicts & ~positive).sum()),
+        "mcr": float(np.mean(verdicts != positive)) if both_classes else None,
+        "min": json_number(values.min()),
+        "mean": json_number(mean),
+        "max": json_number(values.max()),
+        "robustness": [json_number(v) for v in values.tolist()],
+        "verdicts": verdicts.tolist(),
+    }
+    if trace:
+        steps = robustness(formula, demos.features, demos.feature_names, trace=True)
+        result["trace"] = [[json_number(v) for v in row] for row in steps.tolist()]
+    return result
+
+
+def json_number(value: float) -> float | str | None:
+    """A JSON-safe number: NaN (undefined) → null, ±inf → the strings ``"inf"``/``"-inf"``."""
+    value = float(value)
+    if math.isnan(value):
+        return None
+    if math.isinf(value):
+        return "inf" if value > 0 else "-inf"
+    return value

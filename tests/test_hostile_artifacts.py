@@ -410,7 +410,7 @@ def test_a_write_that_fails_is_one_error_line_and_keeps_the_old_file(
 
 
 def test_run_folder_commands_refuse_an_impossible_output_folder(work, tmp_path, monkeypatch):
-    from stlgan.cli import train_cmds
+    from stlgan.pipelines import demo as demo_pipeline
 
     (tmp_path / "file").write_text("x")
     before = snapshot(tmp_path)
@@ -418,7 +418,7 @@ def test_run_folder_commands_refuse_an_impossible_output_folder(work, tmp_path, 
                        "-c", str(work / "run.yaml"), "-o", str(tmp_path / "file" / "run"))  # fmt: skip
     check_outcome(code, err, tmp_path, before)
     assert code == 2
-    monkeypatch.setattr(train_cmds, "DEMO_QUICK", {"demos": 6, "config": TINY_RUN})
+    monkeypatch.setattr(demo_pipeline, "DEMO_QUICK", {"demos": 6, "config": TINY_RUN})
     code, _, err = run("demo", "-o", "/proc/stlgan-demo")
     check_outcome(code, err, tmp_path, before)
     assert code == 2 and "/proc/stlgan-demo" in err

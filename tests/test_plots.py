@@ -221,7 +221,7 @@ def test_plot_command_draws_the_policys_speed_limit(cli, tmp_path, driving_demos
 
 def test_demo_figure_carries_the_learned_formula_and_the_success_rates(monkeypatch, tmp_path, capsys):
     """`stlgan demo` (tiny sizes): its figure gets 6 episodes, the learned formula and both rates."""
-    from stlgan.cli import train_cmds
+    from stlgan.pipelines import demo as demo_pipeline
     from stlgan.cli.app import main
     from stlgan.formula import parse_file
 
@@ -234,8 +234,8 @@ def test_demo_figure_carries_the_learned_formula_and_the_success_rates(monkeypat
         "eval_size": 8,
     }
     tiny = {"demos": 6, "config": {"iterations": 1, "inference": {"epochs": 2}, "policy": tiny_policy}}
-    monkeypatch.setattr(train_cmds, "DEMO_QUICK", tiny)
-    monkeypatch.setattr(train_cmds, "DEMO_EVAL_EPISODES", (10, 4))
+    monkeypatch.setattr(demo_pipeline, "DEMO_QUICK", tiny)
+    monkeypatch.setattr(demo_pipeline, "DEMO_EVAL_EPISODES", (10, 4))
     drawn = {}
     real = plots.plot_demonstrations
 

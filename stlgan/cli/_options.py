@@ -1,13 +1,14 @@
 """Option aliases and checks shared by every command, so an option means one thing everywhere.
 
-``--device`` is a :class:`Device` choice checked once (:func:`check_device`); ``-c/--config`` and
-``--set KEY=VALUE`` feed :func:`stlgan.config.load_config`; ``--steps``/``--epochs`` are documented
-shortcuts for the matching ``--set`` override (:func:`overrides`).
+``--device`` is a :class:`Device` choice checked once (:func:`check_device`) and ``--style`` a
+:class:`Style` choice; ``-c/--config`` and ``--set KEY=VALUE`` feed
+:func:`stlgan.config.load_config`; ``--steps``/``--epochs`` are documented shortcuts for the
+matching ``--set`` override (:func:`overrides`).
 """
 
 from __future__ import annotations
 
-from enum import StrEnum
+from enum import Enum, StrEnum
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -23,8 +24,42 @@ class Device(StrEnum):
     cuda = "cuda"
 
 
-EnvOpt = Annotated[str, typer.Option("--env", help="System name (see `stlgan envs`).")]
-SeedOpt = Annotated[int, typer.Option("--seed", help="Random seed (same seed → same result on the CPU).")]
+class Style(str, Enum):  # noqa: UP042 - typer's choices need a str-valued Enum
+    """The printer styles (stlgan.formula.printer.STYLES)."""
+
+    ascii = "ascii"
+    unicode = "unicode"
+    latex = "latex"
+    rtamt = "rtamt"
+    english = "english"
+
+
+def style_option(**settings: Any) -> Any:
+    """The ``-s, --style`` option of every command that prints formulas, its choices shown."""
+    return typer.Option(
+        "--style",
+        "-s",
+        case_sensitive=False,
+        metavar="|".join(style.value for style in Style),
+        help="Output style (ascii is canonical).",
+        **settings,
+    )
+
+
+StyleOpt = Annotated[Style, style_option()]
+EnvOpt = Annotated[str, typer.Option("--env", metavar="SYSTEM", help="System name (see `stlgan envs`).")]
+DemosEnvOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--env",
+        metavar="SYSTEM",
+        help="System name (see `stlgan envs`).",
+        show_default="the system the demonstrations file names",
+    ),
+]
+SeedOpt = Annotated[
+    int, typer.Option("--seed", metavar="SEED", help="Random seed (same seed → same result on the CPU).")
+]
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print the result as one JSON object on stdout.")]
 DeviceOpt = Annotated[
     Device,
@@ -35,7 +70,7 @@ DeviceOpt = Annotated[
         help="Where every network (TLINet and the policy) trains.",
     ),
 ]
-ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", help="YAML config file.")]
+ConfigOpt = Annotated[Path | None, typer.Option("-c", "--config", metavar="PATH", help="YAML config file.")]
 SetOpt = Annotated[
     list[str] | None,
     typer.Option(
@@ -61,16 +96,19 @@ EpochsOpt = Annotated[
     ),
 ]
 FormulaOpt = Annotated[
-    list[Path] | None, typer.Option("--formula", help="Formula file to satisfy (repeatable; conjoined).")
+    list[Path] | None,
+    typer.Option("--formula", metavar="FILE", help="Formula file to satisfy (repeatable; conjoined)."),
 ]
 AddOpt = Annotated[
     list[str] | None,
     typer.Option(
         "--add",
-        help="A rule conjoined on the spot (repeatable): a requirement, weighted policy.rule_weight "
-        "(default 10) in the hinge against the learned or --formula conjuncts.",
+        metavar="FORMULA",
+        help="A rule conjoined on the spot (repeatable): a requirement, weighted by policy.rule_weight "
+        "(10 unless the config sets it) in the hinge against the learned or --formula conjuncts.",
     ),
 ]
+DemosArg = Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")]
 
 
 def overrides(sets: list[str] | None, **shortcuts: Any) -> list[str | tuple[str, Any]]:

@@ -1,13 +1,16 @@
 """The Typer application and the CLI's one error boundary.
 
 Commands live in the sibling modules (``formula_cmds``, ``monitor_cmd``, ``nn_cmds``,
-``env_cmds``, ``train_cmds``) and register themselves on :data:`app`. They stay thin: parse
-options → one library call → render. Heavy imports (torch, tslearn, matplotlib) happen inside the
-command functions, so ``fmt``/``edit``/``monitor`` start without torch.
+``env_cmds``, ``policy_cmds``, ``adversarial_cmd``, ``demo_cmd``, ``sweep_cmds``) and register
+themselves on :data:`app`. They stay thin: parse options → one library call → render. Heavy
+imports (torch, tslearn, matplotlib) happen inside the command functions, so
+``fmt``/``edit``/``monitor`` start without torch.
 
-Exit codes: 0 success, 1 a negative verdict (``monitor``, ``fmt --check``), 2 bad input or usage,
-130 interrupted. A traceback is shown only with ``--debug`` (before or after the command) or
-``STLGAN_DEBUG=1``.
+One error route: commands raise, :func:`main` reports. Exit codes: 0 success, 1 a negative
+verdict (:class:`~stlgan.errors.NegativeVerdict`: ``monitor``, ``fmt --check``, failed sweep
+trials), 2 bad input or usage (every other :class:`~stlgan.errors.StlganError`, a
+:class:`~stlgan.errors.UsageError` included, and click's own usage errors), 130 interrupted. A
+traceback is shown only with ``--debug`` (before or after the command) or ``STLGAN_DEBUG=1``.
 """
 
 from __future__ import annotations
@@ -15,13 +18,12 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
-from collections.abc import Callable, Iterator
 from typing import Annotated, Any
 
 import typer
 
 from stlgan.cli.help_format import StlganCommand, StlganGroup
-from stlgan.errors import StlganError
+from stlgan.errors import NegativeVerdict, StlganError
 
 #: The environment variables stlgan reads (shown at the end of ``stlgan --help``).
 ENVIRONMENT_HELP = (
@@ -95,94 +97,6 @@ def _root(
         set_debug(True)
 
 
-@contextlib.contextmanager
-def progress_bar(description: str) -> Iterator[Callable[..., None]]:
-    """The CLI's one progress bar: rich on a terminal's stderr, silent in pipes and files.
-
-    Yields ``update(done, total, text="")``.
-    """
-    if not sys.stderr.isatty():
-        yield lambda done, total, text="": None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TextColumn("{task.fields[info]}"),
-        console=Console(stderr=True),
-        transient=True,
-    ) as bar:
-        task = bar.add_task(description, total=None, info="")
-
-        def update(done: int, total: int, text: str = "") -> None:
-            bar.update(task, completed=done, total=total, info=text)
-
-        yield update
-
-
-class _ProgressLines:
-    """``update(done, total, text="")`` that prints one stderr line per block of the work.
-
-    Off a terminal a progress bar is silent; a long command would print nothing for minutes.
-    This prints ``description: done/total (p%), text, 12 s elapsed, about 48 s left`` each time
-    ``done`` crosses the next of ``blocks`` equal parts of ``total``, and at the end. With no
-    total yet it prints at most one line every ``quiet_s`` seconds.
-    """
-
-    def __init__(self, description: str, blocks: int = 10, quiet_s: float = 30.0) -> None:
-        import time
-
-        self.description, self.blocks, self.quiet_s = description, blocks, quiet_s
-        self.started = self.last_line = time.monotonic()
-        self.block = 0
-
-    def __call__(self, done: int, total: int | None, text: str = "") -> None:
-        import time
-
-        now = time.monotonic()
-        if total:
-            block = min(self.blocks, done * self.blocks // total)
-            if block <= self.block:
-                return
-            self.block = block
-        elif now - self.last_line < self.quiet_s:
-            return
-        self.last_line = now
-        elapsed = now - self.started
-        parts = [f"{done}/{total} ({done / total:.0%})" if total else str(done)]
-        if text:
-            parts.append(text)
-        parts.append(f"{elapsed:.0f} s elapsed")
-        if total and 0 < done < total:
-            parts.append(f"about {elapsed * (total - done) / done:.0f} s left")
-        print(f"{self.description}: {', '.join(parts)}", file=sys.stderr, flush=True)
-
-
-@contextlib.contextmanager
-def progress_log(description: str) -> Iterator[Callable[..., None]]:
-    """:func:`progress_bar` on a terminal; in pipes and files, a line per tenth of the work.
-
-    For the commands whose only output for minutes is their progress (``infer``,
-    ``train-policy``, ``finetune``, ``train-bc``, ``generate``). Yields
-    ``update(done, total, text="")``.
-    """
-    if sys.stderr.isatty():
-        with progress_bar(description) as update:
-            yield update
-        return
-    yield _ProgressLines(description)
-
-
-def fail(message: str, code: int = 2) -> typer.Exit:
-    """Print ``error: message`` on stderr and return the Exit to raise."""
-    print(f"error: {message}", file=sys.stderr)
-    return typer.Exit(code)
-
-
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the app and map errors to one line and an exit code.
 
@@ -202,6 +116,10 @@ def main(argv: list[str] | None = None) -> None:
         _exit(130, owns_process=argv is None)
     except _CLICK_EXCEPTION as exc:  # usage errors: unknown option, missing argument ...
         exc.show()
+        _exit(exc.exit_code, owns_process=argv is None)
+    except NegativeVerdict as exc:  # the check ran and said no: exit 1, never a traceback
+        if str(exc):
+            print(f"error: {exc}", file=sys.stderr)
         _exit(exc.exit_code, owns_process=argv is None)
     except StlganError as exc:
         if debug_enabled():

@@ -14,8 +14,9 @@ from typing import Annotated, Any
 
 import typer
 
-from stlgan.cli.app import app, fail
-from stlgan.cli.app import progress_log as _progress  # a bar on a terminal, a line per tenth in pipes
+from stlgan.cli._progress import progress_log as _progress  # a bar on a terminal, a line per tenth in pipes
+from stlgan.cli.app import app
+from stlgan.errors import UsageError
 
 #: Default sizes of ``stlgan generate`` (the paper's data sets).
 DEFAULT_SIZES = {
@@ -86,7 +87,9 @@ def generate(
         system.retrain = retrain  # type: ignore[attr-defined]
         system.train_more = train_more  # type: ignore[attr-defined]
     elif cache is not None or retrain or train_more is not None:
-        raise fail(f"--cache, --retrain and --train-more apply to the MuJoCo systems only, not {system.name}")
+        raise UsageError(
+            f"--cache, --retrain and --train-more apply to the MuJoCo systems only, not {system.name}"
+        )
     size = DEFAULT_SIZES.get(system.name, 100) if n is None else n
     with _progress(f"generating {system.name}") as update:
         update(0, size + negatives)  # the bar's total from the start (not 0/?)
@@ -184,7 +187,7 @@ def plot(
         _plot_run_dir(demos_path, output, title, policy)
         return
     if n < 1:
-        raise fail(f"-n must be a positive number of episodes, got {n}")
+        raise UsageError(f"-n must be a positive number of episodes, got {n}")
     from stlgan.data import load_demonstrations
     from stlgan.envs import get_system
     from stlgan.plots import plot_demonstrations, select_episodes
@@ -193,7 +196,7 @@ def plot(
     name = env or demos.env
     system = get_system(name) if name else None
     if system is None and policy is not None:
-        raise fail(
+        raise UsageError(
             f"{demos_path}: the file names no system, so a policy cannot be rolled out in it; "
             "pass --env SYSTEM"
         )
@@ -222,12 +225,12 @@ def _plot_run_dir(run_dir: Path, output: Path, title: str | None, policy: Path |
     from stlgan.runs import is_run_dir
 
     if not is_run_dir(run_dir):
-        raise fail(
+        raise UsageError(
             f"{run_dir}: a folder without run.json; plot takes a demonstrations file (.npz) "
             "or an adversarial run folder"
         )
     if policy is not None:
-        raise fail("--policy draws rollouts over demonstrations; give a .npz file, not a run folder")
+        raise UsageError("--policy draws rollouts over demonstrations; give a .npz file, not a run folder")
     path = plot_run(run_dir, output, title=title)
     print(f"wrote {path}", file=sys.stderr)
 

@@ -6,13 +6,14 @@ Neither imports torch: they only need the parser and printer, so a pipeline such
 
 from __future__ import annotations
 
-from enum import Enum
 from typing import Annotated, Any
 
 import typer
 
-from stlgan.cli.app import app, fail
+from stlgan.cli._options import Style, StyleOpt
+from stlgan.cli.app import app
 from stlgan.cli.help_format import StlganCommand
+from stlgan.errors import NegativeVerdict, UsageError
 
 _EDIT_STEPS = "stlgan.edit.steps"  # ctx.meta key: the edits in command-line order
 
@@ -52,36 +53,13 @@ def _pairs(ctx, value) -> list[tuple[str, str]]:
     return [(str(old), str(new)) for old, new in value or ()]
 
 
-class Style(str, Enum):  # noqa: UP042 - typer's choices need a str-valued Enum
-    """The printer styles (stlgan.formula.printer.STYLES)."""
-
-    ascii = "ascii"
-    unicode = "unicode"
-    latex = "latex"
-    rtamt = "rtamt"
-    english = "english"
-
-
-def style_option(**settings: Any) -> Any:
-    """The ``-s, --style`` option of every command that prints formulas, its choices shown."""
-    return typer.Option(
-        "--style",
-        "-s",
-        case_sensitive=False,
-        metavar="|".join(style.value for style in Style),
-        help="Output style (ascii is canonical).",
-        **settings,
-    )
-
-
 FileArgument = Annotated[str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads stdin.")]
-StyleOption = Annotated[Style, style_option()]
 
 
 @app.command("fmt")
 def fmt_command(
     file: FileArgument,
-    style: StyleOption = Style.ascii,
+    style: StyleOpt = Style.ascii,
     check: Annotated[
         bool,
         typer.Option(
@@ -123,8 +101,8 @@ def fmt_command(
         write_stdout(canonical)
         return
     if text != canonical:
-        raise fail(
-            f"{source} is not in canonical {style.value} form{_differences(text, canonical, source)}", 1
+        raise NegativeVerdict(
+            f"{source} is not in canonical {style.value} form{_differences(text, canonical, source)}"
         )
 
 
@@ -224,7 +202,7 @@ def edit_command(
         str | None, typer.Option("--output", "-o", metavar="PATH", help="Write to PATH ('-': stdout).")
     ] = None,
     in_place: Annotated[bool, typer.Option("--in-place", "-i", help="Rewrite FILE (atomically).")] = False,
-    style: StyleOption = Style.ascii,
+    style: StyleOpt = Style.ascii,
 ) -> None:
     """Edit a formula: add conjuncts, replace or remove subformulas, simplify, minimise against data.
 
@@ -242,9 +220,9 @@ def edit_command(
     from stlgan.formula.printer import file_text
 
     if output is not None and in_place:
-        raise fail("use either -o/--output or --in-place, not both", 2)
+        raise UsageError("use either -o/--output or --in-place, not both")
     if in_place and file == "-":
-        raise fail("--in-place needs a file; standard input cannot be rewritten", 2)
+        raise UsageError("--in-place needs a file; standard input cannot be rewritten")
 
     text, source = read_formula_text(file)
     formula = parse(text, source=source)
@@ -258,7 +236,7 @@ def edit_command(
     if minimize is not None:
         formula, report = _minimized(formula, minimize, tolerance)
     elif as_json:
-        raise fail("--json reports a minimisation: use it with --minimize DEMOS", 2)
+        raise UsageError("--json reports a minimisation: use it with --minimize DEMOS")
 
     result = file_text(formula, style.value, leading_comments(text))
     target = file if in_place else output

@@ -126,6 +126,18 @@ class StlganGroup(StlganHelpGroup):
     arguments before the subcommand parses them.
     """
 
+    #: The commands in the order ``stlgan --help`` and completion list them (by topic: data,
+    #: formulas, inference, policies, studies), whatever order their modules registered them in.
+    ORDER = (
+        "generate", "envs", "plot", "fmt", "edit", "monitor", "infer", "extract-formula",
+        "train-policy", "adversarial", "finetune", "evaluate", "train-bc", "demo", "sweep",
+    )  # fmt: skip
+
+    def list_commands(self, ctx: Any) -> list[str]:
+        names = super().list_commands(ctx)
+        rank = {name: i for i, name in enumerate(self.ORDER)}
+        return sorted(names, key=lambda name: rank.get(name, len(rank)))
+
     def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
         import importlib
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 from collections.abc import Iterator
 from enum import Enum
 from pathlib import Path
@@ -35,63 +34,6 @@ class Expect(str, Enum):  # noqa: UP042 - typer's choices need a str-valued Enum
 
     labels = "labels"
     satisfied = "satisfied"
-
-
-def summarize(formula: Any, demos: Any, *, trace: bool, expect: str = "labels") -> dict[str, Any]:
-    """The monitor's verdicts and statistics as a JSON-ready dict (see :func:`monitor`).
-
-    ``misclassified`` counts the traces whose verdict disagrees with ``expect`` (their label, or
-    "satisfied" for every trace); ``passed`` is True when there are none.
-    """
-    import numpy as np
-
-    from stlgan.formula.printer import to_string
-    from stlgan.formula.semantics import robustness, satisfied
-
-    values = robustness(formula, demos.features, demos.feature_names)
-    verdicts = satisfied(formula, demos.features, demos.feature_names)
-    with np.errstate(over="ignore"):  # a mean of huge robustness values is inf, said as "inf"
-        mean = values.mean()
-    positive = demos.labels == 1
-    both_classes = bool(positive.any() and (~positive).any())
-    n_satisfied = int(verdicts.sum())
-    wanted = positive if expect == "labels" else np.ones_like(positive)
-    misclassified = int(np.count_nonzero(verdicts != wanted))
-    result: dict[str, Any] = {
-        "formula": to_string(formula, "ascii"),
-        "n": len(demos),
-        "horizon": demos.horizon,
-        "expect": expect,
-        "passed": misclassified == 0,
-        "misclassified": misclassified,
-        "satisfied": n_satisfied,
-        "violated": len(demos) - n_satisfied,
-        "n_positive": int(positive.sum()),
-        "n_negative": int((~positive).sum()),
-        "positives_satisfied": int((verdicts & positive).sum()),
-        "negatives_violated": int((~verdicts & ~positive).sum()),
-        # MCR: the fraction of trajectories whose verdict disagrees with their label.
-        "mcr": float(np.mean(verdicts != positive)) if both_classes else None,
-        "min": _number(values.min()),
-        "mean": _number(mean),
-        "max": _number(values.max()),
-        "robustness": [_number(v) for v in values.tolist()],
-        "verdicts": verdicts.tolist(),
-    }
-    if trace:
-        steps = robustness(formula, demos.features, demos.feature_names, trace=True)
-        result["trace"] = [[_number(v) for v in row] for row in steps.tolist()]
-    return result
-
-
-def _number(value: float) -> float | str | None:
-    """A JSON-safe number: NaN (undefined) → null, ±inf → the strings ``"inf"``/``"-inf"``."""
-    value = float(value)
-    if math.isnan(value):
-        return None
-    if math.isinf(value):
-        return "inf" if value > 0 else "-inf"
-    return value
 
 
 @contextlib.contextmanager
@@ -145,29 +87,29 @@ def monitor(
             "null where the signal is too short to decide).",
         ),
     ] = False,
-) -> int:
+) -> None:
     """Check a formula on every trajectory of a demonstrations file (exact robustness at t=0).
 
     Exit code 0 when every trace is as expected (--expect labels: positives satisfy, negatives
     violate; --expect satisfied: all satisfy), 1 when any is not, 2 on bad input.
     """
+    from stlgan.cli._pipes import write_stdout
     from stlgan.data import load_demonstrations
-    from stlgan.errors import SignalError
+    from stlgan.errors import NegativeVerdict, SignalError
+    from stlgan.evaluate import monitor_summary
     from stlgan.formula.parser import parse_file
 
     with _never_a_verdict():
         formula = parse_file(formula_file)
         demos = load_demonstrations(demos_path)
         try:
-            result = summarize(formula, demos, trace=trace, expect=expect.value)
+            result = monitor_summary(formula, demos, trace=trace, expect=expect.value)
         except SignalError as exc:
             raise SignalError(f"{demos_path}: {exc}") from None
-        verdict = 0 if result["passed"] else 1
         text = json.dumps(result, allow_nan=False) + "\n" if as_json else _render(result, demos, trace=trace)
-    from stlgan.cli._pipes import write_stdout
-
     write_stdout(text)  # a reader that stops early (`| head`) does not change the verdict
-    return verdict
+    if not result["passed"]:
+        raise NegativeVerdict()  # the report above is the verdict's message
 
 
 def _render(result: dict[str, Any], demos: Any, *, trace: bool) -> str:

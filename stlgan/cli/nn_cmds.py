@@ -13,9 +13,9 @@ from typing import Annotated, Any
 
 import typer
 
-from stlgan.cli._options import Device, DeviceOpt, SetOpt, check_device, overrides
-from stlgan.cli.app import app, progress_log
-from stlgan.cli.formula_cmds import Style, style_option
+from stlgan.cli._options import Device, DeviceOpt, SetOpt, Style, check_device, overrides, style_option
+from stlgan.cli._progress import progress_log
+from stlgan.cli.app import app
 from stlgan.errors import ConfigError
 
 

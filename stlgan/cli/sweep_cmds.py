@@ -14,8 +14,10 @@ from typing import Annotated
 
 import typer
 
-from stlgan.cli.app import StlganTyper, app, progress_bar
+from stlgan.cli._progress import progress_bar
+from stlgan.cli.app import StlganTyper, app
 from stlgan.cli.help_format import StlganHelpGroup
+from stlgan.errors import NegativeVerdict
 
 
 class _RunByDefault(StlganHelpGroup):
@@ -88,7 +90,7 @@ def run_cmd(
         file=sys.stderr,
     )
     if failed:
-        raise typer.Exit(1)
+        raise NegativeVerdict()  # the summary above says which trials failed
 
 
 @sweep_app.command("summarise")

@@ -1,24 +1,195 @@
-"""The adversarial command as one library call: what ``stlgan adversarial`` does with its options.
+"""The training commands as library calls: what ``stlgan adversarial``, ``train-policy`` and
+``train-bc`` do with their options.
 
-The command line only parses and prints; deciding between the plain loop and the
-learned-dynamics method, and refusing options that do not fit the system or a resumed run,
-happen here, where a Python caller gets the same checks.
+The command line only parses and prints; finding the system, reading and checking the inputs,
+deciding between the plain loop and the learned-dynamics method, refusing options that do not fit
+the system or a resumed run, and writing the policy file happen here, where a Python caller gets
+the same checks.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from stlgan.config import LearnedDynamicsConfig, load_config
-from stlgan.data import load_demonstrations
-from stlgan.errors import ConfigError
-from stlgan.formula import parse
+import numpy as np
+
+from stlgan.artifacts import check_output_target, note_input
+from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, load_config
+from stlgan.data import Demonstrations, load_demonstrations
+from stlgan.envs import get_system
+from stlgan.envs.base import System
+from stlgan.errors import ConfigError, SchemaError, UsageError
+from stlgan.formula import Formula, parse, parse_file
+from stlgan.nn.inference_model import InferenceModel
+from stlgan.nn.policy import save_policy
 from stlgan.progress import Progress
-from stlgan.train.adversarial import AdversarialConfig, run_adversarial
+from stlgan.runs import resolve_model_path
+from stlgan.train.adversarial import AdversarialConfig, load_adversarial_config, run_adversarial
+from stlgan.train.bc import BCProgress, train_bc
+from stlgan.train.finetune import objective_text, policy_meta
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
+from stlgan.train.policy import PolicyProgress, build_objective, train_policy
+from stlgan.train.rollout import split_states
+
+
+def resolve_system(env: str | None, demos_path: str | Path | None, option: str = "DEMOS") -> System:
+    """The system ``env`` names, else the one the demonstrations file at ``demos_path`` records.
+
+    Raises:
+        UsageError: neither is given (``option`` names the command's demonstrations argument), or
+            the file names no system.
+        ConfigError: an unknown system name.
+    """
+    if env is not None:
+        return get_system(env)
+    if demos_path is None:
+        raise UsageError(
+            f"--env SYSTEM is required here (or {option}, a demonstrations file that names its system)"
+        )
+    recorded = load_demonstrations(demos_path).env
+    if not recorded:
+        raise UsageError(f"{demos_path}: the file names no system; pass --env SYSTEM (see `stlgan envs`)")
+    return get_system(recorded)
+
+
+def read_formula_files(paths: Sequence[str | Path] | None) -> list[Formula]:
+    """The formulas of ``--formula`` files (each noted as an input, so no output replaces it)."""
+    for path in paths or []:
+        note_input(path)
+    return [parse_file(str(path)) for path in paths or []]
+
+
+def parse_rules(texts: Sequence[str] | None) -> list[Formula]:
+    """The rules given as formula text with ``--add``."""
+    return [parse(text, source="--add") for text in texts or []]
+
+
+def load_model_file(path: str | Path) -> InferenceModel:
+    """An inference model from a model file or a run folder's best (noted as an input)."""
+    resolved = resolve_model_path(path)
+    note_input(resolved)
+    return InferenceModel.load(resolved)
+
+
+def demonstrations_for(system: System, path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``(env_pool, states, positive_features)`` of a demonstrations file of ``system``.
+
+    The environment trajectories to sample from, the states to fit a new policy's input scaling
+    to, and the positives' features that calibrate ``policy.objective: expert`` (None when the
+    file has no positives).
+
+    Raises:
+        SchemaError: demonstrations with other features (or states) than ``system``'s.
+    """
+    demos = load_demonstrations(path)
+    note_input(path)
+    if tuple(demos.feature_names) != tuple(system.feature_names):
+        raise SchemaError(
+            f"{path}: the demonstrations' features are {list(demos.feature_names)}, the {system.name} "
+            f"system's are {list(system.feature_names)}"
+        )
+    ag, env_pool = split_states(system, demos)
+    positives = np.asarray(demos.positives().features, dtype=np.float64)
+    return env_pool, np.concatenate([ag, env_pool], axis=-1), positives if positives.shape[0] else None
+
+
+def policy_config(path: str | Path | None, overrides: Sequence[Any] = ()) -> PolicyConfig:
+    """PolicyConfig from a YAML file of its keys (or of an adversarial config's ``policy:`` section)."""
+    return load_config(path, PolicyConfig, list(overrides), section="policy")
+
+
+def adversarial_config(
+    path: str | Path | None, overrides: Sequence[Any] = (), *, resume: bool = False
+) -> AdversarialConfig | None:
+    """The loop's config: the file (or the defaults) with the overrides; None on ``resume``
+    without a file (the run keeps its own; an ``("iterations", N)`` pair alone may extend it).
+
+    Raises:
+        ConfigError: a bad file or override, or ``KEY=VALUE`` overrides on resume.
+    """
+    if path is None and resume:
+        if any(isinstance(s, str) for s in overrides):
+            raise ConfigError("--set on --resume: the run keeps its config (--iterations extends it)")
+        return None
+    return load_adversarial_config(path, list(overrides))
+
+
+def train_policy_file(
+    system: System,
+    output: str | Path,
+    *,
+    model_paths: Sequence[str | Path] = (),
+    formula_paths: Sequence[str | Path] = (),
+    rules: Sequence[str] = (),
+    config: PolicyConfig | None = None,
+    data_path: str | Path | None = None,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: PolicyProgress | None = None,
+) -> dict[str, Any]:
+    """``stlgan train-policy``: train a policy on the conjoined objective and write it to ``output``.
+
+    Args:
+        system: the system to train in.
+        output: the policy file to write.
+        model_paths: inference models (files or run folders) whose formulas are in the objective.
+        formula_paths, rules: formula files and formula texts in the objective (rules weigh
+            ``policy.rule_weight``).
+        config: policy-training settings.
+        data_path: demonstrations to sample environments from (and to fit the input scaling and
+            calibrate ``policy.objective: expert`` to); None: the system's own generator.
+        seed, device, progress: as :func:`~stlgan.train.policy.train_policy`.
+
+    Returns:
+        ``{"policy": output, "objective": the objective's text, **metrics}``.
+
+    Raises:
+        UsageError: no objective at all. ArtifactError, StlSyntaxError, SchemaError: bad inputs.
+    """
+    models = [load_model_file(path) for path in model_paths]
+    formulas, added = read_formula_files(formula_paths), parse_rules(rules)
+    if not models and not formulas and not added:
+        raise UsageError("give at least one objective: --model MODEL, --formula FILE or --add FORMULA")
+    objective = build_objective(system, models=models, formulas=formulas, rules=added)
+    env_pool = states = reference = None
+    if data_path is not None:
+        env_pool, states, reference = demonstrations_for(system, data_path)
+    policy, metrics = train_policy(
+        system, objective, config=config, seed=seed, env_pool=env_pool, normalisation_states=states,
+        reference_features=reference, progress=progress, device=device,
+    )  # fmt: skip
+    text = objective_text(models, [*formulas, *added])
+    save_policy(output, policy, policy_meta(system, objective=text, seed=seed, metrics=metrics))
+    return {"policy": str(output), "objective": text, **metrics}
+
+
+def train_bc_file(
+    system: System,
+    demos_path: str | Path,
+    output: str | Path,
+    *,
+    config: BCConfig | None = None,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: BCProgress | None = None,
+) -> dict[str, Any]:
+    """``stlgan train-bc``: clone the demonstrations' actions and write the policy to ``output``.
+
+    ``output`` is checked before the training (a refused target costs no training time).
+
+    Returns:
+        ``{"policy": output, **metrics}`` (``train_mse``, ``val_mse`` ...).
+    """
+    demos: Demonstrations = load_demonstrations(demos_path)
+    note_input(demos_path)
+    check_output_target(output)
+    policy, metrics = train_bc(system, demos, config=config, seed=seed, device=device, progress=progress)
+    save_policy(output, policy, policy_meta(system, kind="bc", seed=seed, metrics=metrics))
+    return {"policy": str(output), **metrics}
 
 
 @dataclass(frozen=True)

@@ -79,6 +79,15 @@ def policy_meta(system: Any, **extra: Any) -> dict[str, Any]:
     }
 
 
+def objective_text(models: Sequence[InferenceModel], formulas: Sequence[Any]) -> str:
+    """The objective as one formula text: the models' decoded formulas, then ``formulas``, conjoined.
+
+    One part is written alone; several are each parenthesised and joined by ``&``.
+    """
+    parts = [to_string(m.decode()) for m in models] + [to_string(f) for f in formulas]
+    return " & ".join(f"({p})" for p in parts) if len(parts) > 1 else parts[0]
+
+
 def run_finetune(
     system: Any,
     source: str | os.PathLike[str],
@@ -126,8 +135,7 @@ def run_finetune(
         )
     models = [InferenceModel.load(runs.resolve_model_path(p)) for p in paths]
     objective = build_objective(system, models=models, formulas=formulas, rules=rules)
-    parts = [to_string(m.decode()) for m in models] + [to_string(f) for f in [*formulas, *rules]]
-    text = " & ".join(f"({p})" for p in parts) if len(parts) > 1 else parts[0]
+    text = objective_text(models, [*formulas, *rules])
     target = Path(output)
     if target.suffix == ".pt":
         if target.exists() and target.resolve() == resolved.resolve():

@@ -8,7 +8,7 @@ import numpy as np
 import torch
 import yaml
 
-from stlgan.cli.app import _ProgressLines
+from stlgan.cli._progress import _ProgressLines
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from tests.cli.support import run_main

@@ -215,11 +215,11 @@ def test_adversarial_killed_mid_run_resumes_then_its_folder_serves_as_model_and_
 
 
 def test_demo_end_to_end_with_tiny_settings(capsys, monkeypatch, tmp_path):
-    from stlgan.cli import train_cmds
+    from stlgan.pipelines import demo as demo_pipeline
 
     tiny = {"demos": 8, "config": {"iterations": 1, **TINY_RUN}}
-    monkeypatch.setattr(train_cmds, "DEMO_QUICK", tiny)
-    monkeypatch.setattr(train_cmds, "DEMO_EVAL_EPISODES", (20, 8))
+    monkeypatch.setattr(demo_pipeline, "DEMO_QUICK", tiny)
+    monkeypatch.setattr(demo_pipeline, "DEMO_EVAL_EPISODES", (20, 8))
     code, stdout, err = run(capsys, "demo", "-o", str(tmp_path / "demo"), "--json")
     assert code == 0, err
     summary = json.loads(stdout)

@@ -33,9 +33,9 @@ GO = "G[0,57] (v_eg > 1)"
 
 
 def shares(system, policy, limit: float, n: int, seed: int) -> dict:
+    from stlgan.envs.rollout import rollout, sample_starts
     from stlgan.formula import parse
     from stlgan.formula.semantics import satisfied
-    from stlgan.train.rollout import rollout, sample_starts
 
     starts = sample_starts(system, n, np.random.default_rng(seed))
     with torch.no_grad():

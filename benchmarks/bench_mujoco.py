@@ -62,12 +62,13 @@ def _demos(system: Any, path: str | None, n: int) -> Any:
 def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
     from stlgan.config import LearnedDynamicsConfig
     from stlgan.envs import get_system
+    from stlgan.envs.mujoco_expert import expert_episodes
+    from stlgan.envs.mujoco_expert_cache import get_expert
     from stlgan.nn.policy import load_policy
     from stlgan.runs import iteration_dir
     from stlgan.train.adversarial import AdversarialConfig
     from stlgan.train.gail import train_gail
     from stlgan.train.learned_dynamics import run_with_learned_dynamics
-    from stlgan.train.ppo_expert import expert_episodes, get_expert
 
     system = get_system(name)
     demos_path = None if args.demos_dir is None else str(Path(args.demos_dir) / f"{name}.npz")

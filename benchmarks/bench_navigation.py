@@ -28,6 +28,7 @@ import yaml
 def run_seed(args: argparse.Namespace) -> dict:
     from stlgan.data import save_demonstrations
     from stlgan.envs import get_system
+    from stlgan.envs.rollout import random_rollout, sample_starts
     from stlgan.evaluate import evaluate_features, evaluate_policy
     from stlgan.formula import parse_file, to_string
     from stlgan.formula.semantics import robustness
@@ -37,7 +38,6 @@ def run_seed(args: argparse.Namespace) -> dict:
     from stlgan.train.bc import BCConfig, train_bc
     from stlgan.train.finetune import finetune_policy
     from stlgan.train.policy import PolicyConfig, build_objective
-    from stlgan.train.rollout import random_rollout, sample_starts
 
     out = Path(args.out) / f"seed_{args.seed}"
     out.mkdir(parents=True, exist_ok=True)
@@ -83,7 +83,7 @@ def run_seed(args: argparse.Namespace) -> dict:
         random_rollout(system, sample_starts(system, 300, rng), rng)[1],
     ]
     with torch.no_grad():
-        from stlgan.train.rollout import rollout
+        from stlgan.envs.rollout import rollout
 
         starts = sample_starts(system, 300, rng)
         mixed.append(rollout(system, policy, starts.x_ag0, starts.env_traj)[2].double().numpy())

@@ -224,8 +224,8 @@ def evaluate_policy(
     """
     import torch
 
+    from stlgan.envs.rollout import rollout, sample_starts
     from stlgan.formula import to_string
-    from stlgan.train.rollout import rollout, sample_starts
 
     if n < 1:
         raise StlganError(f"the number of evaluation episodes must be at least 1, got {n}")
@@ -266,7 +266,7 @@ def evaluate_expert(
     demos = system.expert(n, np.random.default_rng(seed))
     env = None
     if demos.states is not None and demos.state_names is not None:
-        from stlgan.train.rollout import split_states
+        from stlgan.envs.rollout import split_states
 
         env = split_states(system, demos)[1]
     return evaluate_features(system, formula, np.asarray(demos.features, dtype=np.float64), env)
@@ -296,9 +296,9 @@ def evaluate_policy_file(
         StlSyntaxError: a formula that does not parse.
     """
     from stlgan.artifacts import note_input
+    from stlgan.envs.rollout import load_policy_for
     from stlgan.formula import parse, parse_file
     from stlgan.formula.size import formula_size
-    from stlgan.train.rollout import load_policy_for
 
     policy, meta, resolved = load_policy_for(policy_path, system)
     note_input(resolved)  # an -o naming it is refused

@@ -11,10 +11,10 @@ def use_tiny_ppo(monkeypatch: pytest.MonkeyPatch, n_envs: int = 1) -> None:
 
     Enough to exercise training, caching and loading, not to balance a pole.
     """
-    from stlgan.train import ppo_expert
+    from stlgan.envs import mujoco_expert
 
-    tiny = ppo_expert.ExpertSettings(
+    tiny = mujoco_expert.ExpertSettings(
         timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,), n_envs=n_envs
     )
     for name in ("mujoco-pendulum", "mujoco-reacher"):
-        monkeypatch.setitem(ppo_expert.EXPERT_SETTINGS, name, tiny)
+        monkeypatch.setitem(mujoco_expert.EXPERT_SETTINGS, name, tiny)

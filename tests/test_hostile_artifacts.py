@@ -42,10 +42,10 @@ from stlgan.cli import main
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from stlgan.envs.generate import generate_demonstrations
+from stlgan.envs.rollout import policy_input_size
 from stlgan.errors import ArtifactError
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
-from stlgan.train.rollout import policy_input_size
 
 torch.set_num_threads(1)
 

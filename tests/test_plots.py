@@ -204,8 +204,8 @@ def test_plot_command_draws_a_run_folder(cli, tmp_path):
 
 def test_plot_command_draws_the_policys_speed_limit(cli, tmp_path, driving_demos):
     """A policy trained for a formula: the plot writes that formula and draws its limit."""
+    from stlgan.envs.rollout import policy_input_size
     from stlgan.nn.policy import LSTMPolicy, save_policy
-    from stlgan.train.rollout import policy_input_size
 
     system = get_system("driving")
     save_demonstrations(tmp_path / "driving.npz", driving_demos)

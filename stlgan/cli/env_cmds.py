@@ -82,7 +82,7 @@ def generate(
 
     apply_thread_policy()  # experts (optimisation, PPO) run torch: one thread policy for all
     system = get_system(env)
-    if hasattr(system, "cache_dir"):  # the MuJoCo systems' PPO expert cache (stlgan.train.ppo_expert)
+    if hasattr(system, "cache_dir"):  # the MuJoCo systems' PPO expert cache (stlgan.envs.mujoco_expert_cache)
         system.cache_dir = None if cache is None else str(cache)
         system.retrain = retrain  # type: ignore[attr-defined]
         system.train_more = train_more  # type: ignore[attr-defined]
@@ -255,8 +255,8 @@ def _policy_rollouts(system: Any, policy_path: Path, demos: Any, rows: dict[str,
     import numpy as np
     import torch
 
+    from stlgan.envs.rollout import load_policy_for, rollout
     from stlgan.nn.threads import apply_thread_policy
-    from stlgan.train.rollout import load_policy_for, rollout
 
     apply_thread_policy()
     policy, _, _ = load_policy_for(policy_path, system)  # an ArtifactError: exit 2 at the boundary

@@ -28,42 +28,18 @@ demonstrations' transitions (and later on the real-simulator rollouts of the pol
 
 from __future__ import annotations
 
-import importlib
 import math
-from types import ModuleType
 from typing import Any
 
 import numpy as np
 import torch
 
+from stlgan.envs._gym import GYM_IDS
 from stlgan.envs.base import ProgressCallback, System, check_count
+from stlgan.envs.mujoco_expert import expert_episodes, run_episodes
+from stlgan.envs.mujoco_expert_cache import get_expert
 from stlgan.errors import SchemaError, StlganError
-
-#: What to tell a user who lacks the extra.
-MUJOCO_EXTRA_HINT = "install the MuJoCo extra: pip install 'stlgan[mujoco]'"
-
-#: The gymnasium environment behind each system.
-GYM_IDS = {"mujoco-pendulum": "InvertedPendulum-v4", "mujoco-reacher": "Reacher-v4"}
-
-
-def require_extra(module: str, purpose: str = "the MuJoCo systems") -> ModuleType:
-    """Import ``module`` from the MuJoCo extra, or raise a clear error naming the extra.
-
-    Args:
-        module: a module name such as ``"gymnasium"``, ``"stable_baselines3"`` or ``"imitation"``.
-        purpose: what needs it, for the message.
-
-    Raises:
-        StlganError: the module (or one of its own dependencies, e.g. the ``mujoco`` bindings)
-            cannot be imported.
-    """
-    try:
-        return importlib.import_module(module)
-    except ImportError as exc:
-        raise StlganError(
-            f"{purpose} need {module!r}, which is not importable ({exc}); {MUJOCO_EXTRA_HINT}"
-        ) from None
-
+from stlgan.nn.dynamics import DynamicsModel, Transitions, fit_dynamics
 
 # ---------------------------------------------------------------------- the systems
 #: Episode length of the case studies (paper: truncated or padded to 50 steps).
@@ -78,7 +54,7 @@ class MujocoSystem(System):
     Args:
         dynamics: a fitted :class:`~stlgan.nn.dynamics.DynamicsModel` of the agent state, or
             None (fit one with :meth:`fit_dynamics` before rolling out).
-        cache_dir: the PPO expert cache (default :func:`stlgan.train.ppo_expert.default_cache_dir`).
+        cache_dir: the PPO expert cache (default :func:`stlgan.envs.mujoco_expert_cache.default_cache_dir`).
         retrain: train a new PPO expert (replacing the cached one) the next time :meth:`expert` runs.
             (:attr:`train_more`, when set, continues training the expert that many steps then.)
     """
@@ -122,8 +98,6 @@ class MujocoSystem(System):
     def transitions(self, demos: Any):
         """The agent-state :class:`~stlgan.nn.dynamics.Transitions` of ``demos`` (states and actions;
         padding after an early termination, recorded in ``meta["lengths"]``, is skipped)."""
-        from stlgan.nn.dynamics import Transitions
-
         if demos.actions is None:
             raise SchemaError(f"fitting the {self.name} dynamics needs demonstrations with actions")
         self._check_states(demos)
@@ -146,8 +120,6 @@ class MujocoSystem(System):
         Returns:
             the fit's metrics (``train_mse``, ``val_mse``, ``transitions``).
         """
-        from stlgan.nn.dynamics import DynamicsModel, fit_dynamics
-
         data = self.transitions(demos)
         if extra is not None:
             data = data.concat(extra)
@@ -178,10 +150,8 @@ class MujocoSystem(System):
 
         Returns:
             ``(episodes, x_ag [n, T+1, n_a], x_env [n, T+1, n_e])``: the
-            :class:`~stlgan.train.ppo_expert.Episodes` (rewards, lengths) and the states.
+            :class:`~stlgan.envs.mujoco_expert.Episodes` (rewards, lengths) and the states.
         """
-        from stlgan.train.ppo_expert import run_episodes
-
         n = check_count(n, "number of episodes")
         hidden: list[Any] = []
 
@@ -217,7 +187,7 @@ class MujocoSystem(System):
         return episodes.returns, feats, x_env
 
     def episodes_to_demonstrations(self, episodes: Any, labels: np.ndarray, meta: dict[str, Any]):
-        """Recorded :class:`~stlgan.train.ppo_expert.Episodes` as demonstrations of this system.
+        """Recorded :class:`~stlgan.envs.mujoco_expert.Episodes` as demonstrations of this system.
 
         ``meta`` gains ``rewards`` (each episode's return), ``reward_mean``, ``reward_std`` and
         ``lengths`` (steps simulated before any early termination; later samples are padding).
@@ -250,8 +220,6 @@ class MujocoSystem(System):
         Raises:
             ArtifactError: the cached expert is corrupt (set ``retrain`` to replace it).
         """
-        from stlgan.train.ppo_expert import expert_episodes, get_expert
-
         n = check_count(n)
         expert, trained = get_expert(
             self.name, cache_dir=self.cache_dir, retrain=self.retrain, train_more=self.train_more
@@ -271,8 +239,6 @@ class MujocoSystem(System):
 
     def negatives(self, n: int, rng: np.random.Generator):
         """``n`` episodes of uniformly random controls in the real simulator (labels −1)."""
-        from stlgan.train.ppo_expert import run_episodes
-
         n = check_count(n, "number of negatives")
         low, high = self.control_low, self.control_high
         episodes = run_episodes(

@@ -23,6 +23,7 @@ from stlgan import plots
 from stlgan.config import AdversarialConfig, load_config
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
+from stlgan.envs.rollout import rollout, split_states
 from stlgan.errors import UsageError
 from stlgan.evaluate import evaluate_features, evaluate_policy
 from stlgan.formula import Formula, parse_file, to_string
@@ -32,7 +33,6 @@ from stlgan.nn.policy import load_policy
 from stlgan.progress import Progress, stage_reporter
 from stlgan.runs import resolve_policy_path
 from stlgan.train.adversarial import run_adversarial
-from stlgan.train.rollout import rollout, split_states
 
 #: The demo's quick settings (≤ 10 minutes on 2 cores) and the paper's sizes (``--full``).
 #: The counterexample-guided loop (docs/training.md), as in examples/configs/adversarial_navigation.yaml.

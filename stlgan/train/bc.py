@@ -20,9 +20,9 @@ import torch
 
 from stlgan.config import BCConfig
 from stlgan.config.limits import check_policy_training
+from stlgan.envs.rollout import policy_input_size, policy_inputs, split_states
 from stlgan.errors import SchemaError
 from stlgan.nn.policy import LSTMPolicy
-from stlgan.train.rollout import policy_input_size, policy_inputs, split_states
 
 #: ``progress(done, total, metrics)``: called after every epoch.
 BCProgress = Callable[[int, int, dict[str, float]], None]

@@ -22,6 +22,7 @@ from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, load_co
 from stlgan.data import Demonstrations, load_demonstrations
 from stlgan.envs import get_system
 from stlgan.envs.base import System
+from stlgan.envs.rollout import split_states
 from stlgan.errors import ConfigError, SchemaError, UsageError
 from stlgan.formula import Formula, parse, parse_file
 from stlgan.nn.inference_model import InferenceModel
@@ -33,7 +34,6 @@ from stlgan.train.bc import BCProgress, train_bc
 from stlgan.train.finetune import objective_text, policy_meta
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
 from stlgan.train.policy import PolicyProgress, build_objective, train_policy
-from stlgan.train.rollout import split_states
 
 
 def resolve_system(env: str | None, demos_path: str | Path | None, option: str = "DEMOS") -> System:

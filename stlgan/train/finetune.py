@@ -21,13 +21,13 @@ import numpy as np
 
 from stlgan import runs
 from stlgan.artifacts import atomic_write_text
+from stlgan.envs.rollout import load_policy_for  # re-exported: the one policy-for-system check
 from stlgan.errors import ArtifactError, ConfigError
 from stlgan.formula import parse, to_string
 from stlgan.formula.printer import file_text
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import LSTMPolicy, save_policy
 from stlgan.train.policy import Objective, PolicyConfig, PolicyProgress, build_objective, train_policy
-from stlgan.train.rollout import load_policy_for  # re-exported: the one policy-for-system check
 
 RUN_KIND = "finetune"
 

@@ -6,9 +6,9 @@ simulator. It learns from the same demonstrations as stlgan (their observations 
 and needs the extra ``stlgan[mujoco]``.
 
 The generator's PPO uses the same hyperparameters as the system's PPO expert
-(:data:`stlgan.train.ppo_expert.EXPERT_SETTINGS`); the discriminator is imitation's
+(:data:`stlgan.envs.mujoco_expert.EXPERT_SETTINGS`); the discriminator is imitation's
 ``BasicRewardNet`` with running input normalisation. The trained policy is returned as a
-:class:`~stlgan.train.ppo_expert.PPOExpert` (deterministic actor on raw observations), so it is
+:class:`~stlgan.envs.mujoco_expert.PPOExpert` (deterministic actor on raw observations), so it is
 saved, loaded and evaluated exactly as the expert is.
 """
 
@@ -20,9 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from stlgan.envs.mujoco import episode_lengths, require_extra
+from stlgan.envs._gym import require_extra
+from stlgan.envs.mujoco import episode_lengths
+from stlgan.envs.mujoco_expert import EXPERT_SETTINGS, PPOExpert, Progress, make_env, new_ppo
 from stlgan.errors import SchemaError, StlganError
-from stlgan.train.ppo_expert import EXPERT_SETTINGS, PPOExpert, Progress, make_env, new_ppo
 
 #: Default GAIL training steps (generator environment steps) per system.
 GAIL_TIMESTEPS = {"mujoco-pendulum": 60_000, "mujoco-reacher": 300_000}

@@ -29,6 +29,7 @@ import torch
 
 from stlgan.artifacts import atomic_write_text
 from stlgan.config import AdversarialConfig
+from stlgan.envs.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 from stlgan.errors import SignalError
 from stlgan.formula import parse, to_string
 from stlgan.formula.printer import file_text
@@ -39,7 +40,6 @@ from stlgan.progress import Progress, ProgressEvent, stage_reporter
 from stlgan.runs import IterationMetrics, RunFolder
 from stlgan.train.inference import train_inference
 from stlgan.train.policy import build_objective, top_level_conjuncts, train_policy
-from stlgan.train.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 from stlgan.train.seeds import Purpose, Seeds
 
 #: which metrics field each of the config's ``selection`` choices maximises

@@ -41,10 +41,7 @@ from torch import nn
 
 from stlgan.config import PolicyConfig
 from stlgan.config.limits import check_policy_training
-from stlgan.errors import ConfigError, SignalError
-from stlgan.nn.optim import Adam
-from stlgan.nn.policy import LSTMPolicy
-from stlgan.train.rollout import (
+from stlgan.envs.rollout import (
     Starts,
     policy_input_size,
     policy_inputs,
@@ -52,6 +49,9 @@ from stlgan.train.rollout import (
     rollout,
     sample_starts,
 )
+from stlgan.errors import ConfigError, SignalError
+from stlgan.nn.optim import Adam
+from stlgan.nn.policy import LSTMPolicy
 
 #: ``progress(done, total, metrics)``: called after every optimisation step.
 PolicyProgress = Callable[[int, int, dict[str, float]], None]

@@ -71,8 +71,8 @@ def test_without_env_or_a_named_system_one_clear_error(capsys, files, tmp_path):
 
 def test_plot_env_names_the_system_of_a_file_that_names_none(capsys, files, tmp_path):
     pytest.importorskip("matplotlib")
+    from stlgan.envs.rollout import policy_input_size
     from stlgan.nn.policy import LSTMPolicy, save_policy
-    from stlgan.train.rollout import policy_input_size
 
     system = get_system("navigation")
     policy = LSTMPolicy(policy_input_size(system), system.control_low, system.control_high, hidden_size=8)

@@ -149,8 +149,8 @@ def test_plot_negatives(cli, tmp_path, small_sets):
 
 def test_plot_with_a_policy(cli, tmp_path, small_sets):
     from stlgan.envs import get_system
+    from stlgan.envs.rollout import policy_input_size
     from stlgan.nn.policy import LSTMPolicy, save_policy
-    from stlgan.train.rollout import policy_input_size
 
     system = get_system("navigation")
     policy = LSTMPolicy(policy_input_size(system), system.control_low, system.control_high)

@@ -16,11 +16,12 @@ def cached_expert(tmp_path, monkeypatch):
     """A tiny PPO pendulum expert stored in a fresh cache folder (trained in-process, ~100 steps)."""
     pytest.importorskip("gymnasium")
     pytest.importorskip("stable_baselines3")
-    from stlgan.train import ppo_expert
+    from stlgan.envs.mujoco_expert import train_expert
+    from stlgan.envs.mujoco_expert_cache import store_expert
 
     use_tiny_ppo(monkeypatch)
     cache = tmp_path / "cache"
-    ppo_expert.store_expert(ppo_expert.train_expert("mujoco-pendulum", seed=0), cache)
+    store_expert(train_expert("mujoco-pendulum", seed=0), cache)
     return cache
 
 
@@ -61,7 +62,7 @@ def test_cache_options_are_refused_for_other_systems(cli, tmp_path):
 
 
 def test_train_more_continues_the_cached_expert_and_replaces_it(cli, cached_expert, tmp_path):
-    from stlgan.train.ppo_expert import load_cached_expert
+    from stlgan.envs.mujoco_expert_cache import load_cached_expert
 
     before = load_cached_expert("mujoco-pendulum", cached_expert)
     out = tmp_path / "demos.npz"

@@ -1,6 +1,6 @@
 """A run folder works wherever a policy is taken: ``load_policy``, ``load_policy_for`` and the CLI.
 
-One library function (:func:`stlgan.train.rollout.load_policy_for`) resolves the path and checks
+One library function (:func:`stlgan.envs.rollout.load_policy_for`) resolves the path and checks
 that the policy fits the system; ``plot --policy``, ``evaluate`` and ``finetune`` all use it.
 """
 
@@ -12,10 +12,10 @@ import torch
 
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
+from stlgan.envs.rollout import load_policy_for, policy_input_size
 from stlgan.errors import ArtifactError
 from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
 from stlgan.runs import write_run
-from stlgan.train.rollout import load_policy_for, policy_input_size
 from tests.cli.support import run_main
 
 torch.set_num_threads(1)

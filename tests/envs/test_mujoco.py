@@ -14,16 +14,15 @@ import pytest
 import torch
 
 from stlgan.envs import get_system
+from stlgan.envs._gym import MUJOCO_EXTRA_HINT, require_extra
 from stlgan.envs.mujoco import (
-    MUJOCO_EXTRA_HINT,
     PendulumSystem,
     ReacherSystem,
     episode_lengths,
     reacher_fingertip,
-    require_extra,
 )
+from stlgan.envs.rollout import check_policy_fits, policy_input_size
 from stlgan.errors import ArtifactError, StlganError
-from stlgan.train.rollout import check_policy_fits, policy_input_size
 from tests.mujoco_support import use_tiny_ppo
 
 
@@ -166,7 +165,7 @@ def test_fit_dynamics_from_demonstrations_skips_padding(rng):
 
 # ---------------------------------------------------------------------- with the extra
 def test_reacher_features_match_the_simulator(extra):
-    from stlgan.train.ppo_expert import run_episodes
+    from stlgan.envs.mujoco_expert import run_episodes
 
     reacher = ReacherSystem()
     gen = np.random.default_rng(3)
@@ -181,7 +180,7 @@ def test_reacher_features_match_the_simulator(extra):
 
 
 def test_expert_cache_round_trip_corruption_and_retrain(extra, tiny_settings, tmp_path):
-    from stlgan.train.ppo_expert import cache_paths, get_expert, load_cached_expert
+    from stlgan.envs.mujoco_expert_cache import cache_paths, get_expert, load_cached_expert
 
     assert load_cached_expert("mujoco-pendulum", tmp_path) is None
     expert, trained = get_expert("mujoco-pendulum", cache_dir=tmp_path, seed=1)
@@ -207,7 +206,7 @@ def test_expert_cache_round_trip_corruption_and_retrain(extra, tiny_settings, tm
 
 
 def test_expert_trains_on_several_environments_and_records_its_settings(extra, monkeypatch):
-    from stlgan.train.ppo_expert import train_expert
+    from stlgan.envs.mujoco_expert import train_expert
 
     use_tiny_ppo(monkeypatch, n_envs=3)
     seen = []
@@ -226,8 +225,8 @@ def test_expert_trains_on_several_environments_and_records_its_settings(extra, m
 
 
 def test_expert_demonstrations_and_policy_in_the_real_simulator(extra, tiny_settings, tmp_path, rng):
+    from stlgan.envs.rollout import rollout
     from stlgan.nn.policy import LSTMPolicy
-    from stlgan.train.rollout import rollout
 
     reacher = ReacherSystem(cache_dir=str(tmp_path))
     demos = reacher.expert(4, rng)
@@ -250,7 +249,7 @@ def test_expert_demonstrations_and_policy_in_the_real_simulator(extra, tiny_sett
 
 
 def test_pendulum_episodes_are_padded_after_the_pole_falls(extra):
-    from stlgan.train.ppo_expert import run_episodes
+    from stlgan.envs.mujoco_expert import run_episodes
 
     # Full force one way topples the pole within 50 steps; the rest is padding.
     episodes = run_episodes("mujoco-pendulum", lambda o, _t: np.full((o.shape[0], 1), 3.0), 2, 50, seed=0)
@@ -280,8 +279,8 @@ def test_evaluate_policy_runs_mujoco_systems_in_the_simulator_and_reports_reward
 def test_episodes_can_start_from_given_observations(extra, system):
     """Episodes started from recorded first observations replay them (used to pair a policy's
     real trajectories with the demonstrations for selection)."""
+    from stlgan.envs.mujoco_expert import run_episodes
     from stlgan.nn.policy import LSTMPolicy
-    from stlgan.train.ppo_expert import run_episodes
 
     gen = np.random.default_rng(1)
     m = system.n_controls

@@ -9,9 +9,9 @@ import pytest
 import torch
 
 from stlgan.envs import get_system
+from stlgan.envs.rollout import split_states
 from stlgan.errors import ConfigError, SchemaError
 from stlgan.train.bc import BCConfig, train_bc
-from stlgan.train.rollout import split_states
 
 torch.set_num_threads(1)
 

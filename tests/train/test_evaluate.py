@@ -7,11 +7,11 @@ import pytest
 import torch
 
 from stlgan.envs import get_system
+from stlgan.envs.rollout import policy_input_size
 from stlgan.errors import StlganError
 from stlgan.evaluate import dtw_score, evaluate_features, evaluate_policy, paired_dtw
 from stlgan.formula import parse
 from stlgan.nn.policy import LSTMPolicy
-from stlgan.train.rollout import policy_input_size
 
 torch.set_num_threads(1)
 

@@ -63,7 +63,7 @@ def test_a_missing_imitation_names_the_extra(monkeypatch, rng):
 def test_tiny_gail_run_gives_a_policy_that_acts_in_the_box(monkeypatch, rng):
     pytest.importorskip("imitation")
     pytest.importorskip("gymnasium")
-    from stlgan.train import ppo_expert
+    from stlgan.envs import mujoco_expert
 
     use_tiny_ppo(monkeypatch)
     system, demos = _pendulum_demos(rng, [50, 50, 20])
@@ -75,7 +75,7 @@ def test_tiny_gail_run_gives_a_policy_that_acts_in_the_box(monkeypatch, rng):
     assert seen and seen[-1][1] == 128
     actions = policy.act(rng.normal(size=(6, 4)) * 0.1)
     assert actions.shape == (6, 1) and np.all(np.abs(actions) <= 3.0)
-    episodes = ppo_expert.expert_episodes(policy, 2, 10, seed=0)
+    episodes = mujoco_expert.expert_episodes(policy, 2, 10, seed=0)
     assert episodes.returns.shape == (2,) and np.all(episodes.returns <= 10)
 
 

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from stlgan.envs import get_system
+from stlgan.envs.rollout import rollout, sample_starts
 from stlgan.errors import ConfigError, EvaluationError, SignalError
 from stlgan.formula import parse
 from stlgan.train.policy import (
@@ -17,7 +18,6 @@ from stlgan.train.policy import (
     policy_loss,
     train_policy,
 )
-from stlgan.train.rollout import rollout, sample_starts
 
 torch.set_num_threads(1)  # tiny tensors: threads only add contention on a shared machine
 

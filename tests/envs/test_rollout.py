@@ -6,8 +6,8 @@ import numpy as np
 import torch
 
 from stlgan.envs import get_system
+from stlgan.envs.rollout import policy_input_size, random_rollout, rollout, sample_starts
 from stlgan.nn.policy import LSTMPolicy
-from stlgan.train.rollout import policy_input_size, random_rollout, rollout, sample_starts
 
 
 def make_policy(system, seed: int = 0) -> LSTMPolicy:

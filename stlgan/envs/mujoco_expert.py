@@ -1,37 +1,29 @@
-"""PPO experts for the MuJoCo systems and a verified cache for them (paper §5.2).
+"""PPO experts for the MuJoCo systems (paper §5.2): training and recording episodes.
 
 The paper first trains PPO on each task and records 1000 expert trajectories, truncated or padded
-to 50 steps. This module trains that expert with stable-baselines3, keeps it in a cache folder so
-``stlgan generate`` does not retrain it every time, and records episodes with it.
+to 50 steps. This module trains that expert with stable-baselines3 and records episodes with it;
+:mod:`stlgan.envs.mujoco_expert_cache` keeps trained experts in a verified cache folder so
+``stlgan generate`` does not retrain them every time.
 
-Safety of the cache: stable-baselines3's own ``.zip`` files contain pickles, which would run code
-on load. stlgan never writes or reads them. An expert is stored as an stlgan bundle
-(:func:`stlgan.artifacts.save_bundle`: plain tensors read back with ``weights_only=True``, JSON
-metadata) holding the policy network's weights and the observation-normalisation statistics,
-next to a JSON manifest recording the bundle's SHA-256. On load the checksum is verified first;
-a missing manifest, a checksum mismatch or a damaged bundle is refused with an
-:class:`~stlgan.errors.ArtifactError` that says to retrain (``stlgan generate ... --retrain``).
-
-Cache layout (default ``$STLGAN_CACHE/experts`` or ``~/.cache/stlgan/experts``)::
-
-    <cache>/<system>.pt     the expert bundle (kind "stlgan.ppo-expert")
-    <cache>/<system>.json   manifest: sha256, gym id, training steps, seed, evaluation return
+An expert is saved as an stlgan bundle (:func:`stlgan.artifacts.save_bundle`: plain tensors read
+back with ``weights_only=True``, JSON metadata) holding the policy network's weights and the
+observation-normalisation statistics. stable-baselines3's own ``.zip`` files contain pickles,
+which would run code on load; stlgan never writes or reads them.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
-from stlgan.envs.mujoco import GYM_IDS, require_extra
+from stlgan.artifacts import load_bundle, save_bundle
+from stlgan.envs._gym import gym_id, require_extra
 from stlgan.errors import ArtifactError, StlganError
 
 EXPERT_KIND = "stlgan.ppo-expert"
@@ -93,25 +85,12 @@ EXPERT_SETTINGS: dict[str, ExpertSettings] = {
 }
 
 
-def default_cache_dir() -> Path:
-    """``$STLGAN_CACHE/experts`` if set, else ``~/.cache/stlgan/experts``."""
-    root = os.environ.get("STLGAN_CACHE")
-    base = Path(root) if root else Path.home() / ".cache" / "stlgan"
-    return base / "experts"
-
-
-def _gym_id(system_name: str) -> str:
-    if system_name not in GYM_IDS:
-        raise StlganError(f"no PPO expert for system {system_name!r}; MuJoCo systems: {sorted(GYM_IDS)}")
-    return GYM_IDS[system_name]
-
-
 def make_env(system_name: str):
     """A fresh gymnasium environment of ``system_name`` (passive checker off: gymnasium 0.29's
     checker uses ``np.bool8``, which numpy 2 removed)."""
     gym = require_extra("gymnasium")
     require_extra("mujoco")
-    return gym.make(_gym_id(system_name), disable_env_checker=True)
+    return gym.make(gym_id(system_name), disable_env_checker=True)
 
 
 class PPOExpert:
@@ -136,8 +115,6 @@ class PPOExpert:
         info: dict[str, Any] | None = None,
         obs_clip: float | None = _OBS_CLIP,
     ) -> None:
-        import torch
-
         require_extra("stable_baselines3", "PPO experts")
         from stable_baselines3.common.policies import ActorCriticPolicy
 
@@ -180,10 +157,6 @@ class PPOExpert:
     # ------------------------------------------------------------------ persistence
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the expert as an stlgan bundle (tensors + JSON; no pickled objects)."""
-        import torch
-
-        from stlgan.artifacts import save_bundle
-
         state = {f"policy.{k}": v for k, v in self.policy.state_dict().items()}
         state["obs_mean"] = torch.as_tensor(self.obs_mean)
         state["obs_var"] = torch.as_tensor(self.obs_var)
@@ -198,8 +171,6 @@ class PPOExpert:
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> PPOExpert:
         """Read a bundle written by :meth:`save` (no checksum check: see :func:`load_cached_expert`)."""
-        from stlgan.artifacts import load_bundle
-
         state, meta = load_bundle(path, EXPERT_KIND)
         try:
             policy_state = {k.removeprefix("policy."): v for k, v in state.items() if k.startswith("policy.")}
@@ -263,7 +234,7 @@ def train_expert(
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-    _gym_id(system_name)  # an unknown system: the clear error
+    gym_id(system_name)  # an unknown system: the clear error
     settings = EXPERT_SETTINGS[system_name]
     total = int(timesteps if timesteps is not None else settings.timesteps)
     if total < 1:
@@ -408,120 +379,3 @@ def expert_episodes(
     return run_episodes(
         expert.system_name, lambda obs, _t: expert.act(obs), n, horizon, seed, progress=progress
     )
-
-
-# ---------------------------------------------------------------------- the verified cache
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def cache_paths(system_name: str, cache_dir: str | os.PathLike[str] | None = None) -> tuple[Path, Path]:
-    """``(bundle, manifest)`` paths of ``system_name``'s expert in ``cache_dir``."""
-    folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
-    return folder / f"{system_name}.pt", folder / f"{system_name}.json"
-
-
-def store_expert(expert: PPOExpert, cache_dir: str | os.PathLike[str] | None = None) -> Path:
-    """Write ``expert`` into the cache with a manifest recording its SHA-256; returns the bundle path."""
-    from stlgan.artifacts import atomic_write_json
-
-    bundle, manifest = cache_paths(expert.system_name, cache_dir)
-    expert.save(bundle)
-    atomic_write_json(
-        manifest,
-        {
-            "format": EXPERT_KIND,
-            "system": expert.system_name,
-            "gym_id": _gym_id(expert.system_name),
-            "sha256": _sha256(bundle),
-            **expert.info,
-        },
-    )
-    return bundle
-
-
-def load_cached_expert(system_name: str, cache_dir: str | os.PathLike[str] | None = None) -> PPOExpert | None:
-    """The cached expert of ``system_name``, or None when the cache has none.
-
-    Raises:
-        ArtifactError: the cache holds an expert that is not verifiably one stlgan wrote (no
-            manifest, checksum mismatch, damaged bundle); the message says to retrain.
-    """
-    bundle, manifest = cache_paths(system_name, cache_dir)
-    if not bundle.exists() and not manifest.exists():
-        return None
-    retrain = f"rerun with --retrain to train a new expert (stlgan generate {system_name} --retrain)"
-    if not bundle.is_file() or not manifest.is_file():
-        raise ArtifactError(
-            f"{bundle.parent}: incomplete expert cache for {system_name} (bundle and manifest "
-            f"must both exist); {retrain}"
-        )
-    try:
-        recorded = json.loads(manifest.read_text(encoding="utf-8"))
-        expected = recorded["sha256"]
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ArtifactError(f"{manifest}: unreadable expert manifest ({exc}); {retrain}") from None
-    if _sha256(bundle) != expected:
-        raise ArtifactError(
-            f"{bundle}: corrupt expert (its SHA-256 does not match {manifest.name}); {retrain}"
-        )
-    try:
-        expert = PPOExpert.load(bundle)
-    except ArtifactError as exc:
-        raise ArtifactError(f"{exc}; {retrain}") from None
-    if expert.system_name != system_name:
-        raise ArtifactError(
-            f"{bundle}: holds an expert for {expert.system_name}, not {system_name}; {retrain}"
-        )
-    expert.info = {**expert.info, **{k: v for k, v in recorded.items() if k not in ("sha256", "format")}}
-    return expert
-
-
-def get_expert(
-    system_name: str,
-    *,
-    cache_dir: str | os.PathLike[str] | None = None,
-    retrain: bool = False,
-    timesteps: int | None = None,
-    seed: int = 0,
-    progress: Progress | None = None,
-    train_more: int | None = None,
-) -> tuple[PPOExpert, bool]:
-    """Load the cached expert, or train (and cache) one when there is none or ``retrain`` is set.
-
-    ``train_more`` continues training the cached expert (or the new one, with ``retrain``) for
-    that many more steps and replaces it in the cache.
-
-    Returns:
-        ``(expert, trained)``: ``trained`` tells whether PPO ran now.
-
-    Raises:
-        ArtifactError: the cached expert is corrupt and ``retrain`` is not set.
-    """
-    if train_more is not None and train_more < 1:
-        raise StlganError(f"--train-more must be a positive number of steps, got {train_more}")
-    cached = None if retrain else load_cached_expert(system_name, cache_dir)
-    if cached is not None and train_more is None:
-        return cached, False
-    if cached is None:
-        cached = train_expert(system_name, timesteps=timesteps, seed=seed, progress=progress)
-        if train_more is None:
-            return _evaluated_and_stored(cached, seed, cache_dir), True
-    expert = train_expert(
-        system_name, timesteps=train_more, seed=seed + 1, progress=progress, start_from=cached
-    )
-    return _evaluated_and_stored(expert, seed, cache_dir), True
-
-
-def _evaluated_and_stored(
-    expert: PPOExpert, seed: int, cache_dir: str | os.PathLike[str] | None
-) -> PPOExpert:
-    """Record a 20-episode evaluation return in ``expert.info`` and write it into the cache."""
-    evaluation = expert_episodes(expert, 20, 50, seed=10_000 + seed)
-    expert.info["eval_return_mean"] = float(evaluation.returns.mean())
-    store_expert(expert, cache_dir)
-    return expert

@@ -20,7 +20,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlgan.envs import get_system
 from stlgan.errors import ArtifactError, StlganError
+from stlgan.nn.policy import load_policy
+from stlgan.runs import resolve_policy_path
 
 DTYPE = torch.float32
 
@@ -121,8 +124,6 @@ def check_policy_fits(policy: Any, system: Any, where: str) -> None:
     Raises:
         ArtifactError: naming ``where`` (the file), what the policy reads and what the system gives.
     """
-    from stlgan.errors import ArtifactError
-
     if policy.n_inputs != policy_input_size(system) or policy.n_controls != len(system.control_low):
         raise ArtifactError(
             f"{where}: the policy reads {policy.n_inputs} inputs and gives {policy.n_controls} controls; "
@@ -145,17 +146,12 @@ def load_policy_for(path: str | os.PathLike[str], system: Any) -> tuple[Any, dic
     Raises:
         ArtifactError: no policy there, a damaged file, or a policy for other states or sizes.
     """
-    from stlgan.nn.policy import load_policy
-    from stlgan.runs import resolve_policy_path
-
     resolved = resolve_policy_path(path)
     policy, meta = load_policy(resolved)
     trained_for = meta.get("system")
     states = meta.get("state_names")
     if states is None and isinstance(trained_for, str) and trained_for != system.name:
         # older policy files name their system only: compare that system's states
-        from stlgan.envs import get_system
-
         try:
             states = list(get_system(trained_for).state_names)
         except StlganError:

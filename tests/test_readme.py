@@ -57,8 +57,8 @@ TINY_CONFIGS = {
 SHELL_SIZES = [
     ("stlgan generate navigation -o demos.npz", "stlgan generate navigation -n 12 -o demos.npz"),
     (
-        "-c examples/configs/adversarial_navigation.yaml -o runs/nav",
-        "-c tiny/adversarial.yaml --iterations 1 -o runs/nav",
+        "adversarial demos.npz --env navigation -o runs/nav",
+        "adversarial demos.npz --env navigation -c tiny/adversarial.yaml --iterations 1 -o runs/nav",
     ),
     ("--env navigation -n 1000 --json", "--env navigation -n 20 --json"),
     ("--env navigation-ood -o runs/ood", "--env navigation-ood -c tiny/policy.yaml -o runs/ood"),

@@ -98,7 +98,9 @@ def adversarial_cmd(
     from stlgan.train.commands import DynamicsOptions, adversarial, adversarial_config, resolve_system
 
     system, target = resolve_system(env, demos_path), check_device(device)
-    cfg = adversarial_config(config, overrides(set_, iterations=iterations), resume=resume)
+    cfg = adversarial_config(
+        config, overrides(set_, iterations=iterations), resume=resume, system=system.name
+    )
     options = DynamicsOptions(
         refit_every, real_rollouts, exploration_episodes, selection_episodes, dynamics_epochs
     )

@@ -81,7 +81,7 @@ def train_policy_cmd(
 
     system = resolve_system(env, data, "--data DEMOS")
     target = check_device(device)
-    cfg = policy_config(config, overrides(set_, steps=steps))
+    cfg = policy_config(config, overrides(set_, steps=steps), system=system.name, command="train-policy")
     with progress_log("training policy") as update:
         result = train_policy_file(
             system, output, model_paths=model or [], formula_paths=formula or [], rules=add or [],
@@ -127,7 +127,7 @@ def finetune_cmd(
     from stlgan.train.finetune import run_finetune
 
     system, target = get_system(env), check_device(device)
-    cfg = policy_config(config, overrides(set_, steps=steps))
+    cfg = policy_config(config, overrides(set_, steps=steps), system=system.name, command="finetune")
     reference = None if data is None else demonstrations_for(system, data)[2]
     with progress_log("fine-tuning policy") as update:
         result = run_finetune(
@@ -207,12 +207,11 @@ def train_bc_cmd(
     device: DeviceOpt = Device.cpu, as_json: JsonOpt = False,
 ) -> None:  # fmt: skip
     """Behavioural cloning baseline: the same LSTM, supervised on the demonstrations' actions."""
-    from stlgan.config import BCConfig, load_config
-    from stlgan.train.commands import resolve_system, train_bc_file
+    from stlgan.train.commands import bc_config, resolve_system, train_bc_file
 
     system = resolve_system(env, demos_path)
     target = check_device(device)
-    cfg = load_config(config, BCConfig, overrides(set_, epochs=epochs))
+    cfg = bc_config(config, overrides(set_, epochs=epochs), system=system.name)
     with progress_log("behavioural cloning") as update:
         result = train_bc_file(
             system, demos_path, output, config=cfg, seed=seed, device=target,

@@ -18,6 +18,14 @@ to the smallest robustness it has on the accepted positives that need it (those 
 would reject without it), to a short decimal that keeps every one of them accepted. Leaves are
 tightened one at a time and the verdicts recomputed in between, so their effects compose.
 
+**A size budget.** With ``max_conjuncts``, once nothing more can be removed within the
+tolerance, top-level conjuncts go on being removed — each time the one whose removal raises the
+MCR least — until at most that many remain (before tightening). This is how the adversarial
+loop keeps its accumulated formula readable whatever the data say (``max_conjuncts`` in its
+config): a conjunct removed for the budget rejects negatives the others do not, so the loop's
+next iteration sees them again as counterexamples and may find one conjunct that does the work
+of two.
+
 Numpy only (the exact monitor); MCR counts ``satisfied`` as the prediction of label +1.
 """
 
@@ -45,7 +53,8 @@ class MinimizeResult:
     Attributes:
         formula: the minimised formula.
         original: the formula given.
-        removed: the operands removed, in the order they were removed.
+        removed: the operands removed within the tolerance, in the order they were removed.
+        over_budget: the top-level conjuncts removed after those to meet ``max_conjuncts``.
         tightened: ``(before, after)`` pairs of leaves whose threshold moved.
         size_before / size_after: :class:`~stlgan.formula.size.FormulaSize` of each.
         mcr_before / mcr_after: misclassification rate on the data, before and after.
@@ -59,12 +68,14 @@ class MinimizeResult:
     size_after: FormulaSize
     mcr_before: float
     mcr_after: float
+    over_budget: tuple[Formula, ...] = ()
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready summary (formulas as ascii text)."""
         return {
             "formula": str(self.formula),
             "removed": [str(f) for f in self.removed],
+            "over_budget": [str(f) for f in self.over_budget],
             "tightened": [{"before": str(a), "after": str(b)} for a, b in self.tightened],
             "size_before": self.size_before.as_dict(),
             "size_after": self.size_after.as_dict(),
@@ -89,6 +100,7 @@ def minimize(
     *,
     tolerance: float = 0.0,
     tighten: bool = True,
+    max_conjuncts: int | None = None,
 ) -> MinimizeResult:
     """Greedily remove skeleton operands, then tighten the remaining thresholds (module doc).
 
@@ -101,6 +113,8 @@ def minimize(
         tolerance: the MCR may rise by at most this much over the original's (0: no trace may
             be classified worse overall).
         tighten: move the remaining thresholds towards the positives.
+        max_conjuncts: keep at most this many top-level conjuncts (≥ 1), removing the least
+            useful ones past the tolerance (module doc); None: no budget.
 
     Returns:
         a :class:`MinimizeResult`; its ``mcr_after`` is measured on the final formula with the
@@ -118,6 +132,8 @@ def minimize(
         )
     if not (math.isfinite(tolerance) and 0.0 <= tolerance <= 1.0):
         raise SchemaError(f"tolerance must be a number in [0, 1], got {tolerance}")
+    if max_conjuncts is not None and (isinstance(max_conjuncts, bool) or max_conjuncts < 1):
+        raise SchemaError(f"max_conjuncts must be an integer ≥ 1, got {max_conjuncts}")
     original = formula
     tree = _Skeleton.build(drop_implied(formula))
     verdicts = {leaf: satisfied(leaf, signals, names) for leaf in tree.leaves()}
@@ -125,21 +141,18 @@ def minimize(
     limit = mcr_before + tolerance + 1e-12
     removed: list[Formula] = []
     while True:
-        best: tuple[float, int, int, Formula] | None = None
-        current = tree.verdict(verdicts)
-        for path in tree.removable():
-            candidate = tree.without(path)
-            predicted = candidate.verdict(verdicts)
-            mcr = _mcr(predicted, labels)
-            if mcr <= limit:
-                changes = int(np.count_nonzero(predicted != current))
-                key = (mcr, changes, -tree.node(path).size, path)
-                if best is None or key[:3] < best[:3]:
-                    best = key
-        if best is None:
+        path = _cheapest_removal(tree, tree.removable(), verdicts, labels, limit)
+        if path is None:
             break
-        removed.append(tree.formula_at(best[3]))
-        tree = tree.without(best[3])
+        removed.append(tree.formula_at(path))
+        tree = tree.without(path)
+    over_budget: list[Formula] = []
+    while max_conjuncts is not None and tree.kind is And and len(tree.children) > max_conjuncts:
+        path = _cheapest_removal(tree, [(i,) for i in range(len(tree.children))], verdicts, labels, math.inf)
+        if path is None:  # unreachable: with no limit every conjunct is a candidate
+            break
+        over_budget.append(tree.formula_at(path))
+        tree = tree.without(path)
     tightened: list[tuple[Formula, Formula]] = []
     if tighten:
         tree = _tighten(tree, verdicts, signals, names, labels, tightened)
@@ -153,7 +166,33 @@ def minimize(
         size_after=formula_size(result),
         mcr_before=mcr_before,
         mcr_after=_mcr(satisfied(result, signals, names), labels),
+        over_budget=tuple(over_budget),
     )
+
+
+def _cheapest_removal(
+    tree: _Skeleton,
+    paths: Sequence[tuple[int, ...]],
+    verdicts: dict[Formula, np.ndarray],
+    labels: np.ndarray,
+    limit: float,
+) -> tuple[int, ...] | None:
+    """Of ``paths``, the operand whose removal leaves the lowest MCR (at most ``limit``).
+
+    Ties go to the removal that changes the fewest verdicts, then to the largest operand, then
+    to the first; None when every removal exceeds ``limit``.
+    """
+    best: tuple[float, int, int] | None = None
+    chosen: tuple[int, ...] | None = None
+    current = tree.verdict(verdicts)
+    for path in paths:
+        predicted = tree.without(path).verdict(verdicts)
+        mcr = _mcr(predicted, labels)
+        if mcr <= limit:
+            key = (mcr, int(np.count_nonzero(predicted != current)), -tree.node(path).size)
+            if best is None or key < best:
+                best, chosen = key, path
+    return chosen
 
 
 # --------------------------------------------------------------------------------------------

@@ -36,6 +36,7 @@ from typing import Any
 from stlgan import runs
 from stlgan.config import AdversarialConfig, load_config
 from stlgan.config._base import Override
+from stlgan.config.defaults import command_config
 from stlgan.errors import ArtifactError, ConfigError, SchemaError
 from stlgan.progress import Progress
 from stlgan.runs import RunFolder
@@ -61,9 +62,17 @@ RUN_KIND = "adversarial"
 SELECTION_KEYS = LOOP_SELECTION_KEYS
 
 
-def load_adversarial_config(path: str | Path | None, overrides: Iterable[Override] = ()) -> AdversarialConfig:
-    """Read an adversarial config YAML file with dotted overrides (:func:`stlgan.config.load_config`)."""
-    return load_config(path, AdversarialConfig, overrides)
+def load_adversarial_config(
+    path: str | Path | None, overrides: Iterable[Override] = (), *, system: str | None = None
+) -> AdversarialConfig:
+    """Read an adversarial config YAML file with dotted overrides (:func:`stlgan.config.load_config`).
+
+    ``system``: a system name whose shipped defaults are the base layer under the file
+    (:func:`stlgan.config.defaults.command_config`); None: the model's own defaults only.
+    """
+    if system is None:
+        return load_config(path, AdversarialConfig, overrides)
+    return command_config("adversarial", system, path, overrides, model=AdversarialConfig)
 
 
 # ----------------------------------------------------------------------------- the entry point

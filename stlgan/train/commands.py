@@ -19,6 +19,7 @@ import numpy as np
 
 from stlgan.artifacts import check_output_target, note_input
 from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, load_config
+from stlgan.config.defaults import command_config
 from stlgan.data import Demonstrations, load_demonstrations
 from stlgan.envs import get_system
 from stlgan.envs.base import System
@@ -97,15 +98,34 @@ def demonstrations_for(system: System, path: str | Path) -> tuple[np.ndarray, np
     return env_pool, np.concatenate([ag, env_pool], axis=-1), positives if positives.shape[0] else None
 
 
-def policy_config(path: str | Path | None, overrides: Sequence[Any] = ()) -> PolicyConfig:
-    """PolicyConfig from a YAML file of its keys (or of an adversarial config's ``policy:`` section)."""
-    return load_config(path, PolicyConfig, list(overrides), section="policy")
+def policy_config(
+    path: str | Path | None,
+    overrides: Sequence[Any] = (),
+    *,
+    system: str | None = None,
+    command: str = "train-policy",
+) -> PolicyConfig:
+    """PolicyConfig: ``system``'s defaults for ``command`` (``"train-policy"`` or ``"finetune"``;
+    :mod:`stlgan.config.defaults`) < a YAML file of its keys (or of an adversarial config's
+    ``policy:`` section) < the overrides."""
+    return command_config(command, system, path, list(overrides), model=PolicyConfig, section="policy")
+
+
+def bc_config(
+    path: str | Path | None, overrides: Sequence[Any] = (), *, system: str | None = None
+) -> BCConfig:
+    """BCConfig: ``system``'s ``train-bc`` defaults < a YAML file of its keys < the overrides."""
+    return command_config("train-bc", system, path, list(overrides), model=BCConfig)
 
 
 def adversarial_config(
-    path: str | Path | None, overrides: Sequence[Any] = (), *, resume: bool = False
+    path: str | Path | None,
+    overrides: Sequence[Any] = (),
+    *,
+    resume: bool = False,
+    system: str | None = None,
 ) -> AdversarialConfig | None:
-    """The loop's config: the file (or the defaults) with the overrides; None on ``resume``
+    """The loop's config: ``system``'s defaults < the file < the overrides; None on ``resume``
     without a file (the run keeps its own; an ``("iterations", N)`` pair alone may extend it).
 
     Raises:
@@ -115,7 +135,7 @@ def adversarial_config(
         if any(isinstance(s, str) for s in overrides):
             raise ConfigError("--set on --resume: the run keeps its config (--iterations extends it)")
         return None
-    return load_adversarial_config(path, list(overrides))
+    return load_adversarial_config(path, list(overrides), system=system)
 
 
 def train_policy_file(
@@ -218,6 +238,15 @@ class DynamicsOptions:
             if getattr(self, f.name) is not None
         ]
 
+    def with_defaults(self, system: str) -> DynamicsOptions:
+        """These options, with the ones not given taken from ``system``'s ``learned-dynamics``
+        defaults (:mod:`stlgan.config.defaults`): a flag wins over the system's default."""
+        from stlgan.config.defaults import DynamicsDefaults, command_config
+
+        base = command_config("learned-dynamics", system, None, model=DynamicsDefaults)
+        given = {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+        return DynamicsOptions(**{**base.to_dict(), **given})
+
     def settings(self) -> dict[str, int]:
         """The given options other than ``refit_every``, as keyword arguments."""
         return {
@@ -279,9 +308,11 @@ def adversarial(
         )
     if given and resume:
         raise ConfigError(f"{', '.join(given)} on --resume: the run keeps its own settings")
+    if learned and not resume:  # the system's shipped defaults fill the flags left out
+        dynamics = dynamics.with_defaults(system.name)
     demos = load_demonstrations(demos_path)
-    if config is None and not resume:
-        config = AdversarialConfig()
+    if config is None and not resume:  # the system's shipped defaults (stlgan.config.defaults)
+        config = command_config("adversarial", system.name, None, model=AdversarialConfig)
     if add:
         if config is None:
             raise ConfigError("--add on --resume: the run's rules are fixed; start a new run to add rules")

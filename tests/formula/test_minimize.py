@@ -75,6 +75,34 @@ def test_removes_disjuncts_and_conjuncts_inside_a_disjunction(rng) -> None:
     assert result.mcr_after == result.mcr_before == 0.0
 
 
+def test_a_conjunct_budget_removes_the_least_useful_conjuncts_past_the_tolerance(rng) -> None:
+    signals, labels = _data(rng)
+    # A third conjunct that rejects a handful of the negatives the first one rejects, and no other.
+    x_breakers = np.flatnonzero((signals[:, :, 0] > 1.2).any(axis=1))
+    signals[x_breakers[:5], 0, 1] = -3.0
+    # and ten negatives that break both x and y: G (x < 1.2) alone is then the better classifier
+    y_breakers = np.flatnonzero((labels == -1) & (signals[:, :, 1].max(axis=1) <= 1.0))
+    signals[y_breakers[:10], 3, 0] = 1.5
+    formula = parse("G (x < 1.2) & F (y > 2) & G[0,0] (y > -2)")
+    free = minimize(formula, signals, NAMES, labels, tighten=False)
+    assert free.formula == parse("G (x < 1.2) & F (y > 2)") and free.over_budget == ()
+    budget = minimize(formula, signals, NAMES, labels, tighten=False, max_conjuncts=1)
+    assert budget.size_after.conjuncts == 1
+    # the one kept is the better classifier of the two left after the tolerance phase
+    alone = {
+        text: misclassification_rate(parse(text), signals, NAMES, labels)
+        for text in ("G (x < 1.2)", "F (y > 2)")
+    }
+    kept = min(alone, key=alone.get)
+    assert alone["G (x < 1.2)"] < alone["F (y > 2)"]
+    assert budget.formula == parse(kept)
+    assert budget.as_dict()["over_budget"] == [t for t in alone if t != kept]
+    assert budget.mcr_after == pytest.approx(alone[kept])
+    assert minimize(formula, signals, NAMES, labels, max_conjuncts=5).over_budget == ()
+    with pytest.raises(SchemaError, match="max_conjuncts must be an integer ≥ 1, got 0"):
+        minimize(formula, signals, NAMES, labels, max_conjuncts=0)
+
+
 @pytest.mark.parametrize(
     ("labels", "tolerance", "message"),
     [

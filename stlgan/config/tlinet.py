@@ -107,7 +107,7 @@ class _Structure(ConfigModel):
             robustness (only the sparse softmax stays smooth), so the accuracy being optimised is
             the formula's. ``false``: the reference's fully soft forward pass.
         init: ``search`` (default): each branch starts at the window, type and threshold that best
-            serves as a conjunct on the training data (:meth:`stlgan.nn.tlinet.TLINet.search_init`);
+            serves as a conjunct on the training data (:func:`stlgan.nn.tlinet_init.search_init`);
             ``random``: random windows and data-quantile thresholds only.
         dtype: ``float64`` (default) or ``float32``; every parameter and buffer uses it.
     """

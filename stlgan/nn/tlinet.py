@@ -20,7 +20,9 @@ and the outer operator ignores it. Each layer therefore returns, with its values
 The projection keeps ``a_outer + a_inner ≤ T`` so the outer window is never empty at t = 0.
 
 Projections (:meth:`TLINet.project_`) run in ``no_grad`` and edit parameters in place
-(``.data.copy_``; rebinding would detach them from the optimiser).
+(``.data.copy_``; rebinding would detach them from the optimiser). The initialisation (random,
+then from the data: normalisation, thresholds, the search placement of branches) is in
+:mod:`stlgan.nn.tlinet_init`.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import torch
 from torch import nn
 
 from stlgan.errors import SignalError
+from stlgan.nn import tlinet_init
 from stlgan.nn.config import TLINetConfig
 from stlgan.nn.smooth import (
     averaged_max,
@@ -46,8 +49,6 @@ from stlgan.nn.smooth import (
 
 #: Smallest |a| of a coordinate predicate (its threshold b/a must stay finite).
 MIN_GAIN = 1e-3
-#: The search initialisation looks at no more than this many traces (a random subset).
-SEARCH_TRACES = 2000
 #: Floor of the learned margin ε.
 MIN_EPSILON = 1e-5
 _DTYPES = {"float64": torch.float64, "float32": torch.float32}
@@ -361,232 +362,20 @@ class TLINet(nn.Module):
         self.reset_parameters(generator)
 
     # ----------------------------------------------------------------------------- initialisation
-    @torch.no_grad()
     def reset_parameters(self, generator: torch.Generator | None = None) -> None:
-        """Random initial parameters (windows as the reference: t1 ∈ [0, T/2), t2 ∈ [T/2, T])."""
+        """Random initial parameters (:func:`stlgan.nn.tlinet_init.reset_parameters`)."""
+        tlinet_init.reset_parameters(self, generator)
 
-        def uniform(shape: Sequence[int] | torch.Size, low: float = 0.0, high: float = 1.0) -> torch.Tensor:
-            return low + (high - low) * torch.rand(tuple(shape), generator=generator, dtype=self.dtype)
-
-        horizon = float(self.horizon)
-        for layer in self.temporal:
-            # Half the windows wide (t1 ∈ [0, T/4), t2 ∈ [3T/4, T]), half anywhere (two sorted
-            # uniform points): a window only moves through its edge samples, so an interval such
-            # as [0, 8] in T = 24 must be near its place from the start. (Reference: t1 ∈ [0, T/2),
-            # t2 ∈ [T/2, T], which never starts a short early or late window.)
-            n = layer.t1.shape[0]
-            wide = torch.rand(n, generator=generator, dtype=self.dtype) < 0.5
-            ends = torch.sort(uniform((n, 2), 0.0, horizon), dim=1).values
-            layer.t1.data.copy_(torch.where(wide, uniform((n,), 0.0, horizon / 4), ends[:, 0]))
-            layer.t2.data.copy_(torch.where(wide, uniform((n,), 0.75 * horizon, horizon), ends[:, 1]))
-            if layer.learned_type:
-                layer.kappa.data.copy_(uniform(layer.kappa.shape))
-        for boolean in self.boolean:
-            boolean.p.data.copy_(uniform(boolean.p.shape))
-            if boolean.learned_type:
-                boolean.kappa.data.copy_(uniform(boolean.kappa.shape))
-        pred = self.predicates
-        if pred.kind == "coordinate":
-            pred.a.data.copy_(torch.tensor(_alternating_signs(pred.coords.tolist()), dtype=self.dtype))
-            pred.b.data.copy_(pred.a * uniform(pred.b.shape, -1.0, 1.0))
-        else:
-            a = torch.randn(pred.a.shape, generator=generator, dtype=self.dtype)
-            pred.a.data.copy_(a / a.norm(dim=1, keepdim=True))
-            pred.b.data.copy_(uniform(pred.b.shape, -1.0, 1.0))
-        self.project_(generator)
-
-    @torch.no_grad()
     def fit_data(
         self,
         features: torch.Tensor,
         generator: torch.Generator | None = None,
         labels: torch.Tensor | None = None,
     ) -> None:
-        """Data-driven initialisation from training features ``[N, T+1, D]`` (and labels ``[N]``).
-
-        Sets the normalisation (when ``config.normalize``: offset = per-feature median, scale =
-        interquartile range / 1.349, a robust standard deviation; 1 where that is 0) and puts each
-        predicate's threshold at a random quantile in [0.1, 0.9] of its feature (or of ``aᵀŷ``), so
-        that every predicate starts out splitting the data rather than being constant. With labels
-        and ``config.init == "search"`` the branches are then placed by :meth:`search_init`.
-        """
-        features = features.to(self.dtype)
-        flat = features.reshape(-1, features.shape[-1])
-        pred = self.predicates
-        if self.config.normalize:
-            q = torch.quantile(flat, torch.tensor([0.25, 0.5, 0.75], dtype=self.dtype), dim=0)
-            scale = (q[2] - q[0]) / 1.349
-            fallback = flat.std(dim=0)
-            scale = torch.where(
-                scale > 1e-12, scale, torch.where(fallback > 1e-12, fallback, torch.ones_like(scale))
-            )
-            pred.offset.data.copy_(q[1])
-            pred.scale.data.copy_(scale)
-        y = pred.normalise(flat)
-        levels = 0.1 + 0.8 * torch.rand(pred.n_modules, generator=generator, dtype=self.dtype)
-        values = y[:, pred.coords] if pred.kind == "coordinate" else y @ pred.a.T  # [S, P]
-        thresholds = torch.stack([torch.quantile(values[:, i], levels[i]) for i in range(pred.n_modules)])
-        pred.b.data.copy_(thresholds * pred.a if pred.kind == "coordinate" else thresholds)
-        self.project_(generator)
-        if labels is not None and self.config.init == "search":
-            self.search_init(features, labels, generator)
-
-    @torch.no_grad()
-    def search_init(
-        self, features: torch.Tensor, labels: torch.Tensor, generator: torch.Generator | None = None
-    ) -> None:
-        """Place each branch (windows, types, threshold) where it best serves as a conjunct.
-
-        Gradients move a window only through its edge samples and a type only as a whole, so a
-        random start often sits in a poor local optimum (``F[0,20] (d_g1 < 0.09)`` for
-        ``F[0,8] (d_g1 < 0.5)``). For a coordinate predicate on feature ``c`` with sign ``s``, a
-        candidate is a type (F/G, or the layer's fixed type) and a window ``[a, b]`` from a grid
-        per temporal level; its value per trace is the candidate's temporal operators applied to
-        ``s·ŷ_c`` with exact max/min (thresholding commutes with them, so the branch holds iff
-        that value exceeds θ), its threshold the 2 % quantile of the value over the positives (98 %
-        of them satisfy it), and its score the weighted share of negatives it rejects. Branches are
-        assigned greedily, best first, and the negatives a chosen branch rejects lose weight
-        (×0.2), so later branches look for what is still unexplained (a set cover). The first
-        Boolean layer starts with the useful branches selected (p = 0.7, others 0.3) and leaning to
-        ∧; with several modules in that layer, :meth:`_search_disjuncts` builds a DNF instead.
-        Coordinate predicates only; the training that follows refines everything.
-        """
-        pred = self.predicates
-        if pred.kind != "coordinate":
-            return
-        if features.shape[0] > SEARCH_TRACES:  # bounded time and memory: a random subset decides
-            keep = torch.randperm(features.shape[0], generator=generator)[:SEARCH_TRACES]
-            features, labels = features[keep], labels[keep]
-        positive, negative = labels > 0, labels < 0
-        if int(positive.sum()) < 2 or int(negative.sum()) < 1:
-            return
-        y = pred.normalise(features.to(self.dtype))  # [N, L, D]
-        specs = self._candidate_specs()
-        cache: dict[tuple[int, bool], torch.Tensor] = {}
-
-        def values(i: int) -> torch.Tensor:
-            """``v [N, K]``: every candidate's temporal operators applied to ``s·ŷ_c``."""
-            key = (int(pred.coords[i]), float(pred.a[i]) > 0)
-            if key not in cache:
-                x = y[..., key[0]] if key[1] else -y[..., key[0]]
-                cache[key] = _candidate_values(x, specs, self.horizon)
-            return cache[key]
-
-        if self.boolean[0].p.shape[0] > 1:
-            self._search_disjuncts(values, specs, positive, negative, generator)
-            return
-        weights = negative.to(self.dtype)
-        free = list(range(pred.n_modules))
-        useful = torch.zeros(pred.n_modules, dtype=torch.bool)
-        while free:
-            best = None
-            for i in free:
-                v = values(i)  # [N, K]
-                theta = torch.quantile(v[positive], 0.02, dim=0)  # [K]
-                rejected = (v <= theta).to(self.dtype)  # [N, K]
-                scores = (weights[:, None] * rejected).sum(0) / weights.sum().clamp_min(1e-12)
-                k = int(scores.argmax())
-                if best is None or float(scores[k]) > best[0]:
-                    best = (float(scores[k]), i, specs[k], float(theta[k]), rejected[:, k])
-            if best is None:  # unreachable: there is always a candidate
-                return
-            score, i, spec, chosen_theta, rejected = best
-            free.remove(i)
-            useful[i] = score > 0.05
-            self._apply_spec(i, spec, chosen_theta)
-            weights = weights * torch.where(rejected > 0, 0.2, 1.0)
-        first = self.boolean[0]
-        first.p.data.copy_(torch.where(useful, 0.7, 0.3).to(self.dtype).expand_as(first.p))
-        if first.learned_type:
-            first.kappa.data.fill_(0.3)
-        self.project_(generator)
-
-    def _candidate_specs(self) -> list[tuple[tuple[bool, int, int], ...]]:
-        """Candidate (is_F, start, end) per temporal level, innermost first, from a window grid.
-
-        Nested candidates respect the projection (``a_outer + a_inner ≤ T − 1``) and read the inner
-        operator only where it is defined (outer end ≤ ``T − a_inner``).
-        """
-        horizon = self.horizon
-        kinds = [
-            {"learned": (True, False), "F": (True,), "G": (False,)}[layer.kind] for layer in self.temporal
-        ]
-        steps = 8 if len(self.temporal) == 1 else 6
-        grid = sorted({round(horizon * k / steps) for k in range(steps + 1)})
-        windows = [(a, b) for a in grid for b in grid if b > a] or [(0, horizon)]
-        if len(self.temporal) == 1:
-            return [((f, a, b),) for f in kinds[0] for a, b in windows]
-        specs: list[tuple[tuple[bool, int, int], ...]] = []
-        for f1 in kinds[0]:
-            for a1, b1 in windows:
-                for f2 in kinds[1]:
-                    for a2, b2 in windows:
-                        end = min(b2, horizon - a1)
-                        if a1 + a2 <= horizon - 1 and end >= a2:
-                            specs.append(((f1, a1, b1), (f2, a2, end)))
-        return specs
-
-    def _apply_spec(self, i: int, spec: tuple[tuple[bool, int, int], ...], theta: float) -> None:
-        """Set branch ``i`` to a candidate: windows, types (κ 0.8 / 0.2 if learned), threshold."""
-        for layer, (is_f, a, b) in zip(self.temporal, spec, strict=True):
-            layer.t1.data[i] = float(a)
-            layer.t2.data[i] = float(b)
-            if layer.learned_type:
-                layer.kappa.data[i] = 0.8 if is_f else 0.2
-        self.predicates.b.data[i] = theta  # s·ŷ > θ: with a = s, r = a·ŷ − b
-
-    @torch.no_grad()
-    def _search_disjuncts(self, values, specs, positive, negative, generator) -> None:
-        """:meth:`search_init` for a first Boolean layer of several modules (a DNF).
-
-        Sequential covering: module j is built as a conjunction over the positives that earlier
-        modules do not cover yet. Branches are added greedily by FOIL gain
-        ``p1·(log((p1+1)/(p1+n1+2)) − log((p0+1)/(p0+n0+2)))`` (p, n: positives and negatives still
-        accepted, before/after the candidate) over thresholds at the 5 %..95 % quantiles of ``v``,
-        until no candidate gains; the positives the conjunction accepts are then covered. The
-        modules start as ∧ (κ = 0.3) and the layer above as ∨ over them (κ = 0.7, p = 0.7).
-        """
-        pred, first = self.predicates, self.boolean[0]
-        levels = torch.linspace(0.05, 0.95, 19, dtype=self.dtype)
-        free = list(range(pred.n_modules))
-        uncovered = positive.clone()
-        selected = torch.zeros(first.p.shape, dtype=torch.bool)
-        for j in range(first.p.shape[0]):
-            pos_alive, neg_alive = uncovered.clone(), negative.clone()
-            while free and int(neg_alive.sum()) > 0 and int(pos_alive.sum()) > 0:
-                p0, n0 = float(pos_alive.sum()), float(neg_alive.sum())
-                before = math.log((p0 + 1) / (p0 + n0 + 2))
-                best = None
-                for i in free:
-                    v = values(i)  # [N, K]
-                    theta = torch.quantile(v, levels, dim=0)  # [Lv, K]
-                    keep = v[:, None, :] > theta[None]  # [N, Lv, K]
-                    p1 = (keep & pos_alive[:, None, None]).sum(0).to(self.dtype)
-                    n1 = (keep & neg_alive[:, None, None]).sum(0).to(self.dtype)
-                    gain = p1 * (torch.log((p1 + 1) / (p1 + n1 + 2)) - before)
-                    lv, k = divmod(int(gain.argmax()), gain.shape[1])
-                    if best is None or float(gain[lv, k]) > best[0]:
-                        best = (float(gain[lv, k]), i, specs[k], float(theta[lv, k]), keep[:, lv, k])
-                if best is None or best[0] <= 1.0:
-                    break
-                _, i, spec, chosen_theta, keep = best
-                free.remove(i)
-                selected[j, i] = True
-                self._apply_spec(i, spec, chosen_theta)
-                pos_alive, neg_alive = pos_alive & keep, neg_alive & keep
-            if bool(selected[j].any()):
-                uncovered &= ~pos_alive
-        # Rows must differ so that the modules can specialise.
-        jitter = 0.2 * torch.rand(first.p.shape, generator=generator, dtype=self.dtype) - 0.1
-        first.p.data.copy_(torch.where(selected, 0.7, 0.3).to(self.dtype) + jitter)
-        if first.learned_type:
-            first.kappa.data.fill_(0.3)
-        if len(self.boolean) > 1:
-            second = self.boolean[1]
-            second.p.data.fill_(0.7)
-            if second.learned_type:
-                second.kappa.data.fill_(0.7)
-        self.project_(generator)
+        """Data-driven initialisation from features ``[N, T+1, D]`` (and labels ``[N]``):
+        normalisation, thresholds inside the data, and with labels and ``init: search`` the
+        branches placed by a search (:func:`stlgan.nn.tlinet_init.fit_data`)."""
+        tlinet_init.fit_data(self, features, generator, labels)
 
     # ------------------------------------------------------------------------------------ forward
     def check_signals(self, signals: torch.Tensor) -> torch.Tensor:
@@ -664,37 +453,6 @@ class TLINet(nn.Module):
         return [layer.p for layer in self.boolean]
 
 
-def _candidate_values(x: torch.Tensor, specs: Sequence[tuple[tuple[bool, int, int], ...]], horizon: int):
-    """Exact values ``[N, K]`` of the candidates' temporal operators at t = 0 on traces ``x [N, L]``."""
-    columns = []
-    inner_cache: dict[tuple[bool, int, int], torch.Tensor] = {}
-    for spec in specs:
-        if len(spec) == 1:
-            is_f, a, b = spec[0]
-            window = x[:, a : b + 1]
-            columns.append(window.amax(1) if is_f else window.amin(1))
-            continue
-        inner, (is_f, a, b) = spec
-        if inner not in inner_cache:  # the inner operator at every start time, cut at the end
-            f1, a1, b1 = inner
-            pad = torch.full((x.shape[0], b1), -math.inf if f1 else math.inf, dtype=x.dtype)
-            windows = torch.cat([x, pad], 1).unfold(1, b1 + 1, 1)[..., a1:]  # [N, L, b1 − a1 + 1]
-            inner_cache[inner] = windows.amax(-1) if f1 else windows.amin(-1)
-        trace = inner_cache[inner][:, a : b + 1]
-        columns.append(trace.amax(1) if is_f else trace.amin(1))
-    return torch.stack(columns, 1)
-
-
 def _straight_through(forward_value: torch.Tensor, surrogate: torch.Tensor) -> torch.Tensor:
     """``forward_value`` in the forward pass, the gradient of ``surrogate`` in the backward pass."""
     return forward_value.to(surrogate.dtype) + (surrogate - surrogate.detach())
-
-
-def _alternating_signs(coords: list[int]) -> list[float]:
-    """+1 for the first module on a feature, −1 for the second, +1 for the third, ..."""
-    seen: dict[int, int] = {}
-    signs = []
-    for c in coords:
-        signs.append(1.0 if seen.get(c, 0) % 2 == 0 else -1.0)
-        seen[c] = seen.get(c, 0) + 1
-    return signs

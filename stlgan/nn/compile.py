@@ -35,7 +35,9 @@ one smooth min/max. It changes no value: ``SSmin(x) = −SSM(−x)`` holds exact
 ``F ¬φ`` (De Morgan's laws, ``¬(x ≤ 4)`` vs ``x > 4``) give the same numbers. ``¬`` stays only above
 ``Until`` (it has no dual in the language), where it is the negation of the smooth value — sound too.
 
-Constants ``true``/``false`` are absorbed at compile time (``φ ∧ true = φ``, ``F true = true``,
+The formula is lowered to the small torch-free IR of :mod:`stlgan.formula.ir` (predicates bound to
+rows of one matrix, ∧/∨ flattened); this module evaluates that IR in torch. Constants
+``true``/``false`` are absorbed at compile time (``φ ∧ true = φ``, ``F true = true``,
 ``φ U false = false``, …) so no infinity enters the smooth path. A formula that is constant
 altogether evaluates to ``+inf``/``−inf`` in both modes, as the exact robustness does.
 
@@ -48,25 +50,14 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from torch import nn
 
 from stlgan.errors import EvaluationError, SchemaError, SignalError
-from stlgan.formula.ast import (
-    Always,
-    And,
-    Const,
-    Eventually,
-    Formula,
-    Implies,
-    Not,
-    Or,
-    Predicate,
-    Until,
-)
+from stlgan.formula import ir
+from stlgan.formula.ast import Always, Eventually, Formula, Until
 from stlgan.formula.edit import negation_normal_form
 from stlgan.nn.smooth import DEFAULT_BETA, binary_softmax_max, minimum_beta_h, sliding_windows
 
@@ -74,149 +65,6 @@ __all__ = ["CompiledFormula", "compile_formula"]
 
 #: Every operator's βh is at least this factor times the sound minimum for its operand count.
 SOUNDNESS_MARGIN = 1.05
-
-
-# --------------------------------------------------------------------------------------------
-# The compiled tree: a small IR with constants absorbed and predicates bound to matrix rows
-
-
-@dataclass(frozen=True)
-class _Const:
-    value: bool
-
-
-@dataclass(frozen=True)
-class _Pred:
-    index: int  # row of the predicate matrix: r = A[index]·y − c[index]
-
-
-@dataclass(frozen=True)
-class _Neg:
-    child: _Node
-
-
-@dataclass(frozen=True)
-class _Reduce:
-    is_max: bool  # True: ∨ (max), False: ∧ (min)
-    operands: tuple[_Node, ...]
-
-
-@dataclass(frozen=True)
-class _Window:
-    is_max: bool  # True: F, False: G
-    child: _Node
-    start: int
-    end: int | None  # None: to the end of the signal
-
-
-@dataclass(frozen=True)
-class _Until:
-    left: _Node
-    right: _Node
-    start: int
-    end: int | None
-
-
-_Node = _Const | _Pred | _Neg | _Reduce | _Window | _Until
-_TRUE, _FALSE = _Const(True), _Const(False)
-
-
-class _Builder:
-    """Formula → IR: binds predicates to rows ``(a, c)`` with ``r = a·y − c`` and folds constants."""
-
-    def __init__(self, columns: dict[str, int]):
-        self.columns = columns
-        self.rows: dict[tuple[tuple[float, ...], float], int] = {}
-
-    def predicate(self, node: Predicate) -> _Node:
-        coefficients = [0.0] * len(self.columns)
-        sign = 1.0 if node.is_greater else -1.0  # b − aᵀy = (−a)ᵀy − (−b)
-        for coef, name in node.terms:
-            coefficients[self.columns[name]] = sign * float(coef)
-        key = (tuple(coefficients), sign * float(node.bound))
-        return _Pred(self.rows.setdefault(key, len(self.rows)))
-
-    def build(self, node: Formula) -> _Node:
-        match node:
-            case Const(value=value):
-                return _Const(bool(value))
-            case Predicate():
-                return self.predicate(node)
-            case Not(child=child):
-                return _negate(self.build(child))
-            case And(operands=operands):
-                return _reduce(False, [self.build(o) for o in operands])
-            case Or(operands=operands):
-                return _reduce(True, [self.build(o) for o in operands])
-            case Implies(left=left, right=right):
-                return _reduce(True, [_negate(self.build(left)), self.build(right)])
-            case Always(child=child, interval=interval) | Eventually(child=child, interval=interval):
-                inner = self.build(child)
-                if isinstance(inner, _Const):  # G/F of a constant is that constant
-                    return inner
-                start, end = (0, None) if interval is None else (interval.start, interval.end)
-                return _Window(isinstance(node, Eventually), inner, start, end)
-            case Until(left=left, right=right, interval=interval):
-                start, end = (0, None) if interval is None else (interval.start, interval.end)
-                return _until(self.build(left), self.build(right), start, end)
-            case _:
-                raise TypeError(f"unknown formula node {type(node).__name__}")
-
-
-def _negate(node: _Node) -> _Node:
-    if isinstance(node, _Const):
-        return _Const(not node.value)
-    if isinstance(node, _Neg):
-        return node.child
-    return _Neg(node)
-
-
-def _reduce(is_max: bool, operands: list[_Node]) -> _Node:
-    """n-ary ∧/∨ with constants folded and nested operators of the same kind flattened."""
-    absorbing, neutral = _Const(is_max), _Const(not is_max)  # ∨: true absorbs; ∧: false absorbs
-    flat: list[_Node] = []
-    for operand in operands:
-        if operand == absorbing:
-            return absorbing
-        if operand == neutral:
-            continue
-        if isinstance(operand, _Reduce) and operand.is_max == is_max:
-            flat.extend(operand.operands)
-        else:
-            flat.append(operand)
-    if not flat:
-        return neutral
-    if len(flat) == 1:
-        return flat[0]
-    return _Reduce(is_max, tuple(flat))
-
-
-def _until(left: _Node, right: _Node, start: int, end: int | None) -> _Node:
-    """``left U[start,end] right`` with constant operands folded (from the exact rule).
-
-    ``φ U false = false``; ``true U ψ = F ψ``; ``false U[0,b] ψ = ψ`` (only t' = t has an empty
-    prefix) and ``false`` when a > 0; ``φ U[0,b] true = true`` and ``φ U[a,b] true = G[0,a−1] φ``
-    (the running minimum is largest at the first witness step t + a).
-    """
-    if right == _FALSE:
-        return _FALSE
-    if left == _TRUE:
-        return _Window(True, right, start, end) if not isinstance(right, _Const) else right
-    if left == _FALSE:
-        return right if start == 0 else _FALSE
-    if right == _TRUE:
-        if start == 0:
-            return _TRUE
-        return _Window(False, left, 0, start - 1) if not isinstance(left, _Const) else left
-    return _Until(left, right, start, end)
-
-
-def _horizon(node: Formula) -> int:
-    """Steps after t that ``node`` reads at most, counting unbounded operators as 0."""
-    own = 0
-    if isinstance(node, Always | Eventually | Until) and node.interval is not None:
-        own = node.interval.end
-    return own + max((_horizon(child) for child in node.children()), default=0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -277,12 +125,12 @@ class CompiledFormula(nn.Module):
         self.beta = beta
         self.h = float(h)
         self.temperature = 1.0
-        self.horizon_needed = _horizon(formula)
+        self.horizon_needed = ir.horizon_steps(formula)
         self.unbounded = any(
             isinstance(n, Always | Eventually | Until) and n.interval is None for n in formula.walk()
         )
 
-        builder = _Builder({name: i for i, name in enumerate(names)})
+        builder = ir.Builder({name: i for i, name in enumerate(names)})
         self._root = builder.build(negation_normal_form(formula))
         rows = sorted(builder.rows.items(), key=lambda item: item[1])
         coefficients = torch.tensor([list(a) for (a, _), _ in rows], dtype=dtype).reshape(
@@ -341,7 +189,7 @@ class CompiledFormula(nn.Module):
         batch, length, _ = x.shape
         self._check_defined(length)
         last = length - 1
-        if isinstance(self._root, _Const):
+        if isinstance(self._root, ir.Const):
             value = np.inf if self._root.value else -np.inf
             out = torch.full((batch, length if trace else 1), value, dtype=x.dtype, device=x.device)
             out = out + 0.0 * x[:, :1, 0]  # attached to the signals (zero gradient): a loss can backprop
@@ -405,28 +253,11 @@ class CompiledFormula(nn.Module):
         if self.beta is not None:
             base = self.beta
         else:
-            longest = _longest_operands(self._root, length)
+            longest = ir.longest_operands(self._root, length)
             base = max(DEFAULT_BETA, _sound_beta_h(longest) / self.h)
         return base * self.temperature
 
 
-def _longest_operands(node: _Node, length: int) -> int:
-    """The most operands any one smooth min/max of ``node`` reduces over, on ``length`` samples."""
-    match node:
-        case _Const() | _Pred():
-            own = 1
-        case _Neg(child=child):
-            return _longest_operands(child, length)
-        case _Reduce(operands=operands):
-            own = len(operands)
-        case _Window(start=start, end=end) | _Until(start=start, end=end):
-            own = min(length, (length - start) if end is None else (end - start + 1))
-    children = [getattr(node, name) for name in ("child", "left", "right") if hasattr(node, name)]
-    children += list(getattr(node, "operands", ()))
-    return max([own, *(_longest_operands(c, length) for c in children)])
-
-
-# --------------------------------------------------------------------------------------------
 # Evaluation: demand-driven, batch-first [B, steps] tensors, smooth or exact reductions
 
 
@@ -448,7 +279,7 @@ class _Evaluator:
         self.hard = hard
         self.beta = beta
         self.h = h
-        self.cache: dict[tuple[_Node, int, int], torch.Tensor] = {}
+        self.cache: dict[tuple[ir.Node, int, int], torch.Tensor] = {}
 
     # --- reductions: the only place where smooth and exact differ --------------------------
 
@@ -476,7 +307,7 @@ class _Evaluator:
 
     # --- nodes --------------------------------------------------------------------------------
 
-    def values(self, node: _Node, lo: int, hi: int) -> torch.Tensor:
+    def values(self, node: ir.Node, lo: int, hi: int) -> torch.Tensor:
         key = (node, lo, hi)
         cached = self.cache.get(key)
         if cached is None:
@@ -484,20 +315,20 @@ class _Evaluator:
             self.cache[key] = cached
         return cached
 
-    def _compute(self, node: _Node, lo: int, hi: int) -> torch.Tensor:
+    def _compute(self, node: ir.Node, lo: int, hi: int) -> torch.Tensor:
         match node:
-            case _Pred(index=index):
+            case ir.Pred(index=index):
                 return self.predicates[:, lo : hi + 1, index]
-            case _Neg(child=child):
+            case ir.Neg(child=child):
                 return -self.values(child, lo, hi)
-            case _Reduce(is_max=is_max, operands=operands):
+            case ir.Reduce(is_max=is_max, operands=operands):
                 stacked = torch.stack([self.values(o, lo, hi) for o in operands], dim=-1)
                 return self.reduce(is_max, stacked, None, len(operands))
-            case _Window():
+            case ir.Window():
                 return self._window(node, lo, hi)
-            case _Until():
+            case ir.Until():
                 return self._until(node, lo, hi)
-            case _Const():  # absorbed at compile time; only a constant root gets here
+            case ir.Const():  # absorbed at compile time; only a constant root gets here
                 raise TypeError("constants are folded before evaluation")
         raise TypeError(f"unknown IR node {type(node).__name__}")
 
@@ -518,7 +349,7 @@ class _Evaluator:
             return values
         return torch.cat([values, values.new_zeros(values.shape[0], missing)], dim=-1)
 
-    def _window(self, node: _Window, lo: int, hi: int) -> torch.Tensor:
+    def _window(self, node: ir.Window, lo: int, hi: int) -> torch.Tensor:
         """G/F: min/max of the child over ``[t+a, min(t+b, T)]`` for ``t = lo..hi``."""
         start, end = self._bounds(node.start, node.end, lo)
         steps = hi - lo + 1
@@ -540,7 +371,7 @@ class _Evaluator:
             result = self.reduce(node.is_max, windows, None if bool(inside.all()) else inside, width)
         return self._pad_steps(result, steps)
 
-    def _until(self, node: _Until, lo: int, hi: int) -> torch.Tensor:
+    def _until(self, node: ir.Until, lo: int, hi: int) -> torch.Tensor:
         """``max_{t' ∈ [t+a, min(t+b,T)]} min(r(ψ,t'), min_{t ≤ t'' < t'} r(φ,t''))``, smoothed."""
         start, end = self._bounds(node.start, node.end, lo)
         steps = hi - lo + 1

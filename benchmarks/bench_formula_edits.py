@@ -19,9 +19,9 @@ from pathlib import Path
 
 _MEASURE = r"""
 import json, sys, time
-from stlgan.formula.parser import parse, _lark
+from stlgan.formula.parser import parse
 from stlgan.formula.edit import simplify
-_lark()  # the parser tables, built once, are not what is measured
+parse("true")  # the parser tables, built once, are not what is measured
 text = " & ".join(f"(x_{i % 7} < {i})" for i in range(int(sys.argv[1])))
 started = time.perf_counter(); formula = parse(text); parsed = time.perf_counter()
 simplify(formula); done = time.perf_counter()

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import stlgan.data as data_module
+import stlgan.data.npz as npz_module
 from stlgan.data import Demonstrations, concatenate, load_demonstrations, save_demonstrations
 from stlgan.errors import SchemaError
 
@@ -377,7 +378,7 @@ def test_names_the_grammar_allows_are_accepted() -> None:
 
 
 def test_a_huge_text_member_is_refused_before_it_is_read(tmp_path, monkeypatch) -> None:
-    monkeypatch.setattr(data_module, "MAX_TEXT_MEMBER_BYTES", 1000)
+    monkeypatch.setattr(npz_module, "MAX_TEXT_MEMBER_BYTES", 1000)  # read where the loader reads it
     arrays = good_arrays()
     arrays["meta"] = np.array('{"note": "' + "x" * 2000 + '"}')
     path = write(tmp_path, **arrays)

@@ -62,13 +62,13 @@ def test_upper_bounds_are_the_always_conjuncts_that_cap_the_signal():
 
 def test_formula_lines_wrap_between_conjuncts_and_summarise_the_rest():
     formula = parse(" & ".join(f"G[0,{k}] (p_x < {k})" for k in range(1, 41)))
-    lines = plots._formula_lines(formula, 60)
+    lines = plots.figure.formula_lines(formula, 60)
     assert len(lines) == plots.MAX_FORMULA_LINES
     assert all(len(line) <= 60 for line in lines)
     shown = " ".join(lines[:-1]).count("□")
     assert lines[-1] == f"… and {40 - shown} more conjuncts"
     short = parse("G[0,3] (p_x < 1) & F[0,2] (p_y > 2)")
-    assert plots._formula_lines(short, 200) == [to_string(short, "unicode")]
+    assert plots.figure.formula_lines(short, 200) == [to_string(short, "unicode")]
 
 
 def _texts(fig):
@@ -98,12 +98,12 @@ def test_driving_figure_has_speed_panels_with_the_formulas_limit(driving_demos):
         assert "t" in _texts(fig) and "s" in _texts(fig)
         assert to_string(limit, "unicode") in _texts(fig)
     finally:
-        plots._pyplot().close(fig)
+        plots.figure.pyplot().close(fig)
     plain = plots.demonstrations_figure(driving_demos, get_system("driving"), n=2)
     try:
         assert all(not ax.collections for ax in plain.axes) and not plain.texts
     finally:
-        plots._pyplot().close(plain)
+        plots.figure.pyplot().close(plain)
 
 
 def test_navigation_figure_fills_its_grid_and_carries_the_formula():
@@ -117,7 +117,7 @@ def test_navigation_figure_fills_its_grid_and_carries_the_formula():
         assert "learned formula:" in _texts(fig)
         assert to_string(formula, "unicode") in _texts(fig)
     finally:
-        plots._pyplot().close(fig)
+        plots.figure.pyplot().close(fig)
 
 
 def _write_run(folder, records, *, kind="adversarial", best=None):
@@ -175,7 +175,7 @@ def test_run_figure_draws_the_per_iteration_curves(tmp_path):
         assert any("adversarial run on navigation, seed 3, 3 iterations" in t for t in texts)
         assert plots.SELECTION_NOTES["dtw"] in texts
     finally:
-        plots._pyplot().close(fig)
+        plots.figure.pyplot().close(fig)
 
 
 def test_run_figure_refuses_what_has_no_curves(tmp_path):

@@ -22,7 +22,7 @@ A new system subclasses :class:`System`, sets the class attributes and implement
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch
@@ -32,6 +32,9 @@ from stlgan.formula.ast import Formula
 
 #: ``progress(done, total)``: called as long work (expert generation) advances.
 ProgressCallback = Callable[[int, int], None]
+
+#: The ways :mod:`stlgan.plots` can draw a system's episodes (:attr:`System.figure`).
+FigureKind = Literal["features", "plane", "road"]
 
 
 class System:
@@ -47,6 +50,10 @@ class System:
         horizon: ``T``; trajectories have ``T + 1`` samples and ``T`` controls.
         dt: the time step in seconds (documentation and dynamics).
         control_low, control_high: the control box ``U`` as numpy arrays ``[m]``.
+        figure: how :mod:`stlgan.plots` draws episodes of the system: ``"features"`` (every
+            feature over time, the default), ``"plane"`` (paths in the plane among round goal and
+            obstacle regions of radius ``params()["radius"]``) or ``"road"`` (positions and speeds
+            over time, with a crosswalk at ``params()["crosswalk"]``).
     """
 
     name: ClassVar[str] = ""
@@ -57,6 +64,7 @@ class System:
     control_names: ClassVar[tuple[str, ...]] = ()
     horizon: ClassVar[int] = 0
     dt: ClassVar[float] = 1.0
+    figure: ClassVar[FigureKind] = "features"
     control_low: np.ndarray
     control_high: np.ndarray
 

@@ -108,6 +108,7 @@ class DrivingSystem(System):
     control_names = ("a_eg",)
     horizon = 57
     dt = 0.2
+    figure = "road"
 
     def __init__(self) -> None:
         self.control_low = np.array([-5.0])

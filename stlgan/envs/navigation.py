@@ -80,6 +80,7 @@ class NavigationSystem(System):
     control_names = ("v", "omega")
     horizon = 24
     dt = 0.5
+    figure = "plane"
 
     def __init__(
         self,

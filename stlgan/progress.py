@@ -1,18 +1,23 @@
 """One progress protocol for long work: ``progress(event)`` with a frozen :class:`ProgressEvent`.
 
-The adversarial loop, its learned-dynamics callbacks and the CLI speak this protocol. The
-trainers underneath (TLINet, the policy, behavioural cloning, PPO, the experts) report with the
-older positional shape ``callback(done, total[, metrics])``; :func:`stage_reporter` turns such a
-callback into events of one named stage, so every trainer's progress reaches a caller as events.
+Every long-running function of the library takes ``progress: Progress | None`` and calls it with
+events: the trainers (TLINet, the policy, behavioural cloning, PPO and GAIL), the experts that
+generate demonstrations, the adversarial loop and its learned-dynamics callbacks. A trainer
+reports its own phase (``"inference"``, ``"policy"`` ...); a caller that runs it as one stage of
+larger work passes it :func:`within`, which adds the caller's context (the loop's iteration) to
+every event.
 
 No torch and no stlgan imports here: any layer can report progress.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Protocol
+
+__all__ = ["Progress", "ProgressEvent", "report", "within"]
 
 
 @dataclass(frozen=True)
@@ -20,9 +25,12 @@ class ProgressEvent:
     """One step of long work.
 
     Attributes:
-        phase: what is running: the loop's ``"negatives"``, ``"inference"``, ``"policy"``,
-            ``"score"``, ``"done"`` (an iteration finished), or the learned-dynamics ``"dynamics"``
-            (a fit) and ``"selection"`` (choosing ``best/`` in the simulator).
+        phase: what is running. Trainers: ``"inference"`` (TLINet epochs), ``"policy"`` (policy
+            steps), ``"bc"`` (behavioural-cloning epochs), ``"ppo"`` (PPO timesteps), ``"gail"``
+            (GAIL timesteps); ``"expert"`` (demonstrations generated) and ``"episodes"``
+            (episodes recorded in a simulator). The adversarial loop adds ``"negatives"``,
+            ``"score"``, ``"done"`` (an iteration finished), and with learned dynamics
+            ``"dynamics"`` (a fit) and ``"selection"`` (choosing ``best/`` in the simulator).
         done: units of the phase finished so far (epochs, steps ...).
         total: units of the phase in all (``done == total``: the phase is over).
         iteration: the loop iteration, 0-based as in ``iter_000/`` and ``metrics.jsonl``; None
@@ -48,27 +56,31 @@ class Progress(Protocol):
     def __call__(self, event: ProgressEvent) -> None: ...
 
 
-def stage_reporter(
-    progress: Progress | None, phase: str, *, iteration: int | None = None, iterations: int | None = None
-) -> Callable[..., None] | None:
-    """A trainer's ``callback(done, total[, metrics])`` that reports ``phase`` events to ``progress``.
+def report(
+    progress: Progress | None, phase: str, done: int, total: int, metrics: Mapping[str, float] | None = None
+) -> None:
+    """Send ``ProgressEvent(phase, done, total, metrics=...)`` to ``progress`` (nothing when None)."""
+    if progress is not None:
+        progress(ProgressEvent(phase, int(done), int(total), metrics=dict(metrics or {})))
 
-    Only the numeric entries of the trainer's metrics are kept (they are what a bar can show).
-    Returns None when ``progress`` is None, so a trainer does no reporting work at all.
+
+def within(progress: Progress | None, **context: Any) -> Progress | None:
+    """``progress`` for a stage of larger work: each event gets the fields in ``context``.
+
+    ``within(progress, iteration=k, iterations=n)`` tags a trainer's events with the loop's
+    iteration. Returns None when ``progress`` is None, so the stage does no reporting work at all.
+
+    Raises:
+        TypeError: a key of ``context`` is not a :class:`ProgressEvent` field.
     """
     if progress is None:
         return None
+    names = {f.name for f in dataclasses.fields(ProgressEvent)}
+    unknown = sorted(set(context) - names)
+    if unknown:
+        raise TypeError(f"not ProgressEvent fields: {', '.join(unknown)}")
 
-    def callback(done: int, total: int, metrics: Mapping[str, Any] | None = None, *_: Any) -> None:
-        numbers = {
-            k: v
-            for k, v in (metrics or {}).items()
-            if isinstance(v, (int, float)) and not isinstance(v, bool)
-        }
-        progress(
-            ProgressEvent(
-                phase, int(done), int(total), iteration=iteration, iterations=iterations, metrics=numbers
-            )
-        )
+    def forward(event: ProgressEvent) -> None:
+        progress(dataclasses.replace(event, **context))
 
-    return callback
+    return forward

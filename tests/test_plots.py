@@ -221,9 +221,9 @@ def test_plot_command_draws_the_policys_speed_limit(cli, tmp_path, driving_demos
 
 def test_demo_figure_carries_the_learned_formula_and_the_success_rates(monkeypatch, tmp_path, capsys):
     """`stlgan demo` (tiny sizes): its figure gets 6 episodes, the learned formula and both rates."""
-    from stlgan.pipelines import demo as demo_pipeline
     from stlgan.cli.app import main
     from stlgan.formula import parse_file
+    from stlgan.pipelines import demo as demo_pipeline
 
     tiny_policy = {
         "steps": 2,

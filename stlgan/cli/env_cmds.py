@@ -93,7 +93,9 @@ def generate(
     size = DEFAULT_SIZES.get(system.name, 100) if n is None else n
     with _progress(f"generating {system.name}") as update:
         update(0, size + negatives)  # the bar's total from the start (not 0/?)
-        demos = generate_demonstrations(system, size, negatives=negatives, seed=seed, progress=update)
+        demos = generate_demonstrations(
+            system, size, negatives=negatives, seed=seed, progress=lambda e: update(e.done, e.total)
+        )
     from stlgan.data import save_demonstrations
 
     save_demonstrations(output, demos)

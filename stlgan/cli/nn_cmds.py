@@ -17,16 +17,18 @@ from stlgan.cli._options import Device, DeviceOpt, SetOpt, Style, check_device, 
 from stlgan.cli._progress import progress_log
 from stlgan.cli.app import app
 from stlgan.errors import ConfigError
+from stlgan.progress import ProgressEvent
 
 
 def _epoch_reporter(update: Any) -> Any:
-    """Adapt the shared bar to the trainer's ``progress(epoch, epochs, metrics)`` callback."""
+    """The shared bar fed by the trainer's ``"inference"`` progress events (one per epoch)."""
 
-    def on_epoch(epoch: int, epochs: int, metrics: dict[str, float]) -> None:
+    def on_epoch(event: ProgressEvent) -> None:
+        metrics = event.metrics
         info = f"loss {metrics.get('loss', float('nan')):.4f}"
         if "decoded_train_mcr" in metrics:
             info += f"  decoded MCR {100 * metrics['decoded_train_mcr']:.1f}%"
-        update(epoch, epochs, info)
+        update(event.done, event.total, info)
 
     return on_epoch
 

@@ -35,8 +35,8 @@ from stlgan.cli.app import app
 
 
 def _policy_progress(update: Any) -> Any:
-    """The policy trainer's ``progress(done, total, metrics)`` as the bar's text (the robustness)."""
-    return lambda done, total, m: update(done, total, f"robustness {m.get('robustness', float('nan')):+.3f}")
+    """The policy trainer's ``"policy"`` progress events on the bar, the robustness as its text."""
+    return lambda e: update(e.done, e.total, f"robustness {e.metrics.get('robustness', float('nan')):+.3f}")
 
 
 def _print_trained(result: dict[str, Any], as_json: bool) -> None:
@@ -215,7 +215,7 @@ def train_bc_cmd(
     with progress_log("behavioural cloning") as update:
         result = train_bc_file(
             system, demos_path, output, config=cfg, seed=seed, device=target,
-            progress=lambda done, total, m: update(done, total, f"mse {m['train_mse']:.4f}"),
+            progress=lambda e: update(e.done, e.total, f"mse {e.metrics['train_mse']:.4f}"),
         )  # fmt: skip
     if as_json:
         print(json.dumps(result, sort_keys=True))

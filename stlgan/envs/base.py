@@ -21,7 +21,6 @@ A new system subclasses :class:`System`, sets the class attributes and implement
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any, ClassVar, Literal
 
 import numpy as np
@@ -29,9 +28,7 @@ import torch
 
 from stlgan.errors import SchemaError, StlganError
 from stlgan.formula.ast import Formula
-
-#: ``progress(done, total)``: called as long work (expert generation) advances.
-ProgressCallback = Callable[[int, int], None]
+from stlgan.progress import Progress
 
 #: The ways :mod:`stlgan.plots` can draw a system's episodes (:attr:`System.figure`).
 FigureKind = Literal["features", "plane", "road"]
@@ -144,7 +141,7 @@ class System:
         """``n`` environment trajectories: ``[n, T+1, n_e]`` float64."""
         raise NotImplementedError
 
-    def expert(self, n: int, rng: np.random.Generator, progress: ProgressCallback | None = None):
+    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
         """``n`` expert demonstrations (labels +1) on fresh initial states and environments.
 
         Returns:

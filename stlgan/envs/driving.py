@@ -37,9 +37,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from stlgan.envs.base import ProgressCallback, System, check_count
+from stlgan.envs.base import System, check_count
 from stlgan.errors import StlganError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Implies, Interval, Predicate
+from stlgan.progress import Progress, report
 
 CROSSWALK = 40.0
 SPEED_LIMIT = 10.0
@@ -310,14 +311,13 @@ class DrivingSystem(System):
         raise StlganError(f"could not generate {todo.size} driving episodes that follow their behaviour")
 
     # ---------------------------------------------------------------- demonstrations
-    def expert(self, n: int, rng: np.random.Generator, progress: ProgressCallback | None = None):
+    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
         """``n`` expert episodes: the first half with a pedestrian, the rest without."""
         n = check_count(n)
         pedestrian = np.arange(n) < (n + 1) // 2
         kinds = np.full(n, BEHAVIOURS.index("expert"))
         demos = self._package(kinds, pedestrian, rng)
-        if progress is not None:
-            progress(n, n)
+        report(progress, "expert", n, n)
         return demos
 
     def negatives(self, n: int, rng: np.random.Generator):
@@ -326,7 +326,7 @@ class DrivingSystem(System):
         pedestrian = np.arange(n) < (n + 1) // 2
         return self._package(self._negative_kinds(pedestrian), pedestrian, rng)
 
-    def dataset(self, n: int, rng: np.random.Generator, progress: ProgressCallback | None = None):
+    def dataset(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
         """The paper's mixed data set: ``n`` episodes (a multiple of 4), a quarter each of
         {positive, negative} × {pedestrian, none}, in that order."""
         n = check_count(n)
@@ -339,8 +339,7 @@ class DrivingSystem(System):
         pedestrian = np.tile(np.repeat([True, False], q), 2)
         kinds = np.where(positive, BEHAVIOURS.index("expert"), self._negative_kinds(pedestrian))
         demos = self._package(kinds, pedestrian, rng)
-        if progress is not None:
-            progress(n, n)
+        report(progress, "expert", n, n)
         return demos
 
     def _negative_kinds(self, pedestrian: np.ndarray) -> np.ndarray:

@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from stlgan.envs.base import ProgressCallback, System, simulate
+from stlgan.envs.base import System, simulate
+from stlgan.progress import Progress, report
 
 
 @dataclass(frozen=True)
@@ -110,7 +111,7 @@ def optimise_controls(
     objective: Callable[[torch.Tensor], torch.Tensor] | None = None,
     settings: ExpertSettings | None = None,
     seed: int = 0,
-    progress: ProgressCallback | None = None,
+    progress: Progress | None = None,
 ) -> ExpertResult:
     """Optimise each episode's controls against ``system.true_formula`` (see the module docstring).
 
@@ -123,7 +124,7 @@ def optimise_controls(
         objective: ``features [B, T+1, D] -> [B]`` smooth robustness; the compiled true formula if None.
         settings: optimiser settings (defaults: :class:`ExpertSettings`).
         seed: seeds the restart noise.
-        progress: ``progress(done, total)`` as episodes finish their first round.
+        progress: ``"expert"`` events (episodes done of all) as episodes finish their first round.
 
     Returns:
         An :class:`ExpertResult`; ``success`` tells which episodes satisfy the formula.
@@ -151,8 +152,7 @@ def optimise_controls(
         for first in range(0, batch, settings.batch_size):
             rows = torch.arange(first, min(first + settings.batch_size, batch))
             optimiser.run(rows, optimiser.best_z[rows], settings.steps)
-            if progress is not None:
-                progress(int(rows[-1]) + 1, batch)
+            report(progress, "expert", int(rows[-1]) + 1, batch)
         generator = torch.Generator().manual_seed(seed)
         for _ in range(settings.restarts):
             todo = np.flatnonzero(optimiser.best_r < settings.target)

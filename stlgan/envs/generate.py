@@ -11,8 +11,9 @@ import dataclasses
 
 import numpy as np
 
-from stlgan.envs.base import ProgressCallback, System, check_count
+from stlgan.envs.base import System, check_count
 from stlgan.errors import StlganError
+from stlgan.progress import Progress
 
 
 def generate_demonstrations(
@@ -21,7 +22,7 @@ def generate_demonstrations(
     *,
     negatives: int = 0,
     seed: int = 0,
-    progress: ProgressCallback | None = None,
+    progress: Progress | None = None,
 ):
     """The demonstrations ``stlgan generate`` writes.
 
@@ -31,7 +32,7 @@ def generate_demonstrations(
             driving scenario) the total, split as that system documents.
         negatives: extra negatives (labelled −1) appended after the experts; not for mixed sets.
         seed: random seed.
-        progress: ``progress(done, total)``.
+        progress: receives the expert's :class:`~stlgan.progress.ProgressEvent` s.
 
     Returns:
         A :class:`stlgan.data.Demonstrations`; ``meta`` records the seed and sizes.

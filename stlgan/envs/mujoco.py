@@ -35,11 +35,12 @@ import numpy as np
 import torch
 
 from stlgan.envs._gym import GYM_IDS
-from stlgan.envs.base import ProgressCallback, System, check_count
+from stlgan.envs.base import System, check_count
 from stlgan.envs.mujoco_expert import expert_episodes, run_episodes
 from stlgan.envs.mujoco_expert_cache import get_expert
 from stlgan.errors import SchemaError, StlganError
 from stlgan.nn.dynamics import DynamicsModel, Transitions, fit_dynamics
+from stlgan.progress import Progress, within
 
 # ---------------------------------------------------------------------- the systems
 #: Episode length of the case studies (paper: truncated or padded to 50 steps).
@@ -138,7 +139,7 @@ class MujocoSystem(System):
         policy: Any,
         n: int,
         seed: int,
-        progress: ProgressCallback | None = None,
+        progress: Progress | None = None,
         initial_observations: np.ndarray | None = None,
     ):
         """Run an :class:`~stlgan.nn.policy.LSTMPolicy` for ``n`` episodes in the real MuJoCo environment.
@@ -212,7 +213,7 @@ class MujocoSystem(System):
         self,
         n: int,
         rng: np.random.Generator,
-        progress: ProgressCallback | None = None,
+        progress: Progress | None = None,
     ):
         """``n`` demonstrations of the cached PPO expert (trained first if the cache has none, or
         if :attr:`retrain` is set), recorded in the real simulator.
@@ -225,8 +226,9 @@ class MujocoSystem(System):
             self.name, cache_dir=self.cache_dir, retrain=self.retrain, train_more=self.train_more
         )
         self.retrain, self.train_more = False, None  # train once, not on every call
+        seed = int(rng.integers(2**31 - n))
         episodes = expert_episodes(
-            expert, n, self.horizon, seed=int(rng.integers(2**31 - n)), progress=progress
+            expert, n, self.horizon, seed=seed, progress=within(progress, phase="expert")
         )
         return self.episodes_to_demonstrations(
             episodes,

@@ -25,11 +25,10 @@ import torch
 from stlgan.artifacts import load_bundle, save_bundle
 from stlgan.envs._gym import gym_id, require_extra
 from stlgan.errors import ArtifactError, StlganError
+from stlgan.progress import Progress, report
 
 EXPERT_KIND = "stlgan.ppo-expert"
 
-#: ``progress(done, total)`` callback for long work.
-Progress = Callable[[int, int], None]
 
 #: SB3's VecNormalize defaults, reproduced when the expert acts outside SB3.
 _OBS_CLIP = 10.0
@@ -225,7 +224,7 @@ def train_expert(
         system_name: ``mujoco-pendulum`` or ``mujoco-reacher``.
         timesteps: training steps (default: :data:`EXPERT_SETTINGS`).
         seed: seeds PPO and the environment.
-        progress: called with ``(steps_done, timesteps)`` as training advances.
+        progress: ``"ppo"`` events (timesteps done of all) as training advances.
         start_from: continue training this expert (its policy and value weights and its
             observation statistics) for ``timesteps`` more steps; the reward statistics and
             Adam's moments start afresh.
@@ -244,7 +243,7 @@ def train_expert(
         def _on_step(self) -> bool:
             # every ~1000 steps, whatever the number of environments stepped per call
             if progress is not None and self.n_calls % max(1, 1000 // settings.n_envs) == 0:
-                progress(self.num_timesteps, total)
+                report(progress, "ppo", self.num_timesteps, total)
             return True
 
     started = time.perf_counter()
@@ -268,8 +267,7 @@ def train_expert(
         obs_stats.count = float(max(trained_before, 1))
     model.learn(total_timesteps=total, callback=_Report())
     obs_rms: Any = venv.obs_rms  # one RunningMeanStd for a Box observation
-    if progress is not None:
-        progress(total, total)
+    report(progress, "ppo", total, total)
     done = int(model.num_timesteps)  # whole rollouts: at least the ``total`` asked for
     info: dict[str, Any] = {
         "timesteps": trained_before + done,
@@ -333,7 +331,7 @@ def run_episodes(
         reset: called once before the first step (to reset a recurrent actor).
         initial_qstates: ``(qpos [n, nq], qvel [n, nv])``: start episode ``i`` from this MuJoCo
             state instead of the reset's random one (e.g. a demonstration's first state).
-        progress: called with ``(steps_done, horizon)``.
+        progress: ``"episodes"`` events (steps done of the horizon).
     """
     envs = [make_env(system_name) for _ in range(n)]
     obs0 = np.stack([env.reset(seed=seed + i)[0] for i, env in enumerate(envs)])
@@ -365,8 +363,7 @@ def run_episodes(
             if terminated:
                 alive[i] = False
                 lengths[i] = t + 1
-        if progress is not None:
-            progress(t + 1, horizon)
+        report(progress, "episodes", t + 1, horizon)
     for env in envs:
         env.close()
     return Episodes(observations, actions, rewards, lengths)

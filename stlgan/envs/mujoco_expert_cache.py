@@ -21,8 +21,9 @@ from pathlib import Path
 
 from stlgan.artifacts import atomic_write_json
 from stlgan.envs._gym import gym_id
-from stlgan.envs.mujoco_expert import EXPERT_KIND, PPOExpert, Progress, expert_episodes, train_expert
+from stlgan.envs.mujoco_expert import EXPERT_KIND, PPOExpert, expert_episodes, train_expert
 from stlgan.errors import ArtifactError, StlganError
+from stlgan.progress import Progress
 
 
 def default_cache_dir() -> Path:

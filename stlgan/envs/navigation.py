@@ -37,9 +37,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from stlgan.envs.base import ProgressCallback, System, check_count, simulate
+from stlgan.envs.base import System, check_count, simulate
 from stlgan.errors import StlganError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Interval, Predicate
+from stlgan.progress import Progress
 
 #: Region radius (goals and obstacle).
 RADIUS = 0.5
@@ -180,7 +181,7 @@ class NavigationSystem(System):
         switch_by = np.full((x_ag0.shape[0], 1), 7)
         return steer_towards(self, x_ag0, np.stack((g1, g2), axis=1), switch_by=switch_by)[1]
 
-    def expert(self, n: int, rng: np.random.Generator, progress: ProgressCallback | None = None):
+    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
         """``n`` expert demonstrations: per-episode control optimisation (see :mod:`stlgan.envs.experts`)."""
         from stlgan.envs.experts import optimise_controls
 

@@ -30,7 +30,7 @@ from stlgan.formula import Formula, parse_file, to_string
 from stlgan.formula.semantics import satisfied
 from stlgan.formula.size import FormulaSize, formula_size
 from stlgan.nn.policy import load_policy
-from stlgan.progress import Progress, stage_reporter
+from stlgan.progress import Progress
 from stlgan.runs import resolve_policy_path
 from stlgan.train.adversarial import run_adversarial
 
@@ -170,7 +170,7 @@ def run_demo(
     system = get_system(DEMO_SYSTEM)
     n_demos = int(settings["demos"])
     announce(1, STAGES, f"generating {n_demos} expert demonstrations of {DEMO_SYSTEM}")
-    demos = system.expert(n_demos, np.random.default_rng(seed), progress=stage_reporter(progress, "expert"))
+    demos = system.expert(n_demos, np.random.default_rng(seed), progress=progress)
     demos_path = out / "demos.npz"
     save_demonstrations(demos_path, demos)
     announce(2, STAGES, f"adversarial training, {cfg.iterations} iterations → {run_dir}")

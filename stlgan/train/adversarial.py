@@ -44,9 +44,6 @@ from stlgan.train.loop import SELECTION_KEYS as LOOP_SELECTION_KEYS
 from stlgan.train.loop import AdversarialLoop, LoopCallback, Selection
 from stlgan.train.seeds import Seeds, derived_seed
 
-#: The loop reports :class:`~stlgan.progress.ProgressEvent` s (phases ``"negatives"``,
-#: ``"inference"``, ``"policy"``, ``"score"``, ``"done"``) to a :class:`~stlgan.progress.Progress`.
-AdversarialProgress = Progress
 __all__ = [
     "AdversarialConfig",
     "AdversarialLoop",

@@ -12,7 +12,6 @@ cannot be retrained in a new environment without new expert data (the paper's OO
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -23,9 +22,7 @@ from stlgan.config.limits import check_policy_training
 from stlgan.envs.rollout import policy_input_size, policy_inputs, split_states
 from stlgan.errors import SchemaError
 from stlgan.nn.policy import LSTMPolicy
-
-#: ``progress(done, total, metrics)``: called after every epoch.
-BCProgress = Callable[[int, int, dict[str, float]], None]
+from stlgan.progress import Progress, report
 
 
 def train_bc(
@@ -34,7 +31,7 @@ def train_bc(
     *,
     config: BCConfig | None = None,
     seed: int = 0,
-    progress: BCProgress | None = None,
+    progress: Progress | None = None,
     device: str = "cpu",
 ) -> tuple[LSTMPolicy, dict[str, Any]]:
     """Clone the positive demonstrations' actions into an :class:`LSTMPolicy` for ``system``.
@@ -116,8 +113,7 @@ def train_bc(
             if val_mse < best_val:
                 best_val, best_epoch = val_mse, epoch
                 best_state = copy.deepcopy(policy.state_dict())
-        if progress is not None:
-            progress(epoch, config.epochs, {"train_mse": train_mse, "val_mse": val_mse})
+        report(progress, "bc", epoch, config.epochs, {"train_mse": train_mse, "val_mse": val_mse})
     if best_state is not None:
         policy.load_state_dict(best_state)
         val_mse = best_val

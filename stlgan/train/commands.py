@@ -31,10 +31,10 @@ from stlgan.nn.policy import save_policy
 from stlgan.progress import Progress
 from stlgan.runs import resolve_model_path
 from stlgan.train.adversarial import AdversarialConfig, load_adversarial_config, run_adversarial
-from stlgan.train.bc import BCProgress, train_bc
+from stlgan.train.bc import train_bc
 from stlgan.train.finetune import objective_text, policy_meta
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
-from stlgan.train.policy import PolicyProgress, build_objective, train_policy
+from stlgan.train.policy import build_objective, train_policy
 
 
 def resolve_system(env: str | None, demos_path: str | Path | None, option: str = "DEMOS") -> System:
@@ -149,7 +149,7 @@ def train_policy_file(
     data_path: str | Path | None = None,
     seed: int = 0,
     device: str = "cpu",
-    progress: PolicyProgress | None = None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """``stlgan train-policy``: train a policy on the conjoined objective and write it to ``output``.
 
@@ -195,7 +195,7 @@ def train_bc_file(
     config: BCConfig | None = None,
     seed: int = 0,
     device: str = "cpu",
-    progress: BCProgress | None = None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """``stlgan train-bc``: clone the demonstrations' actions and write the policy to ``output``.
 

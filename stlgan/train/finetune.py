@@ -27,7 +27,8 @@ from stlgan.formula import parse, to_string
 from stlgan.formula.printer import file_text
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import LSTMPolicy, save_policy
-from stlgan.train.policy import Objective, PolicyConfig, PolicyProgress, build_objective, train_policy
+from stlgan.progress import Progress
+from stlgan.train.policy import Objective, PolicyConfig, build_objective, train_policy
 
 RUN_KIND = "finetune"
 
@@ -40,7 +41,7 @@ def finetune_policy(
     config: PolicyConfig | None = None,
     reference_features: np.ndarray | None = None,
     seed: int = 0,
-    progress: PolicyProgress | None = None,
+    progress: Progress | None = None,
     device: str = "cpu",
 ) -> tuple[LSTMPolicy, dict[str, Any]]:
     """Train a copy of ``policy`` further on ``objective`` in ``system`` (its own environments).
@@ -99,7 +100,7 @@ def run_finetune(
     config: PolicyConfig | None = None,
     reference_features: np.ndarray | None = None,
     seed: int = 0,
-    progress: PolicyProgress | None = None,
+    progress: Progress | None = None,
     device: str = "cpu",
 ) -> dict[str, Any]:
     """``stlgan finetune``: fine-tune the policy of ``source`` and write it to ``output``.

@@ -22,8 +22,9 @@ import numpy as np
 
 from stlgan.envs._gym import require_extra
 from stlgan.envs.mujoco import episode_lengths
-from stlgan.envs.mujoco_expert import EXPERT_SETTINGS, PPOExpert, Progress, make_env, new_ppo
+from stlgan.envs.mujoco_expert import EXPERT_SETTINGS, PPOExpert, make_env, new_ppo
 from stlgan.errors import SchemaError, StlganError
+from stlgan.progress import Progress, report
 
 #: Default GAIL training steps (generator environment steps) per system.
 GAIL_TIMESTEPS = {"mujoco-pendulum": 60_000, "mujoco-reacher": 300_000}
@@ -71,7 +72,7 @@ def train_gail(
         demos: its demonstrations (only label +1 rows are used).
         timesteps: generator environment steps (default :data:`GAIL_TIMESTEPS`).
         seed: seeds PPO, the discriminator and the environment.
-        progress: called with ``(steps_done, timesteps)`` after each GAIL round.
+        progress: ``"gail"`` events (timesteps done of all) after each GAIL round.
 
     Returns:
         ``(policy, metrics)``: the trained deterministic actor and ``{"timesteps", "seconds",
@@ -137,8 +138,7 @@ def train_gail(
                 with networks.training(trainer.reward_train):
                     trainer.train_disc()
             trainer.logger.dump(trainer._global_step)
-            if progress is not None:
-                progress((r + 1) * trainer.gen_train_timesteps, total)
+            report(progress, "gail", (r + 1) * trainer.gen_train_timesteps, total)
     policy = PPOExpert(
         system.name,
         learner.policy.state_dict(),

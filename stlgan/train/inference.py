@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -37,9 +37,7 @@ from stlgan.nn.decode import fit_conjuncts_, greedy_prune, misclassified, snap_t
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.optim import Adam
 from stlgan.nn.tlinet import TLINet
-
-#: ``progress(epoch, epochs, metrics)`` is called after every epoch.
-ProgressCallback = Callable[[int, int, dict[str, float]], None]
+from stlgan.progress import Progress, report
 
 _EVAL_CHUNK = 256
 
@@ -142,7 +140,7 @@ def train_inference(
     *,
     training: TLINetTraining | None = None,
     seed: int = 0,
-    progress: ProgressCallback | None = None,
+    progress: Progress | None = None,
     rules: Sequence[Any] = (),
     device: str | torch.device = "cpu",
     prune: bool = True,
@@ -163,7 +161,8 @@ def train_inference(
             validation split, early-stopping ``patience``, 0: train every epoch); default
             :class:`TLINetTraining`.
         seed: seeds the initialisation, the split and the batch order.
-        progress: called as ``progress(epoch, epochs, metrics)`` after each epoch.
+        progress: an ``"inference"`` event (epoch, epochs, the epoch's mean losses and the
+            decoded MCRs) after each epoch.
         rules: formulas to conjoin with a fresh model (frozen); ignored for a warm start, which
             keeps the model's own rules.
         device: ``cpu`` or ``cuda``.
@@ -309,8 +308,7 @@ def train_inference(
         if epoch % eval_every == 0 or epoch == epochs:
             checkpoint(epoch)
             stop = patience > 0 and epoch - improved_at >= patience and epoch < epochs
-        if progress is not None:
-            progress(epochs if stop else epoch, epochs, dict(last_metrics))
+        report(progress, "inference", epochs if stop else epoch, epochs, last_metrics)
         if stop:
             break
 

@@ -36,7 +36,7 @@ from stlgan.formula.printer import file_text
 from stlgan.formula.semantics import robustness
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import load_policy, save_policy
-from stlgan.progress import Progress, ProgressEvent, stage_reporter
+from stlgan.progress import Progress, ProgressEvent, within
 from stlgan.runs import IterationMetrics, RunFolder
 from stlgan.train.inference import train_inference
 from stlgan.train.policy import build_objective, top_level_conjuncts, train_policy
@@ -171,8 +171,9 @@ class AdversarialLoop:
                 ProgressEvent(phase, done, total, iteration=iteration, iterations=self.iterations, **extra)
             )
 
-    def _reporter(self, phase: str, iteration: int) -> Any:
-        return stage_reporter(self.progress, phase, iteration=iteration, iterations=self.iterations)
+    def _reporter(self, iteration: int) -> Progress | None:
+        """The loop's progress for a trainer run in ``iteration``: its events tagged with it."""
+        return within(self.progress, iteration=iteration, iterations=self.iterations)
 
     # ---- set-up
     def start(self, run_info: dict[str, Any]) -> None:
@@ -262,7 +263,7 @@ class AdversarialLoop:
             conjunct_coverage=config.conjunct_coverage,
             tighten_conjuncts=config.tighten_conjuncts,
             seed=seeds(Purpose.INFERENCE, k),
-            progress=self._reporter("inference", k),
+            progress=self._reporter(k),
             device=self.device,
         )
         formula = model.decode()
@@ -283,7 +284,7 @@ class AdversarialLoop:
             env_pool=self.expert_env,
             normalisation_states=self.normalisation,
             reference_features=self.pos_features,
-            progress=self._reporter("policy", k),
+            progress=self._reporter(k),
             device=self.device,
         )
 

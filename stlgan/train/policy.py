@@ -31,7 +31,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import math
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,9 +52,7 @@ from stlgan.envs.rollout import (
 from stlgan.errors import ConfigError, SignalError
 from stlgan.nn.optim import Adam
 from stlgan.nn.policy import LSTMPolicy
-
-#: ``progress(done, total, metrics)``: called after every optimisation step.
-PolicyProgress = Callable[[int, int, dict[str, float]], None]
+from stlgan.progress import Progress, report
 
 
 class Objective(nn.Module):
@@ -330,7 +328,7 @@ def train_policy(
     env_pool: np.ndarray | None = None,
     normalisation_states: np.ndarray | None = None,
     reference_features: np.ndarray | None = None,
-    progress: PolicyProgress | None = None,
+    progress: Progress | None = None,
     device: str = "cpu",
 ) -> tuple[LSTMPolicy, dict[str, Any]]:
     """Train (or continue training) a policy to maximise the objective's robustness.
@@ -394,7 +392,7 @@ def _train(
     policy: LSTMPolicy,
     rng: np.random.Generator,
     env_pool: np.ndarray | None,
-    progress: PolicyProgress | None,
+    progress: Progress | None,
     device: str,
     expert: ExpertTargets | None = None,
 ) -> tuple[LSTMPolicy, dict[str, Any]]:
@@ -426,8 +424,7 @@ def _train(
             if key > best_key:
                 best_key, best_step = key, step
                 best_state = copy.deepcopy(policy.state_dict())
-        if progress is not None:
-            progress(step, config.steps, {"loss": loss_value, "robustness": rob_mean})
+        report(progress, "policy", step, config.steps, {"loss": loss_value, "robustness": rob_mean})
     if best_state is not None:
         policy.load_state_dict(best_state)
     satisfaction, val_rob = _score(objective, system, policy, validation)

@@ -210,7 +210,7 @@ def test_expert_trains_on_several_environments_and_records_its_settings(extra, m
 
     use_tiny_ppo(monkeypatch, n_envs=3)
     seen = []
-    expert = train_expert("mujoco-reacher", timesteps=100, progress=lambda d, t: seen.append((d, t)))
+    expert = train_expert("mujoco-reacher", timesteps=100, progress=seen.append)
     # whole rollouts of 64 steps in each of the 3 environments: at least the 100 asked for
     assert expert.info["timesteps"] == 192
     assert expert.info["settings"] == {
@@ -220,7 +220,7 @@ def test_expert_trains_on_several_environments_and_records_its_settings(extra, m
         "net_arch": [8],
         "n_envs": 3,
     }
-    assert seen[-1] == (100, 100)
+    assert {e.phase for e in seen} == {"ppo"} and (seen[-1].done, seen[-1].total) == (100, 100)
     assert expert.act(np.zeros((2, 11))).shape == (2, 2)
 
 

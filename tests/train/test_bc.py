@@ -38,8 +38,11 @@ def test_cloning_fits_the_expert_actions_better_than_the_untrained_policy(demos)
 
 def test_validation_split_keeps_the_best_epoch(demos):
     cfg = BCConfig(epochs=4, batch_size=6, hidden_size=8, num_layers=1, val_split=0.25)
-    _, metrics = train_bc(get_system("navigation"), demos, config=cfg, seed=1)
+    seen = []
+    _, metrics = train_bc(get_system("navigation"), demos, config=cfg, seed=1, progress=seen.append)
     assert 1 <= metrics["best_epoch"] <= 4 and np.isfinite(metrics["val_mse"])
+    assert [(e.phase, e.done, e.total) for e in seen] == [("bc", k, 4) for k in range(1, 5)]
+    assert set(seen[-1].metrics) == {"train_mse", "val_mse"}
 
 
 def test_demonstrations_without_actions_or_of_another_system_are_refused(demos):

@@ -68,11 +68,9 @@ def test_tiny_gail_run_gives_a_policy_that_acts_in_the_box(monkeypatch, rng):
     use_tiny_ppo(monkeypatch)
     system, demos = _pendulum_demos(rng, [50, 50, 20])
     seen = []
-    policy, metrics = train_gail(
-        system, demos, timesteps=128, seed=0, progress=lambda d, t: seen.append((d, t))
-    )
+    policy, metrics = train_gail(system, demos, timesteps=128, seed=0, progress=seen.append)
     assert metrics["timesteps"] == 128 and metrics["demonstrations"] == 3
-    assert seen and seen[-1][1] == 128
+    assert seen and {e.phase for e in seen} == {"gail"} and seen[-1].total == 128
     actions = policy.act(rng.normal(size=(6, 4)) * 0.1)
     assert actions.shape == (6, 1) and np.all(np.abs(actions) <= 3.0)
     episodes = mujoco_expert.expert_episodes(policy, 2, 10, seed=0)

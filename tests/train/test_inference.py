@@ -37,12 +37,13 @@ def test_learns_a_planted_formula(rng):
         NAMES,
         training=TLINetTraining(epochs=10, eval_every=5, batch_size=16),
         seed=0,
-        progress=lambda epoch, epochs, m: seen.append((epoch, epochs, m)),
+        progress=seen.append,
     )
     assert metrics["train_mcr"] <= 0.05 and metrics["val_mcr"] <= 0.1, (metrics, str(model.decode()))
     assert set(metrics) >= {"train_mcr", "val_mcr", "margin", "epochs", "best_epoch"}
-    assert [s[0] for s in seen] == list(range(1, 11)) and seen[-1][1] == 10
-    assert "decoded_train_mcr" in seen[-1][2] and "decoded_val_mcr" in seen[-1][2]
+    assert {e.phase for e in seen} == {"inference"} and seen[-1].iteration is None
+    assert [e.done for e in seen] == list(range(1, 11)) and seen[-1].total == 10
+    assert "decoded_train_mcr" in seen[-1].metrics and "decoded_val_mcr" in seen[-1].metrics
     # The reported MCR is the decoded formula's, by the exact monitor.
     fresh_pos, fresh_neg = planted_data(np.random.default_rng(7), 200)
     formula = model.decode()
@@ -157,7 +158,7 @@ def test_patience_stops_once_validation_and_margin_stop_improving(rng):
     seen: list[tuple[int, int]] = []
     early, metrics = train_inference(
         config, pos, neg, NAMES, seed=0, training=base.replace(patience=4),
-        progress=lambda e, n, m: seen.append((e, n)),
+        progress=lambda event: seen.append((event.done, event.total)),
     )  # fmt: skip
     assert full_metrics["epochs_run"] == 60 and metrics["epochs"] == 60
     # The planted formula is found within a few epochs; four epochs without progress end training.

@@ -177,7 +177,10 @@ def test_training_raises_the_robustness_of_a_reachable_formula():
     objective = build_objective(system, formulas=[formula])
     rng = np.random.default_rng(0)
     starts = sample_starts(system, 32, rng)
-    policy, metrics = train_policy(system, objective, config=TINY, seed=3)
+    seen = []
+    policy, metrics = train_policy(system, objective, config=TINY, seed=3, progress=seen.append)
+    assert [(e.phase, e.done) for e in seen] == [("policy", k) for k in range(1, TINY.steps + 1)]
+    assert set(seen[-1].metrics) == {"loss", "robustness"}
     with torch.no_grad():
         after = objective(rollout(system, policy, starts.x_ag0, starts.env_traj)[2]).mean()
     untrained, _ = train_policy(

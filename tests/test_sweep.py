@@ -17,12 +17,16 @@ import yaml
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from stlgan.sweep import (
+    SettingSummary,
     SweepError,
+    TrialMetrics,
     final_metrics,
     load_sweep,
     markdown_table,
     parse_seeds,
+    per_seed_table,
     plan_trials,
+    select_metrics,
     summarise,
 )
 from tests.conftest import run_cli
@@ -108,6 +112,46 @@ def test_plan_composes_each_trials_config_and_command_line(sweep_folder, tmp_pat
     assert last.argv[last.argv.index("--seed") : last.argv.index("--seed") + 2] == ("--seed", "1")
     assert last.run_dir == (tmp_path / "out" / last.id).resolve()
     assert len({t.fingerprint for t in trials}) == 4
+    # a default written out is the same trial; another value is not
+    same = plan_trials(
+        load_sweep(sweep_folder / "sweep.yaml", overrides=["inference.epochs=1", "policy.lr=0.003"]),
+        tmp_path / "out",
+    )
+    other = plan_trials(
+        load_sweep(sweep_folder / "sweep.yaml", overrides=["inference.epochs=1", "policy.lr=0.004"]),
+        tmp_path / "out",
+    )
+    assert [t.fingerprint for t in same] == [t.fingerprint for t in trials]
+    assert not {t.fingerprint for t in other} & {t.fingerprint for t in trials}
+
+
+STUDIES = Path(__file__).resolve().parents[1] / "examples" / "sweeps"
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in STUDIES.glob("*.yaml")))
+def test_the_studies_sweep_files_plan_valid_trials(name, tmp_path) -> None:
+    """examples/sweeps: each file plans trials its command accepts, and its follow-ups' files exist.
+
+    The studies' data are not in the repository (each header says how to generate them): the
+    folder is copied with empty stand-ins for them.
+    """
+    import shutil
+
+    from stlgan.formula import parse_file
+
+    shutil.copytree(STUDIES, tmp_path / "sweeps", ignore=shutil.ignore_patterns("data"))
+    shutil.copytree(STUDIES.parent / "configs", tmp_path / "configs")
+    raw = yaml.safe_load((STUDIES / name).read_text())
+    (tmp_path / "sweeps" / raw["data"]).parent.mkdir(parents=True, exist_ok=True)
+    (tmp_path / "sweeps" / raw["data"]).touch()
+    trials = plan_trials(load_sweep(tmp_path / "sweeps" / name), tmp_path / "out")
+    assert trials and all(t.argv[0] == raw["command"] for t in trials)
+    for _, template in trials[0].after:
+        step = trials[0].follow_up(template)
+        assert step[0] in {"evaluate", "finetune", "monitor", "train-bc", "extract-formula"}
+        for part in step:
+            if part.endswith(".stl") and "{run}" not in part and str(trials[0].run_dir) not in part:
+                parse_file(str(tmp_path / "sweeps" / part))  # relative to the sweep file's folder
 
 
 def test_final_metrics_and_the_table() -> None:
@@ -117,7 +161,13 @@ def test_final_metrics_and_the_table() -> None:
         "result": {
             "best": {"success_rate": 0.5, "val_mcr": 0.1, "iteration": 3, "formula": "G (x < 1) & F (y > 2)"}
         },
-        "after": {"ood": {"success_rate": 0.25, "env": "navigation-ood"}},
+        "after": {
+            "ood": {
+                "success_rate": 0.25,
+                "env": "navigation-ood",
+                "situations": {"pedestrian": {"success_rate": 1.0, "n": 3}, "none": {"n": 0}},
+            }
+        },
     }
     assert final_metrics(record) == {
         "success_rate": 0.5,
@@ -126,7 +176,30 @@ def test_final_metrics_and_the_table() -> None:
         "predicates": 2.0,
         "seconds": 12.5,
         "ood.success_rate": 0.25,
+        "ood.situations.pedestrian.success_rate": 1.0,
+        "ood.situations.pedestrian.n": 3.0,
+        "ood.situations.none.n": 0.0,
     }
+
+
+def test_metrics_are_chosen_by_name_or_wildcard() -> None:
+    metrics = {"success_rate": (0.5, 0.1, 2), "a.success_rate": (1.0, 0.0, 2), "a.n": (9.0, 0.0, 2)}
+    summaries = [SettingSummary({}, "base", (0, 1), 0, metrics)]
+    assert select_metrics(summaries) == ["success_rate", "a.success_rate", "a.n"]
+    assert select_metrics(summaries, ["a.*", "success_rate"]) == ["a.success_rate", "a.n", "success_rate"]
+    assert markdown_table(summaries, ["*.n"]).splitlines()[0] == "| setting | seeds | a.n |"
+    with pytest.raises(SweepError, match="--metric b.x: matches no metric; the metrics are success_rate"):
+        select_metrics(summaries, ["b.x"])
+    rows = [
+        TrialMetrics("base-seed0", "base", 0, {"a.n": 9.0}),
+        TrialMetrics("base-seed1", "base", 1, {"a.n": 7.0, "success_rate": 0.5}),
+    ]
+    assert per_seed_table(rows).splitlines() == [
+        "| setting | seed | a.n | success_rate |",
+        "|---|---|---|---|",
+        "| base | 0 | 9 |  |",
+        "| base | 1 | 7 | 0.5 |",
+    ]
 
 
 # ------------------------------------------------------------------------------------------
@@ -231,6 +304,43 @@ def test_a_trial_matches_the_same_run_started_alone(finished_sweep, sweep_folder
         ]
 
     assert metrics(trial) == metrics(alone)
+
+
+def test_new_follow_ups_run_without_the_command_in_the_sweep_files_folder(
+    ray_cluster, sweep_folder, tmp_path, capsys
+) -> None:
+    """A follow-up added to (or changed in, or failed in) a finished sweep: only follow-ups run."""
+    (sweep_folder / "goal.stl").write_text("F[0,24] (d_g2 < 0.5)\n")
+    spec = yaml.safe_load((sweep_folder / "sweep.yaml").read_text())
+    spec.update(seeds=1, grid={"policy.steps": [2]})
+    file = sweep_folder / "follow.yaml"
+    file.write_text(yaml.safe_dump(spec))
+    out = tmp_path / "sweep"
+    assert _sweep(str(file), "-o", str(out)) == 0
+    run_dir, record_path = out / "policy.steps=2-seed0", out / "trials" / "policy.steps=2-seed0.json"
+    trained = {p: p.stat().st_mtime_ns for p in run_dir.rglob("*") if p.is_file()}
+    first = json.loads(record_path.read_text())
+    evaluate = ["evaluate", "{run}", "--env", "navigation", "-n", "4", "--json"]
+
+    def rerun(follow_ups: dict) -> dict:
+        file.write_text(yaml.safe_dump({**spec, "after": follow_ups}, sort_keys=False))  # in order
+        capsys.readouterr()
+        _sweep(str(file), "-o", str(out))
+        return json.loads(record_path.read_text())
+
+    broken = rerun({"goal": [*evaluate, "--formula", "missing.stl"]})  # exit 2: reported, kept
+    assert broken["status"] == "failed" and "after.goal" in broken["error"]
+    assert broken["result"] == first["result"]
+    record = rerun({"goal": [*evaluate, "--formula", "goal.stl"]})  # relative to the sweep file
+    assert "follow-ups only" in capsys.readouterr().err
+    assert record["status"] == "ok" and record["result"] == first["result"]
+    assert record["after"]["goal"]["formula"] == "F[0,24] (d_g2 < 0.5)"
+    before = record
+    record = rerun({"goal": [*evaluate, "--formula", "goal.stl"], "truth": evaluate})
+    assert record["after_seconds"]["goal"] == before["after_seconds"]["goal"]  # kept, not re-run
+    assert list(record["after"]) == ["goal", "truth"] and record["after"]["truth"]["n"] == 4
+    assert trained == {p: p.stat().st_mtime_ns for p in trained}  # the run was not touched
+    assert summarise(out)[0].metrics["goal.success_rate"][2] == 1
 
 
 def test_a_bad_config_key_is_refused_before_any_trial_runs(sweep_folder, tmp_path, capsys) -> None:

@@ -76,7 +76,8 @@ def run_cmd(
         def report(event) -> None:  # type: ignore[no-untyped-def]
             took = f" in {event.seconds:.0f} s" if event.seconds is not None else ""
             line = f"[{event.done}/{event.total}] {event.trial.id}: {event.kind}{took}"
-            print(line + (f" ({event.message})" if event.kind == "failed" else ""), file=sys.stderr)
+            shown = event.kind == "failed" or (event.kind == "finished" and event.message)
+            print(line + (f" ({event.message})" if shown else ""), file=sys.stderr)
             update(event.done, event.total, event.trial.id)
 
         records = run_sweep(spec, output, cpus=cpus, address=address, on_event=report)
@@ -103,15 +104,31 @@ def summarise_cmd(
         Path | None,
         typer.Option("--plot", metavar="PNG", help="Also draw per-iteration curves (needs matplotlib)."),
     ] = None,
+    metrics: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--metric",
+            metavar="NAME",
+            help="Show this metric (a name or a wildcard like 'limit4_*.success_rate'; repeatable).",
+            show_default="every metric",
+        ),
+    ] = None,
+    per_seed: Annotated[
+        bool, typer.Option("--per-seed", help="Also print one row per trial (markdown).")
+    ] = False,
 ) -> None:
     """Mean ± std over seeds of every final metric, one row per setting."""
-    from stlgan.sweep import markdown_table, summarise, summary_json
+    from stlgan.sweep import markdown_table, per_seed_table, summarise, summary_json, trial_metrics
 
-    summaries = summarise(sweep_dir)
+    summaries, chosen = summarise(sweep_dir), metrics or []
     if as_json:
-        print(json.dumps({"sweep_dir": str(sweep_dir), "settings": summary_json(summaries)}, sort_keys=True))
+        settings = summary_json(summaries, chosen)
+        print(json.dumps({"sweep_dir": str(sweep_dir), "settings": settings}, sort_keys=True))
     else:
-        print(markdown_table(summaries), end="")
+        print(markdown_table(summaries, chosen), end="")
+        if per_seed:
+            print()
+            print(per_seed_table(trial_metrics(sweep_dir), chosen), end="")
     if plot is not None:
         from stlgan.plots import plot_sweep_curves
         from stlgan.sweep import iteration_curves

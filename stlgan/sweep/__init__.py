@@ -39,11 +39,15 @@ from stlgan.sweep.engine import SweepEvent, run_sweep
 from stlgan.sweep.spec import COMMANDS, SweepError, SweepSpec, Trial, load_sweep, parse_seeds, plan_trials
 from stlgan.sweep.summary import (
     SettingSummary,
+    TrialMetrics,
     final_metrics,
     iteration_curves,
     markdown_table,
+    per_seed_table,
+    select_metrics,
     summarise,
     summary_json,
+    trial_metrics,
 )
 
 __all__ = [
@@ -53,13 +57,17 @@ __all__ = [
     "SweepEvent",
     "SweepSpec",
     "Trial",
+    "TrialMetrics",
     "final_metrics",
     "iteration_curves",
     "load_sweep",
     "markdown_table",
     "parse_seeds",
+    "per_seed_table",
     "plan_trials",
     "run_sweep",
+    "select_metrics",
     "summarise",
     "summary_json",
+    "trial_metrics",
 ]

@@ -71,10 +71,10 @@ def run_sweep(
     pending: list[Trial] = []
     for trial in trials:
         record = _read_record(trial)
-        if record is not None and record.get("status") == "ok":
+        if _is_complete(trial, record):
             done += 1
             notify(SweepEvent("skipped", trial, done, len(trials), record.get("seconds"), "already finished"))
-        else:
+        else:  # a finished command whose follow-ups changed keeps its result (see _run_trial)
             pending.append(trial)
     for trial in pending:
         trial.config_path.parent.mkdir(parents=True, exist_ok=True)
@@ -93,9 +93,16 @@ def run_sweep(
                 record = ray.get(ready[0])
             except Exception as exc:  # the retry failed too: report, keep going
                 record = _failure_record(trial, f"crashed twice: {first_line(exc)}")
+                with contextlib.suppress(SweepError):  # keep what the tries recorded
+                    tried = _read_record(trial)
+                    if tried is not None and tried.get("fingerprint") == trial.fingerprint:
+                        record = {**tried, **record, "argv": tried.get("argv", record["argv"])}
                 atomic_write_json(trial.record_path, record)
             kind = "finished" if record["status"] == "ok" else "failed"
-            notify(SweepEvent(kind, trial, done, len(trials), record.get("seconds"), record.get("error", "")))
+            message = record.get("error", "")
+            if kind == "finished" and record.get("reused_command"):
+                message = "its command had finished: follow-ups only"
+            notify(SweepEvent(kind, trial, done, len(trials), record.get("seconds"), message))
     finally:
         if started_here:
             ray.shutdown()
@@ -161,40 +168,69 @@ def _read_record(trial: Trial) -> dict[str, Any] | None:
     return record
 
 
+def _after_templates(trial: Trial) -> dict[str, list[str]]:
+    return {name: list(template) for name, template in trial.after}
+
+
+def _is_complete(trial: Trial, record: dict[str, Any] | None) -> bool:
+    """Finished, with the follow-ups the sweep file names now (in the same order)."""
+    if record is None or record.get("status") != "ok":
+        return False
+    recorded = record.get("after_argv")
+    return isinstance(recorded, dict) and list(recorded.items()) == list(_after_templates(trial).items())
+
+
+def _reusable(trial: Trial, previous: dict[str, Any]) -> bool:
+    """Whether ``previous`` holds this trial's finished command (only follow-ups are left)."""
+    return (
+        previous.get("fingerprint") == trial.fingerprint
+        and isinstance(previous.get("result"), dict)
+        and isinstance(previous.get("argv"), list)
+    )
+
+
 def _run_trial(trial: Trial) -> dict[str, Any]:
     """Run one trial's command (resuming where it can) and its follow-ups; write its record.
 
-    Runs inside a Ray worker. Exit code 2 (bad input) is final; any other failure raises
-    :class:`_TrialCrashed` so that Ray retries the task once.
+    Runs inside a Ray worker, in the sweep file's folder (relative paths in follow-ups are the
+    sweep file's). When the trial's record already holds the command's finished result,
+    the command is not run again: only the follow-ups from the first one that is new or changed
+    on (later ones may read what it writes). Exit code 2 (bad input) is final; any other failure
+    raises :class:`_TrialCrashed` so that Ray retries the task once.
     """
-    started = time.monotonic()
-    argv = list(trial.argv)
-    if trial.argv[0] in RESUMABLE and (trial.run_dir / "run.json").exists():
-        argv.append("--resume")
-    elif trial.argv[0] not in OUTPUT_FILE and trial.run_dir.exists():
-        shutil.rmtree(trial.run_dir)  # an unfinished run without resume: start it again
-    if trial.argv[0] in OUTPUT_FILE:
-        trial.run_dir.mkdir(parents=True, exist_ok=True)
-    code, stdout, stderr = _stlgan(argv)
-    if code != 0:
-        record = _failure_record(trial, stderr.strip().splitlines()[-1] if stderr.strip() else f"exit {code}")
-        record["exit_code"] = code
-        atomic_write_json(trial.record_path, record)
-        if code == 2:
-            return record
-        raise _TrialCrashed(record["error"])
-    result = _json_output(stdout)
+    previous = _read_record(trial)  # read here, so that Ray's retry sees what the first try wrote
+    templates = _after_templates(trial)
     after: dict[str, Any] = {}
-    for name, template in trial.after:
-        step = [part.format(run=trial.run_dir, seed=trial.seed, id=trial.id) for part in template]
-        step_code, step_out, step_err = _stlgan(step)
-        if step_code not in (0, 1):  # 1 is a verdict (monitor), not a failure
-            record = _failure_record(
-                trial, f"after.{name}: {step_err.strip().splitlines()[-1:] or step_code}"
-            )
+    after_argv: dict[str, list[str]] = {}
+    after_seconds: dict[str, float] = {}
+    if previous is not None and _reusable(trial, previous):
+        argv, result = list(previous["argv"]), previous["result"]
+        command_seconds = float(previous.get("command_seconds", previous.get("seconds", 0.0)))
+        recorded = previous.get("after_argv") if isinstance(previous.get("after_argv"), dict) else {}
+        for name, template in templates.items():  # the unchanged leading follow-ups are kept
+            if recorded.get(name) != template or name not in previous.get("after", {}):
+                break
+            after[name], after_argv[name] = previous["after"][name], template
+            after_seconds[name] = float((previous.get("after_seconds") or {}).get(name, 0.0))
+        reused = True
+    else:
+        started = time.monotonic()
+        argv = list(trial.argv)
+        if trial.argv[0] in RESUMABLE and (trial.run_dir / "run.json").exists():
+            argv.append("--resume")
+        elif trial.argv[0] not in OUTPUT_FILE and trial.run_dir.exists():
+            shutil.rmtree(trial.run_dir)  # an unfinished run without resume: start it again
+        if trial.argv[0] in OUTPUT_FILE:
+            trial.run_dir.mkdir(parents=True, exist_ok=True)
+        code, stdout, stderr = _stlgan(argv, trial.folder)
+        if code != 0:
+            record = _failure_record(trial, _last_line(stderr) or f"exit {code}")
+            record["exit_code"] = code
             atomic_write_json(trial.record_path, record)
+            if code == 2:
+                return record
             raise _TrialCrashed(record["error"])
-        after[name] = _json_output(step_out)
+        result, command_seconds, reused = _json_output(stdout), time.monotonic() - started, False
     record = {
         "status": "ok",
         "id": trial.id,
@@ -202,16 +238,44 @@ def _run_trial(trial: Trial) -> dict[str, Any]:
         "seed": trial.seed,
         "argv": argv,
         "fingerprint": trial.fingerprint,
-        "seconds": round(time.monotonic() - started, 3),
+        "command_seconds": round(command_seconds, 3),
         "result": result,
-        "after": after,
     }
+    for name, template in templates.items():
+        if name in after:
+            continue
+        started = time.monotonic()
+        step_code, step_out, step_err = _stlgan(trial.follow_up(template), trial.folder)
+        if step_code not in (0, 1):  # 1 is a verdict (monitor), not a failure
+            failed = _failure_record(trial, f"after.{name}: {_last_line(step_err) or f'exit {step_code}'}")
+            # the command's result and the follow-ups before this one stay: a re-run starts here
+            failed.update({k: record[k] for k in ("argv", "command_seconds", "result")})
+            failed.update(after=after, after_argv=after_argv, after_seconds=after_seconds)
+            failed["exit_code"] = step_code
+            atomic_write_json(trial.record_path, failed)
+            if step_code == 2:  # bad input: retrying cannot help
+                return failed
+            raise _TrialCrashed(failed["error"])
+        after[name], after_argv[name] = _json_output(step_out), template
+        after_seconds[name] = round(time.monotonic() - started, 3)
+    record.update(
+        seconds=round(command_seconds + sum(after_seconds.values()), 3),
+        after=after,
+        after_argv=after_argv,
+        after_seconds=after_seconds,
+        reused_command=reused,
+    )
     atomic_write_json(trial.record_path, record)
     return record
 
 
-def _stlgan(argv: Sequence[str]) -> tuple[int, str, str]:
-    """``python -m stlgan ARGV`` with one torch thread; the child dies with its worker."""
+def _last_line(text: str) -> str:
+    lines = text.strip().splitlines()
+    return lines[-1] if lines else ""
+
+
+def _stlgan(argv: Sequence[str], cwd: Path | None = None) -> tuple[int, str, str]:
+    """``python -m stlgan ARGV`` in ``cwd`` with one torch thread; the child dies with its worker."""
     env = {**os.environ, "STLGAN_TORCH_THREADS": "1", "OMP_NUM_THREADS": "1", "STLGAN_DEBUG": "0"}
     completed = subprocess.run(
         [sys.executable, "-m", "stlgan", *argv],
@@ -219,6 +283,7 @@ def _stlgan(argv: Sequence[str]) -> tuple[int, str, str]:
         text=True,
         env=env,
         stdin=subprocess.DEVNULL,
+        cwd=cwd,
         preexec_fn=_die_with_parent,
     )
     return completed.returncode, completed.stdout, completed.stderr

@@ -184,6 +184,8 @@ class Trial:
     config_path: Path
     record_path: Path
     after: tuple[tuple[str, tuple[str, ...]], ...] = field(default=())
+    folder: Path | None = None  # the sweep file's folder: the command and follow-ups run there
+    effective: dict[str, Any] | None = None  # the config the command will run with, every key
 
     @property
     def label(self) -> str:
@@ -191,9 +193,21 @@ class Trial:
 
     @property
     def fingerprint(self) -> str:
-        """Identifies what the trial computes: its config and its command line."""
-        text = json.dumps({"config": self.config, "argv": self.argv, "after": self.after}, sort_keys=True)
+        """Identifies what the trial's command computes: its effective config and its command line.
+
+        The effective config is the command's own model filled in (every default spelled out),
+        so a sweep file that writes a default out and one that leaves it to the command plan the
+        same trial, and a trial whose defaults changed underneath it is a new one. The
+        follow-ups are not part of it: adding or changing one re-runs the follow-ups of a
+        finished trial, never its command (:func:`stlgan.sweep.engine.run_sweep`).
+        """
+        config = self.config if self.effective is None else self.effective
+        text = json.dumps({"config": config, "argv": self.argv}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def follow_up(self, template: Sequence[str]) -> list[str]:
+        """A follow-up's command line: ``{run}``, ``{seed}`` and ``{id}`` filled in."""
+        return [part.format(run=self.run_dir, seed=self.seed, id=self.id) for part in template]
 
 
 def setting_label(setting: Sequence[tuple[str, Any]]) -> str:
@@ -210,7 +224,7 @@ def plan_trials(spec: SweepSpec, sweep_dir: str | os.PathLike[str]) -> list[Tria
     for values in itertools.product(*(values for _, values in spec.grid)):
         setting = tuple(zip(keys, values, strict=True))
         config = _apply(base, [*spec.fixed, *setting])
-        _validate(spec.command, config, setting_label(setting))
+        effective = _validate(spec.command, config, setting_label(setting))
         slug = _slug(setting)
         for seed in spec.seeds:
             trial_id = f"{slug}-seed{seed}"
@@ -227,6 +241,8 @@ def plan_trials(spec: SweepSpec, sweep_dir: str | os.PathLike[str]) -> list[Tria
                     config_path=config_path,
                     record_path=root / "trials" / f"{trial_id}.json",
                     after=spec.after,
+                    folder=spec.folder,
+                    effective=effective,
                 )
             )
     return trials
@@ -241,8 +257,11 @@ def _base_config(spec: SweepSpec) -> dict[str, Any]:
     return loaded
 
 
-def _validate(command: str, config: dict[str, Any], label: str) -> None:
+def _validate(command: str, config: dict[str, Any], label: str) -> dict[str, Any]:
     """Check a setting's config with the command's own model before any trial runs.
+
+    Returns:
+        the effective config: the model's every field, as the command will run with it.
 
     Raises:
         ConfigError: the command would refuse it (an unknown key, a wrong type); the message
@@ -252,11 +271,12 @@ def _validate(command: str, config: dict[str, Any], label: str) -> None:
 
     where = f"setting {label}"
     if command == "adversarial":
-        load_config(config, AdversarialConfig, where=where)
+        model = load_config(config, AdversarialConfig, where=where)
     elif command == "infer":
-        load_config(config, TLINetSettings, where=where)
+        model = load_config(config, TLINetSettings, where=where)
     else:  # train-policy, finetune: a policy config, or an adversarial config's policy: section
-        load_config(config, PolicyConfig, where=where, section="policy")
+        model = load_config(config, PolicyConfig, where=where, section="policy")
+    return model.to_dict()
 
 
 def _apply(config: Mapping[str, Any], overrides: Sequence[tuple[str, Any]]) -> dict[str, Any]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import math
 import os
@@ -54,19 +55,8 @@ def summarise(sweep_dir: str | os.PathLike[str]) -> list[SettingSummary]:
     Raises:
         SweepError: not a sweep folder, or a damaged trial record.
     """
-    root = Path(sweep_dir)
-    if not (root / "sweep.json").is_file():
-        raise SweepError(
-            f"{root}: not a sweep folder (no sweep.json; run `stlgan sweep FILE -o {root}` first)"
-        )
     groups: dict[str, dict[str, Any]] = {}
-    for path in sorted((root / "trials").glob("*.json")):
-        try:
-            record = json.loads(path.read_text(encoding="utf-8"))
-        except (OSError, ValueError, RecursionError) as exc:
-            raise SweepError(f"{path}: damaged trial record ({first_line(exc)})") from None
-        if not isinstance(record, dict) or not isinstance(record.get("setting"), dict):
-            raise SweepError(f"{path}: damaged trial record (no setting)")
+    for record in _records(Path(sweep_dir)):
         setting = record["setting"]
         label = setting_label(list(setting.items()))
         group = groups.setdefault(label, {"setting": setting, "seeds": [], "failed": 0, "values": {}})
@@ -87,6 +77,66 @@ def summarise(sweep_dir: str | os.PathLike[str]) -> list[SettingSummary]:
     return summaries
 
 
+@dataclass(frozen=True)
+class TrialMetrics:
+    """One finished trial's final metrics (see :func:`final_metrics`)."""
+
+    id: str
+    label: str
+    seed: int
+    metrics: dict[str, float]
+
+
+def trial_metrics(sweep_dir: str | os.PathLike[str]) -> list[TrialMetrics]:
+    """The final metrics of each finished trial, in trial-name order.
+
+    Raises:
+        SweepError: not a sweep folder, or a damaged trial record.
+    """
+    return [
+        TrialMetrics(
+            str(record.get("id", "")),
+            setting_label(list(record["setting"].items())),
+            int(record.get("seed", -1)),
+            final_metrics(record),
+        )
+        for record in _records(Path(sweep_dir))
+        if record.get("status") == "ok"
+    ]
+
+
+def per_seed_table(rows: Sequence[TrialMetrics], metrics: Sequence[str] = ()) -> str:
+    """One markdown row per trial (setting, seed, each metric's value): where a bar must hold
+    on every seed, this is the table to read (``metrics`` as in :func:`markdown_table`)."""
+    as_summaries = [
+        SettingSummary({}, row.label, (row.seed,), 0, {k: (v, 0.0, 1) for k, v in row.metrics.items()})
+        for row in rows
+    ]
+    names = select_metrics(as_summaries, metrics)
+    lines = ["| setting | seed | " + " | ".join(names) + " |", "|" + "---|" * (len(names) + 2)]
+    for row in rows:
+        cells = [_short(row.metrics[name]) if name in row.metrics else "" for name in names]
+        lines.append(f"| {row.label} | {row.seed} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _records(root: Path) -> list[dict[str, Any]]:
+    if not (root / "sweep.json").is_file():
+        raise SweepError(
+            f"{root}: not a sweep folder (no sweep.json; run `stlgan sweep FILE -o {root}` first)"
+        )
+    records = []
+    for path in sorted((root / "trials").glob("*.json")):
+        try:
+            record = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError, RecursionError) as exc:
+            raise SweepError(f"{path}: damaged trial record ({first_line(exc)})") from None
+        if not isinstance(record, dict) or not isinstance(record.get("setting"), dict):
+            raise SweepError(f"{path}: damaged trial record (no setting)")
+        records.append(record)
+    return records
+
+
 def final_metrics(record: Mapping[str, Any]) -> dict[str, float]:
     """The numeric final metrics of one finished trial record (see :func:`summarise`)."""
     result = record.get("result") or {}
@@ -102,18 +152,21 @@ def final_metrics(record: Mapping[str, Any]) -> dict[str, float]:
     return metrics
 
 
-def _numbers(values: Any) -> dict[str, float]:
+def _numbers(values: Any, prefix: str = "") -> dict[str, float]:
+    """The finite numbers of a JSON object, nested objects' under dotted names
+    (``situations.pedestrian.success_rate``); lists and strings are left out."""
     if not isinstance(values, dict):
         return {}
     skip = {"iteration", "seed", "iterations", "best_iteration"}
-    return {
-        key: float(value)
-        for key, value in values.items()
-        if isinstance(value, int | float)
-        and not isinstance(value, bool)
-        and key not in skip
-        and math.isfinite(float(value))
-    }
+    numbers: dict[str, float] = {}
+    for key, value in values.items():
+        if key in skip:
+            continue
+        if isinstance(value, dict):
+            numbers.update(_numbers(value, f"{prefix}{key}."))
+        elif isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(float(value)):
+            numbers[f"{prefix}{key}"] = float(value)
+    return numbers
 
 
 def _formula_measures(text: str) -> dict[str, float]:
@@ -133,11 +186,33 @@ def _mean_std(values: Sequence[float]) -> tuple[float, float, int]:
     return mean, std, len(values)
 
 
-def markdown_table(summaries: Sequence[SettingSummary]) -> str:
-    """The summary as a markdown table: one row per setting, ``mean ± std`` per metric."""
+def select_metrics(summaries: Sequence[SettingSummary], patterns: Sequence[str] = ()) -> list[str]:
+    """The metric names of ``summaries`` (in their order), or those matching ``patterns``.
+
+    A pattern is a name or a shell-style wildcard (``limit4_*.success_rate``); names come in the
+    order of the patterns, each pattern's matches in the summaries' order.
+
+    Raises:
+        SweepError: a pattern that matches no metric (the message lists the metrics).
+    """
     names: list[str] = []
     for summary in summaries:
         names += [name for name in summary.metrics if name not in names]
+    if not patterns:
+        return names
+    chosen: list[str] = []
+    for pattern in patterns:
+        matches = [name for name in names if fnmatch.fnmatchcase(name, pattern)]
+        if not matches:
+            raise SweepError(f"--metric {pattern}: matches no metric; the metrics are {', '.join(names)}")
+        chosen += [name for name in matches if name not in chosen]
+    return chosen
+
+
+def markdown_table(summaries: Sequence[SettingSummary], metrics: Sequence[str] = ()) -> str:
+    """The summary as a markdown table: one row per setting, ``mean ± std`` per metric
+    (``metrics``: names or wildcards, see :func:`select_metrics`; default every metric)."""
+    names = select_metrics(summaries, metrics)
     header = ["setting", "seeds", *names]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for summary in summaries:
@@ -153,14 +228,16 @@ def markdown_table(summaries: Sequence[SettingSummary]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def summary_json(summaries: Sequence[SettingSummary]) -> list[dict[str, Any]]:
+def summary_json(summaries: Sequence[SettingSummary], metrics: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """The summary as JSON-ready objects (``metrics`` as in :func:`markdown_table`)."""
+    names = set(select_metrics(summaries, metrics))
     return [
         {
             "setting": s.setting,
             "label": s.label,
             "seeds": list(s.seeds),
             "failed": s.failed,
-            "metrics": {k: {"mean": m, "std": d, "n": n} for k, (m, d, n) in s.metrics.items()},
+            "metrics": {k: {"mean": m, "std": d, "n": n} for k, (m, d, n) in s.metrics.items() if k in names},
         }
         for s in summaries
     ]

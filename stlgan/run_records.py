@@ -49,6 +49,13 @@ class IterationMetrics:
         (written, not stored) size: the formula's :class:`~stlgan.formula.size.FormulaSize`.
         success_rate, true_robustness_mean, situations: against the system's true formula, when
             it has one (``situations``: success rate per situation).
+        accumulated: with ``minimize_formula``, the learned conjuncts kept after the
+            minimisation, without the config's rules (canonical ASCII): the part the next
+            iteration freezes. None for lines written without minimisation.
+        minimization: with ``minimize_formula``, what it did: ``size_before`` / ``size_after``
+            (the formula's sizes before and after, rules included), ``removed``, ``over_budget``
+            and ``tightened`` (counts), ``mcr_before`` / ``mcr_after`` (on the positives and the
+            pool), ``positives`` and ``negatives`` (the traces it was measured on).
     """
 
     iteration: int
@@ -67,9 +74,11 @@ class IterationMetrics:
     success_rate: float | None = None
     true_robustness_mean: float | None = None
     situations: Mapping[str, float] | None = field(default=None)
+    accumulated: str | None = None
+    minimization: Mapping[str, Any] | None = field(default=None)
 
-    #: keys written only when the system has a true formula
-    OPTIONAL = ("success_rate", "true_robustness_mean", "situations")
+    #: keys written only when present (a true formula; the minimisation)
+    OPTIONAL = ("success_rate", "true_robustness_mean", "situations", "accumulated", "minimization")
 
     def to_json(self) -> dict[str, Any]:
         """The metrics line as a dict (the optional keys only when present)."""
@@ -91,7 +100,7 @@ class IterationMetrics:
         for name in self.OPTIONAL:
             value = getattr(self, name)
             if value is not None:
-                data[name] = dict(value) if name == "situations" else value
+                data[name] = dict(value) if name in ("situations", "minimization") else value
         data["size"] = _formula_size(self.formula)
         return data
 
@@ -128,6 +137,8 @@ class IterationMetrics:
             success_rate=check.number("success_rate", optional=True),
             true_robustness_mean=check.number("true_robustness_mean", optional=True),
             situations=situations,
+            accumulated=check.text("accumulated", optional=True),
+            minimization=check.optional("minimization", dict, "a mapping of minimisation figures"),
         )
 
 

@@ -171,3 +171,16 @@ def test_adversarial_without_c_uses_the_system_defaults_and_records_them(capsys,
     assert stored["conjunct_coverage"] == 0.97 and stored["inference"]["n_predicates"] == 6
     assert stored["policy"]["steps"] == 2 and stored["policy"]["batch_size"] == 8
     assert json.loads(out)["iterations"] == 1
+
+
+def test_the_demo_runs_the_navigation_defaults_at_its_own_sizes():
+    from stlgan.pipelines.demo import demo_config
+
+    navigation = command_config("adversarial", "navigation", None)
+    quick = demo_config()
+    assert (quick.iterations, quick.inference.epochs, quick.policy.steps) == (6, 60, 200)
+    # everything else is the navigation defaults
+    sized = {"iterations": navigation.iterations, "inference": navigation.inference.to_dict()}
+    assert quick.replace(**sized, policy=navigation.policy.to_dict()) == navigation
+    assert demo_config(full=True) == navigation
+    assert demo_config(overrides=["max_conjuncts=3"]).max_conjuncts == 3

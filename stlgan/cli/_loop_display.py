@@ -40,7 +40,8 @@ LOOP_LEGEND = (
     "dtw score: minus the DTW distance from the policy's rollouts to the demonstrations "
     "(higher is closer, 0 is identical) | success: share of those rollouts satisfying the system's "
     "true formula | mcr: TLINet's misclassification rate on its training sample (rising as the "
-    "policy's rollouts look more like the expert's: the loop working)"
+    "policy's rollouts look more like the expert's: the loop working) | conjuncts: the formula's, "
+    "after the minimisation"
 )
 #: progress labels of the learned-dynamics phases
 DRIVER_PHASES = {"dynamics": "fitting the dynamics", "selection": "choosing best/ in the simulator"}
@@ -70,8 +71,18 @@ def _iteration_line(record: Any, n: int) -> str:
         f"{_iteration_label(record.iteration, n)}: dtw score {record.dtw_score:.1f}"
         + (f", success {record.success_rate:.1%}" if record.success_rate is not None else "")
         + (f", mcr {record.train_mcr:.3f}" if record.train_mcr is not None else "")
+        + _conjuncts(record)
         + f" ({record.seconds:.0f} s)"
     )
+
+
+def _conjuncts(record: Any) -> str:
+    """``, 6 conjuncts (10 before minimising)`` for an iteration that minimised its formula."""
+    summary = record.minimization
+    if not summary:
+        return ""
+    after, before = summary["size_after"]["conjuncts"], summary["size_before"]["conjuncts"]
+    return f", {_plural(after, 'conjunct')} ({before} before minimising)"
 
 
 class _LoopPrinter:

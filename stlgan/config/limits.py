@@ -32,6 +32,7 @@ MAX_STEPS = 10_000_000
 # the adversarial loop
 MAX_ITERATIONS = 10_000
 MAX_ROLLOUTS = 1_000_000  #: random negatives or policy rollouts added per iteration
+MAX_CONJUNCTS = 4096  #: the learned formula's size budget (max_conjuncts)
 
 _GIB = 1024**3
 

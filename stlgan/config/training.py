@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BeforeValidator, Field
+from pydantic import BeforeValidator, Field, model_validator
 
 from stlgan.config._base import ConfigModel, as_tuple
 from stlgan.config.limits import (
+    MAX_CONJUNCTS,
     MAX_EPOCHS,
     MAX_HIDDEN_SIZE,
     MAX_ITERATIONS,
@@ -127,6 +128,21 @@ class AdversarialConfig(ConfigModel):
         policy_objective: what the policy maximises: ``"network"`` (the paper: the smooth TLINet
             ∧ rules) or ``"formula"`` (the decoded, pruned formula — the one printed — compiled
             into a frozen module, one hinge term per top-level conjunct).
+        minimize_formula: every iteration, minimise the learned formula (with
+            ``accumulate_formulas``: the new one ∧ the earlier kept conjuncts) against the
+            positives and the whole negative pool (:func:`stlgan.formula.minimize.minimize`):
+            drop what another conjunct implies, then every conjunct that rejects no negative
+            the others accept, then tighten what stays. The iteration's ``formula.stl`` is the
+            minimised formula ∧ ``rules`` (the rules are never removed), the policy trains on it,
+            and only its conjuncts are frozen into the next iteration.
+        minimize_tolerance: how much the misclassification rate on that data may rise with each
+            removal, in [0, 1] (0: no trace is classified worse overall).
+        minimize_tighten: the last step of the minimisation: move each remaining threshold
+            towards the positives, keeping every positive the formula accepts.
+        max_conjuncts: a size budget for the learned formula's top-level conjuncts (the rules
+            not counted): past the tolerance the least useful ones are removed until at most
+            this many remain; what they rejected comes back as counterexamples for the next
+            iteration's TLINet. None: no budget. Needs ``minimize_formula``.
     """
 
     iterations: int = Field(8, ge=1, le=MAX_ITERATIONS)
@@ -144,6 +160,18 @@ class AdversarialConfig(ConfigModel):
     tighten_conjuncts: bool = False
     selection: Literal["dtw", "last"] = "last"
     policy_objective: Literal["network", "formula"] = "formula"
+    minimize_formula: bool = True
+    minimize_tolerance: float = Field(0.0, ge=0, le=1)
+    minimize_tighten: bool = True
+    max_conjuncts: int | None = Field(None, ge=1, le=MAX_CONJUNCTS)
+
+    @model_validator(mode="after")
+    def _budget_needs_minimisation(self) -> AdversarialConfig:
+        if self.max_conjuncts is not None and not self.minimize_formula:
+            raise ValueError(
+                "max_conjuncts needs minimize_formula: true (the budget is kept by the minimisation)"
+            )
+        return self
 
     def tlinet_config(self, n_features: int, horizon: int) -> TLINetConfig:
         """The TLINet architecture for the system's sizes (``inference`` over the default structure)."""

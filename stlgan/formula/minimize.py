@@ -325,20 +325,33 @@ def _tightened_bound(predicate: Predicate, slack: float) -> float | None:
     """A short decimal bound moved towards the data by less than ``slack`` (robustness units).
 
     ``e > b`` tightens by raising ``b``, ``e < b`` by lowering it; robustness falls by exactly
-    the move. The fewest decimals that capture 90 % of the possible move are used.
+    the move. The fewest decimals that capture 90 % of the possible move are used, but never more
+    than a 3-significant-digit bound needs (or the old bound has): a person reads ``d_g2 < 0.515``,
+    not ``d_g2 < 0.515087``; within that, the largest move is taken (None: no move at all).
     """
     sign = 1.0 if predicate.is_greater else -1.0
     limit = predicate.bound + sign * slack  # the bound at which the tightest positive hits 0
-    for decimals in range(0, 9):
+    best: float | None = None
+    for decimals in range(0, _readable_decimals(limit, predicate.bound) + 1):
         scale = 10.0**decimals
         # Round towards the old bound (never reaching the limit), so every needed positive keeps r > 0.
         value = math.floor(limit * scale) / scale if sign > 0 else math.ceil(limit * scale) / scale
         if value == limit:
             value -= sign / scale
         moved = sign * (value - predicate.bound)
+        if moved > 0 and (best is None or moved > sign * (best - predicate.bound)):
+            best = value
         if moved >= 0.9 * slack:
-            return value if moved > 0 else None
-    return None
+            break
+    return best
+
+
+def _readable_decimals(limit: float, old: float) -> int:
+    """Decimals of a 3-significant-digit number near ``limit``, or as many as ``old`` shows (≤ 8)."""
+    digits = 3 if limit == 0 else 2 - math.floor(math.log10(abs(limit)))
+    text = repr(float(old))
+    shown = len(text.split(".")[1]) if "." in text and "e" not in text else 0
+    return max(0, min(8, max(digits, shown)))
 
 
 def _checked_labels(labels: np.ndarray, count: int) -> np.ndarray:

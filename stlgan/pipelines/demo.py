@@ -1,8 +1,8 @@
 """``stlgan demo``: navigation end to end, as one library call (:func:`run_demo`).
 
 Four stages, each announced through ``on_stage``: expert demonstrations of navigation, the
-adversarial loop (the counterexample-guided settings of
-``examples/configs/adversarial_navigation.yaml``), an evaluation of the learned policy and of the
+adversarial loop (the navigation system's own defaults, :mod:`stlgan.config.defaults`, at the
+demo's sizes), an evaluation of the learned policy and of the
 expert on fresh episodes, and a figure of both. The result is a :class:`DemoResult`; the CLI
 prints it (or its :meth:`DemoResult.as_dict` as JSON).
 """
@@ -20,7 +20,8 @@ import numpy as np
 import torch
 
 from stlgan import plots
-from stlgan.config import AdversarialConfig, load_config
+from stlgan.config import AdversarialConfig
+from stlgan.config.defaults import command_config
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from stlgan.envs.rollout import rollout, split_states
@@ -34,33 +35,14 @@ from stlgan.progress import Progress
 from stlgan.runs import resolve_policy_path
 from stlgan.train.adversarial import run_adversarial
 
-#: The demo's quick settings (≤ 10 minutes on 2 cores) and the paper's sizes (``--full``).
-#: The counterexample-guided loop (docs/training.md), as in examples/configs/adversarial_navigation.yaml.
-_DEMO_LOOP: dict[str, Any] = {
-    "accumulate_formulas": True,
-    "conjunct_coverage": 0.98,
-    "selection": "last",
-    "policy_objective": "formula",
-}
-_DEMO_TLINET: dict[str, Any] = {"n_predicates": 20, "boolean": [{"width": 1, "type": "and"}]}
+#: The demo's sizes over the navigation system's own defaults (stlgan/config/defaults/navigation.yaml,
+#: the settings `stlgan adversarial --env navigation` runs): quick (≤ 10 minutes on 2 cores), and
+#: the paper's (``--full``: 1000 demonstrations, the defaults' 10 iterations and sizes).
 DEMO_QUICK: dict[str, Any] = {
     "demos": 300,
-    "config": {
-        **_DEMO_LOOP,
-        "iterations": 6,
-        "inference": {**_DEMO_TLINET, "epochs": 60},
-        "policy": {"steps": 200, "batch_size": 64},
-    },
+    "config": {"iterations": 6, "inference": {"epochs": 60}, "policy": {"steps": 200}},
 }
-DEMO_FULL: dict[str, Any] = {
-    "demos": 1000,
-    "config": {
-        **_DEMO_LOOP,
-        "iterations": 10,
-        "inference": {**_DEMO_TLINET, "epochs": 100},
-        "policy": {"steps": 300, "batch_size": 64},
-    },
-}
+DEMO_FULL: dict[str, Any] = {"demos": 1000, "config": {}}
 #: Episodes the demo's figure draws (a 2 × 3 grid).
 DEMO_FIGURE_EPISODES = 6
 #: Fresh episodes the demo evaluates the learned policy and the expert on.
@@ -125,13 +107,17 @@ StageCallback = Callable[[int, int, str], None]
 
 
 def demo_config(full: bool = False, overrides: Sequence[str | tuple[str, Any]] = ()) -> AdversarialConfig:
-    """The loop's config of the demo (quick or ``full``) with ``--set`` style ``overrides``.
+    """The loop's config of the demo: the navigation defaults < its sizes (quick or ``full``) <
+    ``--set`` style ``overrides``.
 
     Raises:
         ConfigError: an override that is not a setting of the loop, or a bad value.
     """
     settings = DEMO_FULL if full else DEMO_QUICK
-    return load_config(settings["config"], AdversarialConfig, list(overrides), where="the demo's settings")
+    return command_config(
+        "adversarial", DEMO_SYSTEM, settings["config"], list(overrides), model=AdversarialConfig,
+        where="the demo's settings",
+    )  # fmt: skip
 
 
 def run_demo(

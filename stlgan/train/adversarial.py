@@ -9,6 +9,10 @@ Iteration ``k`` (0-based):
    frozen rules of the model, TLINet starts from its search initialisation, and the sample puts
    first the counterexamples — negatives the frozen part still accepts. The paper's loop
    (``accumulate_formulas: false``) warm-starts TLINet from iteration ``k−1`` on a random sample.
+   With ``minimize_formula`` (the default) the new conjuncts and the earlier kept ones are then
+   minimised against the positives and the whole pool (:meth:`AdversarialLoop.minimized`): what
+   rejects nothing the others do not goes, within ``max_conjuncts`` if set; the minimised formula
+   ∧ the rules is the iteration's formula, and only its conjuncts are frozen next.
 3. **Policy.** Train the policy (warm-started) to maximise the decoded formula's robustness
    (``policy_objective: formula``, the default) or the network's ∧ any rules (``network``).
 4. **Score.** Roll the policy out from every expert demonstration's initial state against its

@@ -89,6 +89,32 @@ def objective_text(models: Sequence[InferenceModel], formulas: Sequence[Any]) ->
     return " & ".join(f"({p})" for p in parts) if len(parts) > 1 else parts[0]
 
 
+def run_objective_formula(run_dir: str | os.PathLike[str]) -> Any:
+    """The formula a run folder's policy trained on, where that was a formula file; else None.
+
+    An adversarial run with ``policy_objective: formula`` trains its policy on its (minimised)
+    ``formula.stl``, not on its inference model, whose network and frozen parts say more than the
+    minimised formula keeps: fine-tuning continues on ``best/formula.stl``. A finetune folder
+    without a ``model.pt`` was trained on its ``formula.stl``.
+    """
+    from stlgan.formula import parse_file
+
+    folder = Path(run_dir)
+    if not runs.is_run_dir(folder):
+        return None
+    info = runs.read_run(folder)
+    config = info.get("config")
+    if info.get("kind") == "adversarial" and isinstance(config, dict):
+        path = folder / runs.BEST_DIR / "formula.stl"
+        if config.get("policy_objective", "formula") == "formula" and path.is_file():
+            return parse_file(str(path))
+    elif info.get("kind") == RUN_KIND and not (folder / "model.pt").is_file():
+        path = folder / "formula.stl"
+        if path.is_file():
+            return parse_file(str(path))
+    return None
+
+
 def run_finetune(
     system: Any,
     source: str | os.PathLike[str],
@@ -113,7 +139,8 @@ def run_finetune(
             then ``run.json``. A folder is locked while the command works in it, and refused when
             it is where the policy is read from, a run of another kind, or a folder with other files.
         model_paths: inference models (files or run folders) in the objective. Without them and
-            without formulas, a run folder's own best model is the objective.
+            without formulas, a run folder's own objective is: the ``best/formula.stl`` its
+            policy trained on (:func:`run_objective_formula`), else its best model.
         formulas, rules: formulas in the objective (``rules`` weigh ``policy.rule_weight``).
         config: policy-training settings.
         reference_features: the old demonstrations' positives, for ``policy.objective: expert``.
@@ -128,8 +155,15 @@ def run_finetune(
     """
     policy, _, resolved = load_policy_for(source, system)
     paths = list(model_paths)
+    formulas = list(formulas)
     if not paths and not formulas and Path(source).is_dir():
-        paths = [runs.resolve_model_path(source)]  # the run's learned formula (edited ones replace it)
+        # the run's learned formula (edited ones replace it): the formula file its policy trained
+        # on, or else its inference model
+        trained_on = run_objective_formula(source)
+        if trained_on is not None:
+            formulas = [trained_on]
+        else:
+            paths = [runs.resolve_model_path(source)]
     if not paths and not formulas and not rules:
         raise ConfigError(
             "give the objective: --formula FILE or --add FORMULA (or a run folder with a model)"

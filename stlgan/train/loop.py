@@ -2,7 +2,7 @@
 
 :func:`stlgan.train.adversarial.run_adversarial` opens the run folder and runs the loop; this
 module is the loop itself. One iteration is :meth:`AdversarialLoop.step` (negatives → inference →
-policy → score → grow the pool, paper §4.3; the steps are described in
+minimisation → policy → score → grow the pool, paper §4.3; the steps are described in
 :mod:`stlgan.train.adversarial`). Around it:
 
 - :class:`LoopCallback` hooks (``on_run_start``, ``on_iteration_start``, ``on_iteration_end``,
@@ -32,8 +32,13 @@ from stlgan.config import AdversarialConfig
 from stlgan.envs.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 from stlgan.errors import SignalError
 from stlgan.formula import parse, to_string
+from stlgan.formula.ast import TRUE
+from stlgan.formula.implication import drop_implied
+from stlgan.formula.minimize import minimize
 from stlgan.formula.printer import file_text
-from stlgan.formula.semantics import robustness
+from stlgan.formula.semantics import robustness, satisfied
+from stlgan.formula.size import formula_size
+from stlgan.nn.decode import conjoin
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import load_policy, save_policy
 from stlgan.progress import Progress, ProgressEvent, within
@@ -239,10 +244,10 @@ class AdversarialLoop:
         started = time.perf_counter()
         rng = seeds.rng(Purpose.NEGATIVE_SAMPLE, k)
         negatives = np.concatenate(self.pool)
-        # Accumulating: the earlier iterations' learned formulas (read back from the metrics, so a
+        # Accumulating: the earlier iterations' learned conjuncts (read back from the metrics, so a
         # resumed run rebuilds exactly the same rules) join the frozen part.
-        earlier = _parse_rules([r.learned for r in self.records]) if config.accumulate_formulas else []
-        frozen = self.rules + [part for formula in earlier for part in top_level_conjuncts(formula)]
+        earlier = self.accumulated_conjuncts() if config.accumulate_formulas else []
+        frozen = self.rules + earlier
         if config.accumulate_formulas and self.records:
             chosen, counterexamples = _counterexamples_first(
                 negatives, frozen, tuple(system.feature_names), self.n_pos, rng
@@ -267,6 +272,12 @@ class AdversarialLoop:
             device=self.device,
         )
         formula = model.decode()
+        accumulated: str | None = None
+        minimization: dict[str, Any] | None = None
+        if config.minimize_formula:
+            formula, accumulated, minimization = self.minimized(
+                [*top_level_conjuncts(model.learned_formula()), *earlier], negatives
+            )
 
         if config.policy_objective == "formula":
             objective = build_objective(system, formulas=[formula])
@@ -320,6 +331,8 @@ class AdversarialLoop:
             policy_satisfaction=pol_metrics["satisfaction"],
             dtw_score=score,
             seconds=round(time.perf_counter() - started, 3),
+            accumulated=accumulated,
+            minimization=minimization,
             **truth,
         )
         self.folder.append(record)  # the completion marker: written last
@@ -329,6 +342,69 @@ class AdversarialLoop:
         self.model, self.policy = model, policy
         self.report("done", k, 1, 1, record=record)
         return record
+
+    def accumulated_conjuncts(self) -> list[Any]:
+        """The learned conjuncts the next iteration freezes, read back from the metrics lines.
+
+        With the minimisation: the conjuncts the last iteration kept (its ``accumulated``);
+        without it (or for lines written before it existed): every iteration's learned formula.
+        """
+        if not self.records:
+            return []
+        last = self.records[-1]
+        if last.accumulated is not None:
+            source = f"{self.folder.path / 'metrics.jsonl'}: iteration {last.iteration}: accumulated"
+            return list(top_level_conjuncts(parse(last.accumulated, source=source)))
+        earlier = _parse_rules([r.learned for r in self.records])
+        return [part for formula in earlier for part in top_level_conjuncts(formula)]
+
+    def minimized(self, learned: Sequence[Any], negatives: np.ndarray) -> tuple[Any, str, dict[str, Any]]:
+        """Minimise the learned conjuncts against the positives and the pool; add the rules back.
+
+        ``learned``: the conjuncts to minimise (the new network's, then the earlier kept ones).
+        The rules (the config's) are never removed; the data are the traces every rule accepts
+        (a trace a rule rejects is classified the same whatever the learned part says), labelled
+        +1 (positives) and −1 (``negatives``, ``[M, T+1, D]``: the whole pool). Sound
+        simplification first (:func:`~stlgan.formula.implication.drop_implied`), then the
+        removal of conjuncts that reject nothing the others do not, the size budget, and the
+        tightening (:func:`~stlgan.formula.minimize.minimize`).
+
+        Returns:
+            ``(formula, accumulated, summary)``: the formula the policy trains on (the kept
+            learned conjuncts ∧ the rules, read back from its own text so the file is exactly
+            what trains), the kept learned part as text, and the metrics line's ``minimization``.
+        """
+        config, names = self.config, tuple(self.system.feature_names)
+        parts = [part for formula in learned for part in top_level_conjuncts(formula) if part != TRUE]
+        original = conjoin([*parts, *self.rules])
+        summary: dict[str, Any] = {"size_before": formula_size(original).as_dict()}
+        kept: Any = conjoin(parts)
+        if len(parts) > 0:
+            signals = np.concatenate([self.pos_features, negatives])
+            labels = np.concatenate(
+                [np.ones(self.n_pos, dtype=np.int64), -np.ones(negatives.shape[0], dtype=np.int64)]
+            )
+            admitted = np.ones(signals.shape[0], dtype=bool)
+            for rule in self.rules:
+                admitted &= satisfied(rule, signals, names)
+            signals, labels = signals[admitted], labels[admitted]
+            summary.update(positives=int(np.sum(labels == 1)), negatives=int(np.sum(labels == -1)))
+            if summary["positives"] and summary["negatives"]:
+                result = minimize(
+                    kept, signals, names, labels, tolerance=config.minimize_tolerance,
+                    tighten=config.minimize_tighten, max_conjuncts=config.max_conjuncts,
+                )  # fmt: skip
+                kept = result.formula
+                summary.update(
+                    removed=len(result.removed), over_budget=len(result.over_budget),
+                    tightened=len(result.tightened), mcr_before=result.mcr_before, mcr_after=result.mcr_after,
+                )  # fmt: skip
+            else:  # nothing to tell apart: only the sound simplification applies
+                kept = drop_implied(kept)
+        text = to_string(kept)
+        formula = parse(to_string(conjoin([kept, *self.rules])), source="the minimised formula")
+        summary["size_after"] = formula_size(formula).as_dict()
+        return formula, text, summary
 
     def _score(self, policy: Any) -> tuple[float, dict[str, Any]]:
         """The policy's DTW score from the expert's starts, and its success against the true formula."""

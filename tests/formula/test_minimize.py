@@ -116,3 +116,14 @@ def test_bad_input_is_refused(rng, labels, tolerance, message) -> None:
     signals, good = _data(rng)
     with pytest.raises(SchemaError, match=message):
         minimize(parse("G (x < 1)"), signals, NAMES, good if labels is None else labels, tolerance=tolerance)
+
+
+def test_tightened_bounds_stay_short_decimals(rng) -> None:
+    signals, labels = _data(rng)
+    # the highest positive x sits just under the bound: a 3-digit bound cannot move towards it
+    signals[np.flatnonzero(labels == 1)[0], 4, 0] = 1.39991
+    result = minimize(parse("G (x < 1.4) & F (y > 2)"), signals, NAMES, labels)
+    assert str(result.formula.operands[0]) == "G (x < 1.4)"
+    (_, f) = result.formula.operands
+    assert len(repr(f.child.bound).rstrip("0").split(".")[1]) <= 3  # e.g. 2.48, not 2.4812345
+    assert satisfied(result.formula, signals, NAMES)[labels == 1].all()

@@ -158,10 +158,13 @@ def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_p
 
     system = get_system("navigation")
     demos = load_demonstrations(demos_path)
-    config = AdversarialConfig.from_dict({**tiny_config(3).to_dict(), "accumulate_formulas": True})
+    config = AdversarialConfig.from_dict(
+        {**tiny_config(3).to_dict(), "accumulate_formulas": True, "minimize_formula": False}
+    )
     straight = run_adversarial(system, demos, tmp_path / "a", config=config, seed=4)
     records = straight["metrics"]
     assert records[0]["counterexamples"] is None and isinstance(records[1]["counterexamples"], int)
+    assert all("accumulated" not in r and "minimization" not in r for r in records)
     names = tuple(system.feature_names)
     for k in (1, 2):
         model = InferenceModel.load(runs.iteration_dir(tmp_path / "a", k) / "model.pt")
@@ -189,6 +192,100 @@ def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_p
         run_adversarial(system, demos, tmp_path / "b", config=config, seed=4, progress=interrupt)
     resumed = run_adversarial(system, demos, tmp_path / "b", resume=True)
     assert without_times(resumed["metrics"]) == without_times(records)
+
+
+def test_the_loop_minimises_its_formula_keeps_the_rules_trains_on_it_and_resumes_exactly(
+    tmp_path, demos_path, monkeypatch
+):
+    import stlgan.train.loop as loop_module
+    from stlgan.formula import parse
+    from stlgan.formula.semantics import satisfied
+    from stlgan.nn.inference_model import InferenceModel
+    from stlgan.train.policy import top_level_conjuncts
+
+    system = get_system("navigation")
+    demos = load_demonstrations(demos_path)
+    rule = "G[0,24] (p_y > -5)"
+    config = AdversarialConfig.from_dict(
+        {
+            **tiny_config(3).to_dict(),
+            "rules": [rule],
+            "max_conjuncts": 1,
+            "minimize_tighten": False,  # (tightening is minimize's own test)
+            "inference": {**TINY["inference"], "epochs": 10, "n_predicates": 20},
+        }
+    )
+    trained_on, measured_on = [], []
+    real_objective, real_minimize = loop_module.build_objective, loop_module.minimize
+
+    def recording_objective(system, **parts):
+        trained_on.append([str(f) for f in parts.get("formulas", [])])
+        return real_objective(system, **parts)
+
+    def recording_minimize(formula, signals, names, labels, **options):
+        measured_on.append((signals, labels))
+        return real_minimize(formula, signals, names, labels, **options)
+
+    monkeypatch.setattr(loop_module, "build_objective", recording_objective)
+    monkeypatch.setattr(loop_module, "minimize", recording_minimize)
+    straight = run_adversarial(system, demos, tmp_path / "a", config=config, seed=5)
+    records = straight["metrics"]
+    names = tuple(system.feature_names)
+    assert len(measured_on) == 3
+    for k, record in enumerate(records):
+        kept = top_level_conjuncts(parse(record["accumulated"]))
+        formula = parse(record["formula"])
+        # the rule is always there, the learned part keeps its budget, the file is what trained
+        assert [str(p) for p in top_level_conjuncts(formula)] == [*map(str, kept), rule]
+        assert len(kept) == 1 and record["size"]["conjuncts"] == 2
+        assert parse_file(runs.iteration_dir(tmp_path / "a", k) / "formula.stl") == formula
+        assert trained_on[k] == [str(formula)]
+        summary = record["minimization"]
+        assert summary["size_after"] == record["size"]
+        assert summary["size_before"]["conjuncts"] >= summary["size_after"]["conjuncts"]
+        # measured on the positives and the whole pool (10 random rollouts, then 10 per iteration),
+        # less the traces the rule rejects (their verdict does not depend on the learned part)
+        signals, labels = measured_on[k]
+        assert (int((labels == 1).sum()), int((labels == -1).sum())) == (10, summary["negatives"])
+        assert summary["positives"] == 10 and 10 * k < summary["negatives"] <= 10 + 10 * k
+        assert satisfied(parse(rule), signals, names).all()
+        if summary["over_budget"] == 0:
+            assert summary["mcr_after"] <= summary["mcr_before"]
+        # no kept conjunct is idle: each rejects a negative that every other one accepts
+        verdicts = np.stack([satisfied(part, signals, names) for part in kept])
+        negatives = labels == -1
+        for i in range(len(kept)):
+            others = np.delete(verdicts, i, axis=0).all(axis=0)
+            assert np.any(negatives & others & ~verdicts[i]), (k, str(kept[i]))
+        if k > 0:  # iteration k froze exactly what iteration k-1 kept, after the rule
+            model = InferenceModel.load(runs.iteration_dir(tmp_path / "a", k) / "model.pt")
+            previous = top_level_conjuncts(parse(records[k - 1]["accumulated"]))
+            assert [str(f) for f in model.rule_formulas] == [rule, *map(str, previous)]
+    assert parse_file(tmp_path / "a" / "best" / "formula.stl") == parse(records[-1]["formula"])
+    # both kinds of removal happened: an idle conjunct, and one over the budget
+    assert sum(r["minimization"]["removed"] for r in records) > 0
+    assert sum(r["minimization"]["over_budget"] for r in records) > 0
+
+    def interrupt(event):
+        if event.iteration == 2 and event.phase == "policy":
+            raise Interrupt
+
+    with pytest.raises(Interrupt):
+        run_adversarial(system, demos, tmp_path / "b", config=config, seed=5, progress=interrupt)
+    resumed = run_adversarial(system, demos, tmp_path / "b", resume=True)
+    assert without_times(resumed["metrics"]) == without_times(records)
+    a, _ = load_policy(tmp_path / "a" / "iter_002" / "policy.pt")
+    b, _ = load_policy(tmp_path / "b" / "iter_002" / "policy.pt")
+    assert all(
+        torch.equal(x, y) for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True)
+    )
+
+
+def test_a_size_budget_needs_the_minimisation():
+    with pytest.raises(ConfigError, match="max_conjuncts needs minimize_formula: true"):
+        AdversarialConfig.from_dict({"max_conjuncts": 4, "minimize_formula": False})
+    with pytest.raises(ConfigError, match="max_conjuncts: must be ≥ 1, got 0"):
+        AdversarialConfig.from_dict({"max_conjuncts": 0})
 
 
 def test_counterexamples_come_first_in_the_negative_sample():

@@ -231,6 +231,156 @@ def sparse_softmax_min(
     return -sparse_softmax_max(-x, weights, beta, h, dim)
 
 
+def sparse_softmax_max_min(
+    x: torch.Tensor,
+    weights: torch.Tensor,
+    beta: float = DEFAULT_BETA,
+    h: float = DEFAULT_H,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(sparse_softmax_max(x, w, β, h), sparse_softmax_min(x, w, β, h))`` over the last axis, fused.
+
+    TLINet's temporal modules need both (``κ·F + (1−κ)·G``). The two share the window
+    normalisation ``ŵ = w / Σw`` and ``u = ŵ·x``; one custom autograd function computes both from
+    them and writes the gradient out, a few passes over ``[..., n]`` instead of one per elementary
+    operation of each side and of its backward pass. With ``σ = +1`` for the maximum and ``−1``
+    for the minimum, ``M_σ`` the in-window maximum (σ = +1) or minimum (σ = −1) of ``u``,
+    ``c_σ = βh / |M_σ|`` (1 for ``M_σ = 0``), ``q_i = ŵ_i exp(σ c_σ (u_i − M_σ))`` (in window),
+    ``D = Σ q``, ``S = Σ q x / D`` and a loss gradient ``g``::
+
+        t_i   = g q_i (x_i − S) / D                        (∂L/∂logit_i)
+        ∂L/∂M = −σ c Σ t − sign(M)/|M| · Σ t_i logit_i      (0 where |M| is clamped or M = 0)
+        ∂L/∂u_i = σ c t_i + [u_i = M] ∂L/∂M / #{u = M}      (ties share, as torch's amax does)
+        ∂L/∂x_i = g q_i / D + ŵ_i ∂L/∂u_i
+        ∂L/∂ŵ_i = g e_i (x_i − S) / D + x_i ∂L/∂u_i,   ∂L/∂w = (∂L/∂ŵ − Σ ŵ ∂L/∂ŵ) / Σw
+
+    The values are those of the two functions operation for operation (bit for bit); the
+    gradients equal autograd's through them to rounding (a test compares both). First-order
+    gradients only (no double backward).
+
+    Args:
+        x: values ``[..., n]``, floating point.
+        weights: non-negative window weights ``[..., n]`` broadcastable to ``x`` (the gradient
+            is summed back to their shape).
+        beta, h: temperature and scale, floats.
+
+    Returns:
+        ``(maximum, minimum)``, each ``x``'s broadcast shape without the last axis.
+    """
+    _check_floating(x)
+    w = _as_like(weights, x)
+    return _SparseSoftmaxMaxMin.apply(x, w, float(beta), float(h))
+
+
+def _ssm_side(
+    x: torch.Tensor,
+    u: torch.Tensor,
+    w_hat: torch.Tensor,
+    outside: torch.Tensor,
+    nonempty: torch.Tensor,
+    beta: float,
+    h: float,
+    sign: float,
+) -> tuple[torch.Tensor, tuple[torch.Tensor, ...]]:
+    """One side of :func:`sparse_softmax_max_min`: ``(value, tensors for the backward pass)``.
+
+    ``sign = +1``: :func:`sparse_softmax_max`'s arithmetic, operation for operation. ``sign = −1``:
+    ``−SSM(−x)`` without forming ``−x``: negation is exact in floating point, so the extreme
+    ``amin(u)``, the differences ``amin(u) − u`` and ``Σ q x`` are bit for bit what
+    ``−SSM(−x)`` computes, in one pass fewer each.
+    """
+    if sign > 0:
+        masked = u.masked_fill(outside, -math.inf)
+        top = masked.amax(-1, keepdim=True)
+    else:
+        masked = u.masked_fill(outside, math.inf)
+        top = masked.amin(-1, keepdim=True)
+    top = torch.where(nonempty, top, torch.zeros_like(top))
+    scale = _normaliser(top)
+    logits = beta * h * (u - top if sign > 0 else top - u) / scale
+    logits.masked_fill_(outside, 0.0)  # finite; weight is 0 anyway
+    e = torch.exp(logits)
+    q = w_hat * e
+    den = q.sum(-1)
+    num = (q * x).sum(-1)
+    safe = den > 0
+    value = torch.where(safe, num / torch.where(safe, den, torch.ones_like(den)), torch.zeros_like(num))
+    return value, (masked, logits, e, q, den, safe, top, scale, value)
+
+
+class _SparseSoftmaxMaxMin(torch.autograd.Function):
+    """Forward and hand-written backward of :func:`sparse_softmax_max_min` over the last axis."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor, w: torch.Tensor, beta: float, h: float):  # type: ignore[override]
+        # The window quantities are computed on the weights' own shape and broadcast: TLINet's
+        # weights [P, L] serve a whole batch [B, P, L].
+        shape = (
+            _broadcast_shape(x.shape, (1,) * (x.dim() - w.dim()) + tuple(w.shape))
+            if w.dim() <= x.dim()
+            else None
+        )
+        if shape is None or tuple(shape) != tuple(x.shape):
+            x, w = torch.broadcast_tensors(x, w)
+            x = x.contiguous()
+        inside = w > 0
+        outside = ~inside
+        total = w.sum(-1, keepdim=True)
+        nonempty = total > 0
+        total_safe = torch.where(nonempty, total, torch.ones_like(total))
+        w_hat = w / total_safe
+        u = w_hat * x
+        top, saved_top = _ssm_side(x, u, w_hat, outside, nonempty, beta, h, 1.0)
+        bottom, saved_bottom = _ssm_side(x, u, w_hat, outside, nonempty, beta, h, -1.0)
+        ctx.beta_h = beta * h
+        ctx.weight_shape = w.shape
+        ctx.tensors = (x, w_hat, total_safe)
+        ctx.sides = (saved_top, saved_bottom)
+        return top, bottom
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad_top: torch.Tensor | None, grad_bottom: torch.Tensor | None):  # type: ignore[override]
+        x, w_hat, total_safe = ctx.tensors
+        grad_x: torch.Tensor | None = None
+        grad_w_hat: torch.Tensor | None = None
+        floor = math.sqrt(torch.finfo(x.dtype).tiny)
+        for grad, saved, sign in ((grad_top, ctx.sides[0], 1.0), (grad_bottom, ctx.sides[1], -1.0)):
+            if grad is None:
+                continue
+            masked, logits, e, q, den, safe, top, scale, value = saved
+            # In the frame of σx (σ = sign): S = SSM(σx) = σ·value, ∂L/∂S = σ·grad, and
+            # σ (x_i − value) = σx_i − S, so the σ's of q's weights cancel except where noted.
+            g_over_den = torch.where(
+                safe, grad / torch.where(safe, den, torch.ones_like(den)), torch.zeros_like(grad)
+            )
+            g_over_den = g_over_den.unsqueeze(-1)
+            grad_q = g_over_den * (x - value.unsqueeze(-1))  # ∂L/∂q_i (σ's cancel)
+            t = grad_q * q  # ∂L/∂logit_i (0 out of window: q = 0 there)
+            c = ctx.beta_h / scale
+            # logit = c (σu − T) with T = top of σu and c = βh/|T|: ∂logit/∂T = −c − (logit/|T|)·sign(T).
+            # (T = top for the maximum, −top for the minimum: sign(T) = σ·sign(top).)
+            slope = torch.where(
+                (scale >= floor) & (top != 0), -sign * torch.sign(top) / scale, torch.zeros_like(scale)
+            )
+            grad_extreme = -c * t.sum(-1, keepdim=True) + slope * torch.linalg.vecdot(t, logits).unsqueeze(-1)
+            ties = (masked == top).to(x.dtype)  # the extreme's gradient is shared by its ties (as amax)
+            share = grad_extreme / ties.sum(-1, keepdim=True).clamp_min(1)
+            grad_u = torch.addcmul(c * t, ties, share)  # ∂L/∂(σu_i)
+            if sign < 0:
+                grad_u = -grad_u  # ∂L/∂u_i
+            side_x = torch.addcmul(g_over_den * q, grad_u, w_hat)
+            side_w_hat = torch.addcmul(grad_q * e, grad_u, x)
+            grad_x = side_x if grad_x is None else grad_x.add_(side_x)
+            grad_w_hat = side_w_hat if grad_w_hat is None else grad_w_hat.add_(side_w_hat)
+        grad_w = None
+        if ctx.needs_input_grad[1] and grad_w_hat is not None:
+            # ŵ = w / Σw, and ŵ, Σw have the weights' shape: reduce over the batch first.
+            grad_w_hat = grad_w_hat.sum_to_size(w_hat.shape)
+            grad_w = (grad_w_hat - torch.linalg.vecdot(grad_w_hat, w_hat).unsqueeze(-1)) / total_safe
+            grad_w = grad_w.sum_to_size(ctx.weight_shape)
+        return (grad_x if ctx.needs_input_grad[0] else None), grad_w, None, None
+
+
 def _broadcast_shape(a: tuple[int, ...], b: tuple[int, ...]) -> tuple[int, ...]:
     """The broadcast of two shapes of equal rank (``torch.broadcast_shapes`` without its cost).
 

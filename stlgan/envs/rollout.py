@@ -74,10 +74,11 @@ def rollout(
             f"got {tuple(x0.shape)} and {tuple(env.shape)}"
         )
     hidden = policy.initial_hidden(x0.shape[0])
+    weights = policy.closed_loop_weights()  # once per rollout, not per step
     states = [x0]
     actions = []
     for t in range(horizon):
-        u, hidden = policy.step(system.policy_input(states[-1], env[:, t]), hidden)
+        u, hidden = policy.step(system.policy_input(states[-1], env[:, t]), hidden, weights)
         actions.append(u)
         states.append(system.step(states[-1], u).to(DTYPE))
     x_ag_traj = torch.stack(states, dim=1)

@@ -17,7 +17,8 @@ Two ways to run it:
 - open loop over a whole recorded state sequence (:meth:`LSTMPolicy.forward`), as behavioural
   cloning with teacher forcing needs. Both give the same actions on the same states (to float32
   rounding: the open loop runs ``nn.LSTM``, which the CPU runs through oneDNN, the closed loop
-  runs the same weights one cell at a time).
+  runs the same weights one cell at a time, with the input scaling and the squash folded into
+  them, :meth:`LSTMPolicy.closed_loop_weights`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -37,6 +39,27 @@ POLICY_KIND = "stlgan.policy"
 #: The LSTM state between closed-loop steps: ``(h, c)``, each one ``[B, hidden_size]`` tensor per
 #: layer (opaque to callers: take it from :meth:`LSTMPolicy.initial_hidden` or :meth:`LSTMPolicy.step`).
 Hidden = tuple[tuple[torch.Tensor, ...], tuple[torch.Tensor, ...]]
+
+
+@dataclass(frozen=True)
+class ClosedLoopWeights:
+    """The weights of :meth:`LSTMPolicy.step`, input scaling and squash folded in (built by
+    :meth:`LSTMPolicy.closed_loop_weights`).
+
+    Attributes:
+        layers: per LSTM layer ``(w_ih [4H, n_in], w_hh [4H, H], b_ih [4H], b_hh [4H])``; the
+            first layer's ``w_ih``, ``b_ih`` read the raw (unscaled) state.
+        head_weight: ``2·W_headᵀ`` ``[H, m]``.
+        head_bias: ``2·b_head`` ``[m]``.
+        low: the box's lower corner ``[m]``.
+        span: ``high − low`` ``[m]``.
+    """
+
+    layers: tuple[tuple[torch.Tensor, ...], ...]
+    head_weight: torch.Tensor
+    head_bias: torch.Tensor
+    low: torch.Tensor
+    span: torch.Tensor
 
 
 class LSTMPolicy(nn.Module):
@@ -124,30 +147,60 @@ class LSTMPolicy(nn.Module):
         zeros = torch.zeros(batch_size, self.hidden_size, dtype=weight.dtype, device=weight.device)
         return (zeros,) * self.num_layers, (zeros,) * self.num_layers
 
-    def step(self, x: torch.Tensor, hidden: Hidden) -> tuple[torch.Tensor, Hidden]:
+    def closed_loop_weights(self) -> ClosedLoopWeights:
+        """The weights of :meth:`step` with the input scaling and the squash folded in.
+
+        The first layer reads the raw state: ``W_ih (x − μ)/σ + b_ih = (W_ih/σ) x + (b_ih −
+        (W_ih/σ) μ)``; the head and the squash become one sigmoid, ``low + (high − low)(tanh z +
+        1)/2 = low + (high − low)·sigmoid(2z)``, with the head's weights doubled (exactly). Built
+        from the parameters by differentiable operations, so gradients reach them; build it once
+        per rollout (:func:`stlgan.envs.rollout.rollout` does) and pass it to every :meth:`step`:
+        per step it saves five operations and their backward passes.
+        """
+        layers = [list(weights) for weights in self.lstm.all_weights]  # [w_ih, w_hh, b_ih, b_hh]
+        first = layers[0]
+        w_ih = first[0] / self.input_std
+        first[0], first[2] = w_ih, first[2] - w_ih.mv(self.input_mean)
+        return ClosedLoopWeights(
+            layers=tuple(tuple(layer) for layer in layers),
+            head_weight=(2.0 * self.head.weight).t(),
+            head_bias=2.0 * self.head.bias,
+            low=self.low,
+            span=self.high - self.low,
+        )
+
+    def step(
+        self, x: torch.Tensor, hidden: Hidden, weights: ClosedLoopWeights | None = None
+    ) -> tuple[torch.Tensor, Hidden]:
         """One closed-loop step.
 
         Runs the stack one ``torch.lstm_cell`` per layer on ``nn.LSTM``'s own weights (so files
         keep their keys): a single-step ``nn.LSTM`` call pays the whole sequence machinery (and, on
         the CPU, oneDNN's set-up) for one time step; with the cells, a policy-training step (rollout,
-        objective, backward, update) costs 1.5× less (docs/benchmarks.md).
+        objective, backward, update) costs 1.5× less (docs/benchmarks.md). The input scaling and
+        the squash are folded into the weights (:meth:`closed_loop_weights`).
 
         Args:
             x: the current state ``[B, n]``.
             hidden: the LSTM state from the previous step (or :meth:`initial_hidden`).
+            weights: from :meth:`closed_loop_weights` (built here when None; a rollout builds it
+                once for all its steps).
 
         Returns:
             ``(u [B, m], hidden)``: the action in the box and the updated LSTM state.
         """
-        out = self._normalise(x)
+        if weights is None:
+            weights = self.closed_loop_weights()
+        out = x.to(self.input_mean.dtype)
         h_in, c_in = hidden
         h_out, c_out = [], []
-        for layer, weights in enumerate(self.lstm.all_weights):  # [w_ih, w_hh, b_ih, b_hh]
-            h, c = torch.lstm_cell(out, (h_in[layer], c_in[layer]), *weights)
+        for layer, cell in enumerate(weights.layers):
+            h, c = torch.lstm_cell(out, (h_in[layer], c_in[layer]), *cell)
             h_out.append(h)
             c_out.append(c)
             out = h
-        return self.squash(self.head(out)), (tuple(h_out), tuple(c_out))
+        gate = torch.sigmoid(torch.addmm(weights.head_bias, out, weights.head_weight))
+        return torch.addcmul(weights.low, weights.span, gate), (tuple(h_out), tuple(c_out))
 
     # ------------------------------------------------------------------ open loop (teacher forcing)
     def forward(self, states: torch.Tensor) -> torch.Tensor:

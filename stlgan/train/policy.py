@@ -99,9 +99,13 @@ class Objective(nn.Module):
     def forward(self, features: torch.Tensor) -> torch.Tensor:
         """Smooth robustness of each conjunct: features ``[B, T+1, D]`` → ``[K, B]``."""
         values = []
+        every = list(range(features.shape[-1]))
         for module, cols in zip(self.conjuncts, self.columns, strict=True):
             dtype = _module_dtype(module)
-            values.append(module(features[..., cols].to(dtype)).to(features.dtype))
+            # A conjunct over every feature in order (a compiled formula) reads them as they are:
+            # no gather per conjunct, and no scatter of its gradient back.
+            signals = features if cols == every else features[..., cols]
+            values.append(module(signals.to(dtype)).to(features.dtype))
         return torch.stack(values)
 
 

@@ -43,6 +43,46 @@ def test_stepwise_closed_loop_equals_open_loop_on_the_same_states():
     assert torch.allclose(torch.stack(steps, dim=1), open_loop, atol=1e-6)
 
 
+def _unfolded_step(policy, x, hidden):
+    """The closed-loop step written out: scale the input, the cells, the head, the tanh squash."""
+    out = (x - policy.input_mean) / policy.input_std
+    h_out, c_out = [], []
+    for layer, weights in enumerate(policy.lstm.all_weights):
+        h, c = torch.lstm_cell(out, (hidden[0][layer], hidden[1][layer]), *weights)
+        h_out.append(h)
+        c_out.append(c)
+        out = h
+    return policy.squash(policy.head(out)), (tuple(h_out), tuple(c_out))
+
+
+def test_folded_step_equals_the_written_out_step_with_its_gradients():
+    policy = small_policy(3)
+    policy.set_normalisation(torch.randn(40, 4) * torch.tensor([1.0, 5.0, 0.2, 2.0]) + 3.0)
+    states = torch.randn(5, 7, 4) * 3.0 + 3.0
+
+    def run(step):
+        for parameter in policy.parameters():
+            parameter.grad = None
+        hidden = policy.initial_hidden(5)
+        actions = []
+        for t in range(7):
+            u, hidden = step(states[:, t], hidden)
+            actions.append(u)
+        actions = torch.stack(actions, dim=1)
+        (actions.sin().sum() + hidden[0][-1].sum()).backward()
+        return actions.detach(), [p.grad.clone() for p in policy.parameters()]
+
+    weights = policy.closed_loop_weights()
+    folded, folded_grads = run(lambda x, h: policy.step(x, h, weights))
+    written, written_grads = run(lambda x, h: _unfolded_step(policy, x, h))
+    torch.testing.assert_close(folded, written, rtol=1e-5, atol=1e-6)
+    for got, expected in zip(folded_grads, written_grads, strict=True):
+        torch.testing.assert_close(got, expected, rtol=1e-4, atol=1e-5)
+    # without weights, step builds them itself: the same actions
+    per_step, _ = run(policy.step)
+    assert torch.equal(per_step, folded)
+
+
 def test_normalisation_is_fitted_and_constant_inputs_are_not_divided_by_zero():
     policy = small_policy()
     states = torch.randn(50, 4) * torch.tensor([1.0, 10.0, 0.1, 0.0]) + torch.tensor([0.0, 5.0, 0.0, 3.0])

@@ -4,8 +4,10 @@
 per process, measured on the adversarial loop, which builds two per iteration and nothing else
 that needs it), and wraps every step in profiling and graph-capture hooks that cost more than
 the update itself on networks of a few thousand parameters. :class:`Adam` is the same update —
-torch's default single-tensor CPU path (no weight decay, no AMSGrad), operation for operation —
-so training gives bit-for-bit the parameters ``torch.optim.Adam`` gives (a test checks it)::
+torch's default single-tensor CPU path (no weight decay, no AMSGrad), operation for operation,
+run over all the parameters of a group at once with ``torch._foreach_*`` (one call per
+operation instead of one per parameter and operation) — so training gives bit-for-bit the
+parameters ``torch.optim.Adam`` gives (a test checks it)::
 
     m ← lerp(m, g, 1 − β1)                 v ← β2·v + (1 − β2)·g²
     θ ← θ − (lr / (1 − β1^t)) · m / (√v / √(1 − β2^t) + ε)
@@ -57,10 +59,17 @@ class Adam:
 
     @torch.no_grad()
     def step(self) -> None:
-        """One update of every parameter that has a gradient."""
+        """One update of every parameter that has a gradient.
+
+        The parameters of a group that have taken as many steps update together through
+        torch's ``_foreach_`` operations: on the CPU each is one C++ loop over the parameters
+        running the per-tensor kernel the single-tensor update runs, so the arithmetic (and the
+        result) is the same, without a Python round trip per parameter and operation.
+        """
         beta1, beta2 = self.betas
         for group in self.param_groups:
             lr = group["lr"]
+            buckets: dict[float, tuple[list[torch.Tensor], ...]] = {}
             for parameter in group["params"]:
                 grad = parameter.grad
                 if grad is None:
@@ -70,10 +79,16 @@ class Adam:
                     state = [0.0, torch.zeros_like(parameter), torch.zeros_like(parameter)]
                     self.state[id(parameter)] = state
                 state[0] += 1.0
-                step, exp_avg, exp_avg_sq = state
-                exp_avg.lerp_(grad, 1 - beta1)
-                exp_avg_sq.mul_(beta2).addcmul_(grad, grad, value=1 - beta2)
+                bucket = buckets.setdefault(state[0], ([], [], [], []))
+                for items, tensor in zip(bucket, (parameter, grad, state[1], state[2]), strict=True):
+                    items.append(tensor)
+            for step, (params, grads, exp_avgs, exp_avg_sqs) in buckets.items():
+                torch._foreach_lerp_(exp_avgs, grads, 1 - beta1)
+                torch._foreach_mul_(exp_avg_sqs, beta2)
+                torch._foreach_addcmul_(exp_avg_sqs, grads, grads, value=1 - beta2)
                 step_size = lr / (1 - beta1**step)
                 bias_correction2_sqrt = (1 - beta2**step) ** 0.5
-                denom = (exp_avg_sq.sqrt() / bias_correction2_sqrt).add_(self.eps)
-                parameter.addcdiv_(exp_avg, denom, value=-step_size)
+                denom = torch._foreach_sqrt(exp_avg_sqs)
+                torch._foreach_div_(denom, bias_correction2_sqrt)
+                torch._foreach_add_(denom, self.eps)
+                torch._foreach_addcdiv_(params, exp_avgs, denom, value=-step_size)

@@ -90,39 +90,70 @@ def pool() -> _Pool:
 class Evaluator:
     """Evaluates subformulas on step ranges, time-major ``[steps, B]``, with memoisation.
 
-    Every array it creates comes from the thread's :class:`_Pool` and goes back there in
-    :meth:`release`, once the chunk's result has been copied out.
+    One evaluator serves every chunk of a call: :meth:`load` starts a chunk (it forgets the last
+    chunk's values and gathers the signals), :meth:`values` evaluates, :meth:`release` ends the call.
+
+    Its arrays come from an arena: the ``i``-th array a chunk asks for is the ``i``-th array of the
+    previous chunk (every chunk of a call asks for the same shapes in the same order, the last one
+    smaller), so after the first chunk nothing is allocated. The arena's large buffers come from
+    the thread's :class:`_Pool` and go back there in :meth:`release`.
 
     Attributes:
-        series: signal name → ``(first_step, values [steps, B])``: each signal gathered once, over
-            the union of the steps the formula reads (contiguous, so later slices are cheap).
+        series: signal name → ``(first_step, values [steps, B])``: each signal gathered once per
+            chunk, over the steps the formula reads (a view: later slices are cheap).
+        gathered: the arrays the chunk's signals were copied into (their views are the series).
         last: T, the last step.
-        batch: B.
+        batch: B, the traces of the current chunk.
         boolean: predicates give ±1 (Boolean semantics) instead of their robustness.
         keys: node → small integer, equal for structurally equal nodes (the memo's key, hashed
             in O(1) whatever the size of the subformula).
+        forms: the terms of every linear form ``aᵀy`` with two or more terms → the steps
+            ``(first, last)`` on which some predicate needs it (see :func:`plan_forms`): each form
+            is computed once per chunk, on all of them.
     """
 
-    def __init__(self, last: int, batch: int, boolean: bool, keys: dict[int, int], pool: _Pool) -> None:
+    def __init__(
+        self,
+        last: int,
+        boolean: bool,
+        keys: dict[int, int],
+        forms: dict[tuple[tuple[float, str], ...], tuple[int, int]],
+        pool: _Pool,
+    ) -> None:
         self.series: dict[str, tuple[int, np.ndarray]] = {}
         self.last = last
-        self.batch = batch
+        self.batch = 0
         self.boolean = boolean
         self.keys = keys
+        self.forms = forms
+        self.products = _product_ranges(forms)
         self.pool = pool
-        self.owned: list[np.ndarray] = []
+        self.arena: list[np.ndarray] = []
+        self.used = 0
         self.cache: dict[tuple, np.ndarray] = {}
+        self.gathered: list[np.ndarray] = []
 
     # --- buffers ------------------------------------------------------------------------------
 
     def new(self, rows: int) -> np.ndarray:
-        """An uninitialised ``[rows, B]`` float64 array (from the pool unless it is small)."""
+        """An uninitialised ``[rows, B]`` float64 array, live until the next :meth:`load`."""
         size = rows * self.batch
-        if size < _POOLED_SIZE:  # numpy's allocator keeps small blocks: no page faults to save
-            return np.empty((rows, self.batch))
-        buffer = self.pool.take(size)
-        self.owned.append(buffer)
+        index = self.used
+        self.used += 1
+        if index < len(self.arena):
+            buffer = self.arena[index]
+            if buffer.size >= size:
+                return buffer[:size].reshape(rows, self.batch)
+            self.pool.give_back([buffer])
+            self.arena[index] = buffer = self._take(size)
+        else:
+            buffer = self._take(size)
+            self.arena.append(buffer)
         return buffer[:size].reshape(rows, self.batch)
+
+    def _take(self, size: int) -> np.ndarray:
+        # numpy's allocator keeps small blocks: no page faults to save there
+        return self.pool.take(size) if size >= _POOLED_SIZE else np.empty(size)
 
     def full(self, rows: int, value: float) -> np.ndarray:
         out = self.new(rows)
@@ -133,14 +164,41 @@ class Evaluator:
         """Give every buffer back to the pool (the evaluator is not used afterwards)."""
         self.cache.clear()
         self.series.clear()
-        self.pool.give_back(self.owned)
-        self.owned = []
+        self.gathered = []
+        self.pool.give_back([buffer for buffer in self.arena if buffer.size >= _POOLED_SIZE])
+        self.arena = []
 
-    def gather(self, chunk: np.ndarray, column: int, first: int, final: int) -> np.ndarray:
-        """``chunk[:, first:final+1, column]`` as a contiguous time-major ``[steps, B]`` block."""
-        out = self.new(final - first + 1)
-        np.copyto(out, chunk[:, first : final + 1, column].T)
-        return out
+    def load(self, chunk: np.ndarray, columns: dict[str, int], reads: dict[str, tuple[int, int]]) -> None:
+        """Start the chunk ``chunk`` ``[B, T+1, D]``: gather each signal's steps ``reads[name]``.
+
+        The gather is numpy's transposing copy into time-major blocks. Where the formula reads
+        every column, one copy of all of them over the union of the steps is cheaper than one per
+        signal (the interleaved samples of a step share cache lines); otherwise each signal read
+        is gathered alone.
+        """
+        self.batch = chunk.shape[0]
+        self.used = 0
+        self.cache.clear()
+        self.series.clear()
+        self.gathered = []
+        if not reads:
+            return
+        width = chunk.shape[2]
+        if len({columns[name] for name in reads}) == width:
+            first = min(lo for lo, _ in reads.values())
+            final = max(hi for _, hi in reads.values())
+            rows = final - first + 1
+            block = self.new(rows * width).reshape(rows, width, self.batch)
+            np.copyto(block, chunk[:, first : final + 1, :].transpose(1, 2, 0))
+            self.gathered.append(block)
+            for name, (lo, hi) in reads.items():
+                self.series[name] = (lo, block[lo - first : hi - first + 1, columns[name]])
+            return
+        for name, (lo, hi) in reads.items():
+            out = self.new(hi - lo + 1)
+            np.copyto(out, chunk[:, lo : hi + 1, columns[name]].T)
+            self.series[name] = (lo, out)
+            self.gathered.append(out)
 
     # --- nodes --------------------------------------------------------------------------------
 
@@ -195,34 +253,49 @@ class Evaluator:
         Summed term by term in the order written (``c₁y₁ + c₂y₂ + …``, each product rounded),
         exactly as the definition reads, so verdicts at exactly 0 do not depend on a library's
         summation order; a coefficient of ±1 adds or subtracts the signal without a product.
-        A single term ``1·y`` is a view of the signal itself.
+        A single term ``1·y`` is a view of the signal itself. A form of two or more terms is
+        computed once per chunk on every step any predicate needs it (:attr:`forms`), and each
+        product ``c·y`` once for every form it is in; predicates take views.
         """
-        key = ("linear", terms, lo, hi)
-        cached = self.cache.get(key)
-        if cached is not None:
-            return cached
-        steps = hi - lo + 1
-        total: np.ndarray | None = None
-        fresh = False  # whether `total` is this method's own array (else a view of a signal)
-        for coef, name in terms:
-            column = self._column(name, lo, hi)
-            if total is None:
-                fresh = coef != 1.0
-                total = np.multiply(column, coef, out=self.new(steps)) if fresh else column
-                continue
-            out = total if fresh else self.new(steps)
-            fresh = True
+        if len(terms) == 1:
+            coef, name = terms[0]
             if coef == 1.0:
-                np.add(total, column, out=out)
-            elif coef == -1.0:
-                np.subtract(total, column, out=out)
-            else:
-                product = np.multiply(column, coef, out=self.new(steps))
-                np.add(total, product, out=out)
-            total = out
-        assert total is not None  # the AST requires at least one term
-        self.cache[key] = total
-        return total
+                return self._column(name, lo, hi)
+            return self._product(coef, name, lo, hi)
+        first, final = self.forms.get(terms, (lo, hi))
+        if first > lo or final < hi:  # not planned on these steps (not expected): on its own
+            first, final = lo, hi
+        key = ("form", terms, first, final)
+        total = self.cache.get(key)
+        if total is None:
+            total = self.new(final - first + 1)
+            coef, name = terms[0]
+            current = (
+                self._column(name, first, final) if coef == 1.0 else self._product(coef, name, first, final)
+            )
+            for coef, name in terms[1:]:
+                if coef == 1.0:
+                    np.add(current, self._column(name, first, final), out=total)
+                elif coef == -1.0:
+                    np.subtract(current, self._column(name, first, final), out=total)
+                else:
+                    np.add(current, self._product(coef, name, first, final), out=total)
+                current = total
+            self.cache[key] = total
+        return total[lo - first : hi - first + 1]
+
+    def _product(self, coef: float, name: str, lo: int, hi: int) -> np.ndarray:
+        """``c·y(t)`` (rounded) for ``t = lo..hi``: computed once per chunk on the steps of every
+        form that holds it (predicates of one term ask for their own steps)."""
+        first, final = self.products.get((coef, name), (lo, hi))
+        if first > lo or final < hi:  # a one-term predicate outside its forms' steps: on its own
+            first, final = lo, hi
+        key = ("product", coef, name, first, final)
+        product = self.cache.get(key)
+        if product is None:
+            product = np.multiply(self._column(name, first, final), coef, out=self.new(final - first + 1))
+            self.cache[key] = product
+        return product[lo - first : hi - first + 1]
 
     def _predicate(self, node: Predicate, lo: int, hi: int) -> np.ndarray:
         """``aᵀy(t) − b`` (``>``, ``>=``) or ``b − aᵀy(t)`` (``<``, ``<=``); ±1 in Boolean mode."""
@@ -248,8 +321,9 @@ class Evaluator:
     def _temporal(self, node: Always | Eventually, lo: int, hi: int) -> np.ndarray:
         """``G``/``F``: min/max of the child over ``[t+a, min(t+b, T)]`` for ``t = lo..hi``.
 
-        A chain of ``G``/``F`` over a one-signal predicate ``g(y) = c·y − b`` is windowed on the raw
-        signal and mapped once at the end: ``g`` is monotone (rounding included) and min/max
+        A chain of ``G``/``F`` over a predicate is windowed on its source and mapped once at the
+        end: for one term ``g(y) = c·y − b`` on the raw signal, for more the form ``L = aᵀy``
+        with ``g(L) = L − b`` (or ``b − L``). ``g`` is monotone (rounding included) and min/max
         commute with monotone maps — ``G (c·y > b) = g(min y)`` for ``c > 0``, ``g(max y)`` for
         ``c < 0`` — which saves a full pass and a copy per level, and lets ``G[20,57] (v > 1)`` and
         ``F[20,57] (v < 0)`` share one window minimum.
@@ -262,9 +336,8 @@ class Evaluator:
             return self._window(node, combine, identity, values, lo, hi)
         predicate, increasing = source
         raw = self._raw(node, lo, hi, increasing)
-        coef = predicate.terms[0][0]
-        if coef != 1.0:
-            raw = np.multiply(raw, coef, out=self.new(len(raw)))
+        if len(predicate.terms) == 1 and predicate.terms[0][0] != 1.0:
+            raw = np.multiply(raw, predicate.terms[0][0], out=self.new(len(raw)))
         return self._compare(predicate, raw, nan_possible=True)
 
     def _raw(self, node: Formula, lo: int, hi: int, increasing: bool) -> np.ndarray:
@@ -274,7 +347,9 @@ class Evaluator:
         only in the predicate's bound or direction share their windows.
         """
         if isinstance(node, Predicate):
-            return self._column(node.terms[0][1], lo, hi)
+            if len(node.terms) == 1:
+                return self._column(node.terms[0][1], lo, hi)
+            return self._linear(node.terms, lo, hi)
         assert isinstance(node, Always | Eventually)  # guaranteed by _monotone_source
         takes_min = isinstance(node, Always) == increasing  # a decreasing g swaps min and max
         key = ("raw", _chain_key(node, increasing), lo, hi)
@@ -366,21 +441,43 @@ class Evaluator:
 
 
 def _monotone_source(node: Formula) -> tuple[Predicate, bool] | None:
-    """For a chain of ``G``/``F`` ending in a one-signal predicate: the predicate and whether its map
-    ``g`` (signal → robustness) is increasing; None for anything else."""
+    """For a chain of ``G``/``F`` ending in a predicate: the predicate and whether its map ``g``
+    (source → robustness; the source is the signal for one term, ``aᵀy`` for more) is
+    increasing; None for anything else."""
     while isinstance(node, Always | Eventually):
         node = node.child
-    if isinstance(node, Predicate) and len(node.terms) == 1:
+    if not isinstance(node, Predicate):
+        return None
+    if len(node.terms) == 1:
         return node, (node.terms[0][0] >= 0) == node.is_greater
-    return None
+    return node, node.is_greater
 
 
 def _chain_key(node: Formula, increasing: bool) -> tuple:
-    """What a raw ``G``/``F`` chain computes: its windows, min-or-max kinds and signal."""
+    """What a raw ``G``/``F`` chain computes: its windows, min-or-max kinds and source (the signal's
+    name for one term, the terms for more)."""
     parts: list[object] = []
     while isinstance(node, Always | Eventually):
         parts.append((isinstance(node, Always) == increasing, node.interval))
         node = node.child
     assert isinstance(node, Predicate)
-    parts.append(node.terms[0][1])
+    parts.append(node.terms[0][1] if len(node.terms) == 1 else node.terms)
     return tuple(parts)
+
+
+def _product_ranges(
+    forms: dict[tuple[tuple[float, str], ...], tuple[int, int]],
+) -> dict[tuple[float, str], tuple[int, int]]:
+    """``(c, y)`` → the union of the steps of the forms that multiply ``y`` by ``c``.
+
+    A form's first term is a product unless ``c = 1``; a later one unless ``c = ±1`` (added or
+    subtracted as it is), as :meth:`Evaluator._linear` computes them.
+    """
+    products: dict[tuple[float, str], tuple[int, int]] = {}
+    for terms, (first, final) in forms.items():
+        for index, (coef, name) in enumerate(terms):
+            if coef == 1.0 or (index > 0 and coef == -1.0):
+                continue
+            lo, hi = products.get((coef, name), (first, final))
+            products[(coef, name)] = (min(lo, first), max(hi, final))
+    return products

@@ -199,7 +199,14 @@ def _label(node: Formula) -> str:
 
 
 def _plan(
-    node: Formula, lo: int, hi: int, last: int, reads: dict[str, tuple[int, int]], *, strict: bool
+    node: Formula,
+    lo: int,
+    hi: int,
+    last: int,
+    reads: dict[str, tuple[int, int]],
+    *,
+    strict: bool,
+    forms: dict[tuple[tuple[float, str], ...], tuple[int, int]] | None = None,
 ) -> None:
     """Check that ``node`` on steps ``lo..hi`` is defined and record the steps each signal is read.
 
@@ -209,7 +216,8 @@ def _plan(
     The ranges are exact: a temporal operator needed on ``[lo, hi]`` needs its child on every step of
     ``[lo+a, min(hi+b, T)]`` (Until: the right child there, the left child on
     ``[lo, min(hi+b, T) − 1]``). ``reads`` accumulates, per signal name, the union ``(first, last)``
-    of the steps predicates read.
+    of the steps predicates read, and ``forms`` (if given), per linear form of two or more terms,
+    the union of the steps predicates need it on.
 
     Raises:
         EvaluationError: ``strict`` and a needed window starts past the end (``t + a > T``).
@@ -221,14 +229,17 @@ def _plan(
             for name in node.names:
                 first, final = reads.get(name, (lo, hi))
                 reads[name] = (min(first, lo), max(final, hi))
+            if forms is not None and len(node.terms) > 1:
+                first, final = forms.get(node.terms, (lo, hi))
+                forms[node.terms] = (min(first, lo), max(final, hi))
         case Not(child=child):
-            _plan(child, lo, hi, last, reads, strict=strict)
+            _plan(child, lo, hi, last, reads, strict=strict, forms=forms)
         case And(operands=operands) | Or(operands=operands):
             for operand in operands:
-                _plan(operand, lo, hi, last, reads, strict=strict)
+                _plan(operand, lo, hi, last, reads, strict=strict, forms=forms)
         case Implies(left=left, right=right):
-            _plan(left, lo, hi, last, reads, strict=strict)
-            _plan(right, lo, hi, last, reads, strict=strict)
+            _plan(left, lo, hi, last, reads, strict=strict, forms=forms)
+            _plan(right, lo, hi, last, reads, strict=strict, forms=forms)
         case Always(child=child, interval=interval) | Eventually(child=child, interval=interval):
             start, end = bounds(interval, lo, last)
             if strict:
@@ -236,7 +247,7 @@ def _plan(
             hi = min(hi, last - start)  # the steps whose window has samples
             if hi < lo:
                 return
-            _plan(child, lo + start, min(hi + end, last), last, reads, strict=strict)
+            _plan(child, lo + start, min(hi + end, last), last, reads, strict=strict, forms=forms)
         case Until(left=left, right=right, interval=interval):
             start, end = bounds(interval, lo, last)
             if strict:
@@ -245,9 +256,9 @@ def _plan(
             if hi < lo:
                 return
             right_end = min(hi + end, last)
-            _plan(right, lo + start, right_end, last, reads, strict=strict)
+            _plan(right, lo + start, right_end, last, reads, strict=strict, forms=forms)
             if right_end - 1 >= lo:
-                _plan(left, lo, right_end - 1, last, reads, strict=strict)
+                _plan(left, lo, right_end - 1, last, reads, strict=strict, forms=forms)
         case _:
             raise TypeError(f"unknown formula node {type(node).__name__}")
 
@@ -266,9 +277,18 @@ def _raise_if_past_end(node: Formula, start: int, hi: int, last: int) -> None:
 # Chunks
 
 
-#: Traces evaluated together at most: small enough that the temporaries of a chunk of short traces
-#: stay in cache, large enough that the per-node Python overhead is shared by many traces.
+#: Traces evaluated together at most (the per-node Python work of a chunk is shared by its traces).
 CHUNK = 2048
+
+#: Samples (steps × traces) per signal and chunk that keep a chunk in a core's L2 cache: its
+#: gathered signals and temporaries (``2^15`` samples, 256 KiB, each) are reused while they are
+#: close, and numpy's transposing gather, which reads a cache line once per sample it holds, reads
+#: it from L2 rather than from the L3 cache shared by the cores. Chunks of short traces are sized
+#: by this (565 traces of 58 steps), long ones by :data:`MIN_CHUNK` and :data:`CHUNK_ELEMENTS`.
+CACHE_ELEMENTS = 1 << 15
+
+#: Traces per chunk at least, however long they are (unless :data:`CHUNK_ELEMENTS` allows fewer).
+MIN_CHUNK = 16
 
 #: Samples (steps × traces) per chunk at most, so that long traces are cut into chunks of fewer
 #: traces: every temporary array of a chunk then holds at most ``CHUNK_ELEMENTS`` values (8 MiB),
@@ -315,30 +335,32 @@ def _evaluate(
     array, columns = _checked_inputs(formula, signals, names)
     batch, last = array.shape[0], array.shape[1] - 1
     reads: dict[str, tuple[int, int]] = {}
-    _plan(formula, 0, 0, last, reads, strict=True)
+    forms: dict[tuple[tuple[float, str], ...], tuple[int, int]] = {}
+    _plan(formula, 0, 0, last, reads, strict=True, forms=forms)
     if trace:
-        reads = {}
-        _plan(formula, 0, last, last, reads, strict=False)
+        reads, forms = {}, {}
+        _plan(formula, 0, last, last, reads, strict=False, forms=forms)
     result = np.empty((batch, last + 1) if trace else (batch,))
-    keys = _node_keys(formula)
     longest = max((final - first + 1 for first, final in reads.values()), default=1)
-    per_chunk = max(1, min(CHUNK, CHUNK_ELEMENTS // max(longest, last + 1 if trace else 1)))
-    buffers = pool()
-    for chunk_start in range(0, batch, per_chunk):
-        chunk = array[chunk_start : chunk_start + per_chunk]
-        evaluator = Evaluator(last, chunk.shape[0], boolean, keys, buffers)
-        try:
-            for name, (first, final) in reads.items():
-                # One strided gather per signal into a contiguous time-major block.
-                values = evaluator.gather(chunk, columns[name], first, final)
-                if not np.isfinite(values).all():
-                    _report_non_finite(chunk[:, first : final + 1], columns, name, first, chunk_start)
-                evaluator.series[name] = (first, values)
+    rows = max(longest, last + 1 if trace else 1)
+    per_chunk = max(1, min(CHUNK, CHUNK_ELEMENTS // rows, max(MIN_CHUNK, CACHE_ELEMENTS // rows)))
+    evaluator = Evaluator(last, boolean, _node_keys(formula), forms, pool())
+    try:
+        for chunk_start in range(0, batch, per_chunk):
+            chunk = array[chunk_start : chunk_start + per_chunk]
+            evaluator.load(chunk, columns, reads)
+            # One sum per gathered block finds any NaN/inf cheaply (a huge finite sum may also
+            # overflow: then the exact check below finds nothing and the chunk goes on).
+            if not all(np.isfinite(np.add.reduce(block, axis=None)) for block in evaluator.gathered):
+                for name, (first, values) in evaluator.series.items():
+                    if not np.isfinite(values).all():
+                        final = first + len(values) - 1
+                        _report_non_finite(chunk[:, first : final + 1], columns, name, first, chunk_start)
             stop = chunk_start + chunk.shape[0]
             if trace:
                 result[chunk_start:stop] = evaluator.values(formula, 0, last).T
             else:
                 result[chunk_start:stop] = evaluator.values(formula, 0, 0)[0]
-        finally:
-            evaluator.release()
+    finally:
+        evaluator.release()
     return result

@@ -63,27 +63,41 @@ def sliding(
 
 
 def until_once(new: Allocator, lefts: np.ndarray | None, rights: np.ndarray, start: int) -> np.ndarray:
-    """The until at the single step ``lo`` (``[1, B]``): ``max_k min(ψ_k, P(a+k−1))``.
+    """The until at the single step ``lo`` (``[1, B]``).
 
-    ``P(j) = min(φ(lo..lo+j))`` is a running minimum (``P(−1) = +inf``); ``rights[k]`` is
-    ``ψ(lo+a+k)``. Linear time, one extra array.
+    ``rights[k] = ψ(lo+a+k)`` for the ``n`` witnesses, ``lefts[j] = φ(lo+j)`` for ``j < a+n−1``
+    (or None when ``n = 1`` and ``a = 0``). With ``W = max_k min(ψ(lo+a+k), min φ[lo+a, lo+a+k))``
+    the until is ``min(min φ[lo, lo+a), W)`` (min distributes over max).
+
+    ``W`` is a balanced reduction over blocks of witnesses carrying ``(U, L)``: the until value
+    within the block and the block's left minimum, composed as ``U_AB = max(U_A, min(L_A, U_B))``,
+    ``L_AB = min(L_A, L_B)`` (the pairs of the doubling scheme, here halving the rows at each
+    level). About ``3n`` elementwise operations in ``3 log2 n`` numpy calls over whole rows of
+    traces, where a running minimum needs one call per step or numpy's slow ``accumulate``. The
+    last block's ``L`` is never needed, so ``φ`` at the last witness is never read.
     """
     count = len(rights)
-    out = new(1)
-    if lefts is None or len(lefts) == 0:  # a = 0 and a single witness: ψ(lo)
-        out[...] = rights[:1]
-        return out
-    prefix = np.minimum.accumulate(lefts, axis=0, out=new(len(lefts)))
+    u = rights
+    low = lefts[start:] if lefts is not None else None  # L of each witness but the last
+    while count > 1:
+        pairs, odd = count // 2, count & 1
+        rows = pairs + odd
+        assert low is not None  # count > 1: φ is read on the witnesses but the last
+        next_u = new(rows)
+        np.minimum(low[0 : 2 * pairs : 2], u[1 : 2 * pairs : 2], out=next_u[:pairs])
+        np.maximum(u[0 : 2 * pairs : 2], next_u[:pairs], out=next_u[:pairs])
+        if odd:
+            next_u[pairs] = u[count - 1]
+        if rows > 1:  # the new blocks' L, but the last one's
+            next_low = new(rows - 1)
+            np.minimum(low[0 : 2 * (rows - 1) : 2], low[1 : 2 * (rows - 1) : 2], out=next_low)
+            low = next_low
+        u, count = next_u, rows
     if start == 0:
-        out[...] = rights[:1]  # witness t' = lo: no left condition
-        if count > 1:
-            candidates = np.minimum(rights[1:], prefix[: count - 1], out=prefix[: count - 1])
-            np.maximum(out[0], np.maximum.reduce(candidates, axis=0), out=out[0])
-        return out
-    candidates = np.minimum(
-        rights, prefix[start - 1 : start - 1 + count], out=prefix[start - 1 : start - 1 + count]
-    )
-    return np.maximum.reduce(candidates, axis=0, keepdims=True, out=out)
+        return u
+    assert lefts is not None  # a > 0: φ is read on [lo, lo+a)
+    before = np.minimum.reduce(lefts[:start], axis=0, keepdims=True, out=new(1))
+    return np.minimum(before, u, out=before)
 
 
 def until_to_end(

@@ -11,11 +11,16 @@ Three measurements, each a mode of this script:
 
 ``bandwidth``
     Every formula on 10⁶ traces (1.86 GB of float64), against the memory-bandwidth bound measured
-    here, on this machine, in the same process: the best rate of reading a large array
-    (``np.max`` and ``np.sum`` over the input itself). A formula must at least read the part of
-    the input it depends on once: the steps it reads, times all 4 signals, since the signals of
-    one step share cache lines. The bound is that many bytes at the measured rate; the fraction
-    is the bound's time over the call's time.
+    here, on this machine, in the same process. The bytes a call must move: it reads at least the
+    part of the input its value at ``t = 0`` depends on, once (the steps it reads, times all 4
+    signals, since the signals of one step share cache lines: 32 bytes per step and trace), and
+    writes its result (8 bytes per trace). The streaming bandwidth: the best rate, in bytes per
+    CPU second, of numpy moving the same input: reading all of it (``np.max``, ``np.sum``) and
+    copying a quarter of it into a buffer allocated and touched beforehand (a copy's read and
+    written bytes both counted, as STREAM does). The bound is the bytes at the highest of these
+    rates; the fraction is the bound's time over the call's CPU time. The rates and the calls are
+    timed in alternating rounds and each takes its best round, so a burst of load on the shared
+    machine moves neither alone.
 
 ``faults``
     Every formula on one batch of 2,048 traces, called repeatedly: the minor page faults per call
@@ -45,6 +50,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -103,17 +109,23 @@ def load_formula(text: str):
 
 
 def steps_read(formula, steps: int) -> int:
-    """How many steps of the input the value at t = 0 depends on (first to last step read)."""
+    """How many steps of the input the value at t = 0 depends on (first to last step read).
+
+    Computed by this tree's planner in the parent process (a property of the formula, the same
+    for every checkout measured).
+    """
+    from stlgan.formula.evaluator import Needs
     from stlgan.formula.semantics import _plan
 
-    reads: dict[str, tuple[int, int]] = {}
-    _plan(formula, 0, 0, steps - 1, reads, strict=True)
-    return max(final for _, final in reads.values()) - min(first for first, _ in reads.values()) + 1
+    needs = Needs()
+    _plan(formula, 0, 0, steps - 1, needs, strict=True)
+    reads = needs.reads.values()
+    return max(final for _, final in reads) - min(first for first, _ in reads) + 1
 
 
 def timed_calls(formula, signals: np.ndarray, repeats: int) -> tuple[float, float, np.ndarray]:
     """Median wall and CPU seconds of one call over all traces (after a warm-up), and its result."""
-    from stlgan.formula.semantics import robustness
+    from stlgan.formula import robustness  # the function in every checkout, before and after
 
     values = robustness(formula, signals, NAMES)  # warm-up
     wall, cpu = [], []
@@ -125,18 +137,34 @@ def timed_calls(formula, signals: np.ndarray, repeats: int) -> tuple[float, floa
     return statistics.median(wall), statistics.median(cpu), values
 
 
-def read_rate(signals: np.ndarray, repeats: int = 5) -> tuple[float, float]:
-    """Bytes per second (wall, CPU) of the fastest full read of ``signals``: np.max or np.sum."""
-    best_wall = best_cpu = 0.0
-    for reduce in (np.max, np.sum):
-        for _ in range(repeats):
-            start, start_cpu = time.perf_counter(), time.process_time()
-            reduce(signals)
-            cpu = time.process_time() - start_cpu
-            wall = time.perf_counter() - start
-            best_wall = max(best_wall, signals.nbytes / wall)
-            best_cpu = max(best_cpu, signals.nbytes / max(cpu, 1e-9))
-    return best_wall, best_cpu
+class Streaming:
+    """The streaming rates of numpy on ``signals``, in bytes per CPU second, best of the rounds.
+
+    ``read``: ``np.max`` and ``np.sum`` over all of ``signals`` (its bytes); ``copy``: a quarter of
+    it copied into a buffer allocated and touched here (read and written bytes, as STREAM counts).
+    """
+
+    def __init__(self, signals: np.ndarray) -> None:
+        self.signals = signals
+        flat = signals.reshape(-1)
+        self.part = flat[: flat.size // 4]
+        self.target = np.empty_like(self.part)
+        np.copyto(self.target, self.part)  # page-faulted in here, not in a timed round
+        self.rates = {"read_max": 0.0, "read_sum": 0.0, "copy": 0.0}
+
+    def round(self) -> None:
+        for name, run, moved in (
+            ("read_max", lambda: np.max(self.signals), self.signals.nbytes),
+            ("read_sum", lambda: np.sum(self.signals), self.signals.nbytes),
+            ("copy", lambda: np.copyto(self.target, self.part), 2 * self.part.nbytes),
+        ):
+            start = time.process_time()
+            run()
+            self.rates[name] = max(self.rates[name], moved / max(time.process_time() - start, 1e-9))
+
+    @property
+    def best(self) -> float:
+        return max(self.rates.values())
 
 
 def time_rtamt(formula, signals: np.ndarray) -> tuple[float, float, np.ndarray]:
@@ -180,23 +208,34 @@ def worker(job: dict) -> dict:
             "max_abs_difference": float(np.max(np.abs(ours[: job["rtamt_n"]] - theirs))),
         }
     if job["mode"] == "bandwidth":
+        from stlgan.formula import robustness
+
         signals = random_traces(job["n"], job["seed"])
-        rate_wall, rate_cpu = read_rate(signals)
-        wall, cpu, _ = timed_calls(formula, signals, job["repeats"])
-        needed = job["n"] * steps_read(formula, STEPS) * len(NAMES) * 8
+        streaming = Streaming(signals)
+        robustness(formula, signals, NAMES)  # warm-up
+        cpu = wall = math.inf
+        for _ in range(job["repeats"]):  # alternating rounds; each quantity takes its best
+            streaming.round()
+            start, start_cpu = time.perf_counter(), time.process_time()
+            robustness(formula, signals, NAMES)
+            cpu = min(cpu, time.process_time() - start_cpu)
+            wall = min(wall, time.perf_counter() - start)
+        read = job["n"] * job["steps_read"] * len(NAMES) * 8
+        written = job["n"] * 8
+        bound = (read + written) / streaming.best
         return {
-            "read_GB_per_s": rate_wall / 1e9,
-            "read_GB_per_cpu_s": rate_cpu / 1e9,
-            "bytes_needed": needed,
+            **{f"{name}_GB_per_cpu_s": rate / 1e9 for name, rate in streaming.rates.items()},
+            "bytes_read": read,
+            "bytes_written": written,
+            "bound_cpu_ms": bound * 1e3,
             "ms_per_call": wall * 1e3,
             "cpu_ms_per_call": cpu * 1e3,
-            "fraction_wall": (needed / rate_wall) / wall,
-            "fraction_cpu": (needed / rate_cpu) / cpu,
+            "fraction_cpu": bound / cpu,
         }
     if job["mode"] == "faults":
         import resource
 
-        from stlgan.formula.semantics import robustness
+        from stlgan.formula import robustness
 
         signals = random_traces(job["n"], job["seed"])
         robustness(formula, signals, NAMES)  # warm-up
@@ -209,7 +248,7 @@ def worker(job: dict) -> dict:
     # the call it holds little more than the input), then the throughput
     import resource
 
-    from stlgan.formula.semantics import robustness
+    from stlgan.formula import robustness
 
     signals = random_traces(job["n"], job["seed"], LONG_STEPS)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
@@ -251,7 +290,11 @@ def main() -> None:
     parser.add_argument("--mode", choices=("rtamt", "bandwidth", "long", "faults"), default="rtamt")
     parser.add_argument("--n", type=int, help="traces (default 10,000; bandwidth 10^6; long 1,000)")
     parser.add_argument("--rtamt-n", type=int, default=300, help="traces for rtamt (default 300)")
-    parser.add_argument("--repeats", type=int, help="timed repeats (median; default 15, 5, 3)")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        help="timed repeats (rtamt 15, median; bandwidth 7 rounds, best; long 2; faults 20)",
+    )
     parser.add_argument("--trace", action="store_true", help="long mode: the value at every step")
     parser.add_argument("--against", type=Path, help="another stlgan checkout, measured interleaved")
     parser.add_argument("--against-n", type=int, help="traces for the other checkout (default: --n)")
@@ -264,7 +307,7 @@ def main() -> None:
         return
 
     n = args.n or {"rtamt": 10_000, "bandwidth": 1_000_000, "long": 1_000, "faults": 2_048}[args.mode]
-    repeats = args.repeats or {"rtamt": 15, "bandwidth": 5, "long": 2, "faults": 20}[args.mode]
+    repeats = args.repeats or {"rtamt": 15, "bandwidth": 7, "long": 2, "faults": 20}[args.mode]
     formulas = LONG_FORMULAS if args.mode == "long" else FORMULAS
     trees: dict[str, Path | None] = {"this tree": None}
     if args.against:
@@ -280,6 +323,7 @@ def main() -> None:
             "repeats": repeats,
             "seed": args.seed,
             "trace": args.trace,
+            "steps_read": steps_read(load_formula(text), STEPS),
         }
         row = {"formula": label}
         for name, tree in trees.items():

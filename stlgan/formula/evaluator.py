@@ -1,12 +1,13 @@
 """The exact monitor's evaluator: subformulas on step ranges, time-major ``[steps, B]``, memoised.
 
 Internal to :mod:`stlgan.formula.semantics`, which documents the semantics, plans which steps of
-each subformula are needed and cuts the batch into chunks; this module evaluates one chunk.
+each subformula are needed (:class:`Needs`) and cuts the batch into chunks; this module evaluates
+them chunk by chunk.
 """
 
 from __future__ import annotations
 
-import threading
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -23,184 +24,155 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
+from stlgan.formula.scratch import Arena, Call, replay
+from stlgan.formula.scratch import pool as _pool
 from stlgan.formula.windows import bounds, sliding, until_once, until_to_end, until_windows
 
 _INF = np.inf
 
-# --------------------------------------------------------------------------------------------
-# Scratch buffers kept between chunks and calls
-
-#: Bytes of free scratch buffers kept per thread after a call, for the next chunk or call.
-POOL_BYTES = 32 << 20
+#: The terms ``((c₁, y₁), (c₂, y₂), …)`` of a linear form ``aᵀy``.
+Terms = tuple[tuple[float, str], ...]
 
 
-class _Pool:
-    """Free float64 buffers, by capacity, reused from one chunk and one call to the next.
+@dataclass
+class Needs:
+    """What a formula reads, each as the union ``(first, last)`` of the steps it is needed on.
 
-    A fresh multi-megabyte numpy array is page-faulted in on first touch, which costs more than the
-    arithmetic done on it; the allocator returns such arrays to the kernel when they are freed, so
-    without reuse every call pays the faults again. Capacities are rounded up to one of four steps
-    per power of two (at most 25 % unused) so that arrays of nearby sizes share buffers.
+    Attributes:
+        reads: every signal a predicate reads (the values checked for NaN/inf).
+        direct: the signals one-term predicates read: gathered per chunk.
+        forms: the linear forms of two or more terms: computed per chunk, once, on all of them.
     """
 
-    def __init__(self, limit: int) -> None:
-        self.limit = limit
-        self.kept = 0
-        self.free: dict[int, list[np.ndarray]] = {}
-
-    @staticmethod
-    def capacity(size: int) -> int:
-        shift = max(size.bit_length() - 3, 0)
-        return max(((size + (1 << shift) - 1) >> shift) << shift, 1)
-
-    def take(self, size: int) -> np.ndarray:
-        """A 1-D buffer of at least ``size`` elements (contents undefined)."""
-        capacity = self.capacity(size)
-        buffers = self.free.get(capacity)
-        if buffers:
-            self.kept -= capacity * 8
-            return buffers.pop()
-        return np.empty(capacity)
-
-    def give_back(self, buffers: list[np.ndarray]) -> None:
-        for buffer in buffers:
-            if self.kept + buffer.nbytes > self.limit:
-                continue  # dropped: freed as usual
-            self.free.setdefault(buffer.size, []).append(buffer)
-            self.kept += buffer.nbytes
+    reads: dict[str, tuple[int, int]] = field(default_factory=dict)
+    direct: dict[str, tuple[int, int]] = field(default_factory=dict)
+    forms: dict[Terms, tuple[int, int]] = field(default_factory=dict)
 
 
-#: Arrays of fewer elements than this are not pooled (the pool's bookkeeping would cost more).
-_POOLED_SIZE = 1 << 12
-
-_POOLS = threading.local()
-
-
-def pool() -> _Pool:
-    pool = getattr(_POOLS, "pool", None)
-    if pool is None:
-        pool = _POOLS.pool = _Pool(POOL_BYTES)
-    return pool
-
-
-# --------------------------------------------------------------------------------------------
-# Evaluation
+def widen(ranges: dict, key: object, lo: int, hi: int) -> None:
+    first, final = ranges.get(key, (lo, hi))
+    ranges[key] = (min(first, lo), max(final, hi))
 
 
 class Evaluator:
-    """Evaluates subformulas on step ranges, time-major ``[steps, B]``, with memoisation.
+    """Evaluates a formula chunk by chunk: :meth:`load` a chunk, then :meth:`evaluate`.
 
-    One evaluator serves every chunk of a call: :meth:`load` starts a chunk (it forgets the last
-    chunk's values and gathers the signals), :meth:`values` evaluates, :meth:`release` ends the call.
-
-    Its arrays come from an arena: the ``i``-th array a chunk asks for is the ``i``-th array of the
-    previous chunk (every chunk of a call asks for the same shapes in the same order, the last one
-    smaller), so after the first chunk nothing is allocated. The arena's large buffers come from
-    the thread's :class:`_Pool` and go back there in :meth:`release`.
+    Within a chunk, subformulas are evaluated on step ranges and memoised (:meth:`values`). The
+    first chunk's numpy calls are recorded and every later chunk of the same size replays them
+    (see :mod:`stlgan.formula.scratch`): so :meth:`load` is the only code that reads the chunk,
+    and every array lives in the :class:`~stlgan.formula.scratch.Arena`.
 
     Attributes:
-        series: signal name → ``(first_step, values [steps, B])``: each signal gathered once per
-            chunk, over the steps the formula reads (a view: later slices are cheap).
-        gathered: the arrays the chunk's signals were copied into (their views are the series).
+        series: signal name → ``(first_step, values [steps, B])``: each signal read, gathered
+            once per chunk over the steps it is read (views: later slices are cheap).
+        checked: the arrays the chunk's signals were gathered into (each read value is in one).
         last: T, the last step.
-        batch: B, the traces of the current chunk.
         boolean: predicates give ±1 (Boolean semantics) instead of their robustness.
         keys: node → small integer, equal for structurally equal nodes (the memo's key, hashed
             in O(1) whatever the size of the subformula).
-        forms: the terms of every linear form ``aᵀy`` with two or more terms → the steps
-            ``(first, last)`` on which some predicate needs it (see :func:`plan_forms`): each form
-            is computed once per chunk, on all of them.
     """
 
-    def __init__(
-        self,
-        last: int,
-        boolean: bool,
-        keys: dict[int, int],
-        forms: dict[tuple[tuple[float, str], ...], tuple[int, int]],
-        pool: _Pool,
-    ) -> None:
-        self.series: dict[str, tuple[int, np.ndarray]] = {}
+    def __init__(self, last: int, boolean: bool, keys: dict[int, int], needs: Needs) -> None:
         self.last = last
-        self.batch = 0
         self.boolean = boolean
         self.keys = keys
-        self.forms = forms
-        self.products = _product_ranges(forms)
-        self.pool = pool
-        self.arena: list[np.ndarray] = []
-        self.used = 0
+        self.needs = needs
+        self.products = _product_ranges(needs.forms)
+        self.arena = Arena(_pool())
+        self.run = self.arena.run
+        self.new = self.arena.new
+        self.series: dict[str, tuple[int, np.ndarray]] = {}
+        self.forms: dict[Terms, tuple[int, np.ndarray]] = {}
+        self.checked: list[np.ndarray] = []
         self.cache: dict[tuple, np.ndarray] = {}
-        self.gathered: list[np.ndarray] = []
+        self.replays: dict[tuple[int, int, int], tuple[list[Call], np.ndarray]] = {}
 
-    # --- buffers ------------------------------------------------------------------------------
+    def release(self) -> None:
+        """Give every buffer back to the thread's pool (the evaluator is not used afterwards)."""
+        self.cache.clear()
+        self.series.clear()
+        self.checked = []
+        self.replays.clear()
+        self.arena.release()
 
-    def new(self, rows: int) -> np.ndarray:
-        """An uninitialised ``[rows, B]`` float64 array, live until the next :meth:`load`."""
-        size = rows * self.batch
-        index = self.used
-        self.used += 1
-        if index < len(self.arena):
-            buffer = self.arena[index]
-            if buffer.size >= size:
-                return buffer[:size].reshape(rows, self.batch)
-            self.pool.give_back([buffer])
-            self.arena[index] = buffer = self._take(size)
-        else:
-            buffer = self._take(size)
-            self.arena.append(buffer)
-        return buffer[:size].reshape(rows, self.batch)
+    # --- chunks -------------------------------------------------------------------------------
 
-    def _take(self, size: int) -> np.ndarray:
-        # numpy's allocator keeps small blocks: no page faults to save there
-        return self.pool.take(size) if size >= _POOLED_SIZE else np.empty(size)
+    def load(self, chunk: np.ndarray, columns: dict[str, int]) -> None:
+        """Start the chunk ``chunk`` ``[B, T+1, D]``: gather its signals, compute its forms.
+
+        Each signal a one-term predicate reads is gathered into a time-major block, by numpy's
+        transposing copy run in the input's order (reads sequential, writes strided). The linear
+        forms are computed here, reading each term from its gathered block where it has one,
+        else straight from the chunk (the transposing read fused with the form's first
+        operation): a signal read only through forms is never gathered.
+        """
+        self.arena.reset(chunk.shape[0])
+        self.cache.clear()
+        self.series.clear()
+        self.forms.clear()
+        self.checked = []
+        for name, (lo, hi) in self.needs.direct.items():
+            out = self.new(hi - lo + 1)
+            np.copyto(out.T, chunk[:, lo : hi + 1, columns[name]])
+            self.checked.append(out)
+            self.series[name] = (lo, out)
+        products: dict[tuple[float, str], tuple[int, np.ndarray]] = {}
+        for (coef, name), (lo, hi) in self.products.items():
+            source = self._source(chunk, columns, name, lo, hi)
+            products[(coef, name)] = (lo, np.multiply(source, coef, out=self.new(hi - lo + 1)))
+        for terms, (lo, hi) in self.needs.forms.items():
+            total = self.new(hi - lo + 1)
+            current: np.ndarray | None = None
+            for index, (coef, name) in enumerate(terms):
+                if coef == 1.0 or (index > 0 and coef == -1.0):
+                    value = self._source(chunk, columns, name, lo, hi)
+                else:
+                    first, product = products[(coef, name)]
+                    value = product[lo - first : hi - first + 1]
+                if current is None:
+                    current = value
+                elif coef == -1.0:
+                    current = np.subtract(current, value, out=total)
+                else:
+                    current = np.add(current, value, out=total)
+            self.forms[terms] = (lo, total)
+            self.checked.append(total)
+
+    def _source(self, chunk: np.ndarray, columns: dict[str, int], name: str, lo: int, hi: int) -> np.ndarray:
+        """Signal ``name`` on steps ``lo..hi``, ``[steps, B]``: from its gathered block where it
+        has one, else a (transposed, strided) view of the chunk."""
+        gathered = self.series.get(name)
+        if gathered is not None and gathered[0] <= lo and hi < gathered[0] + len(gathered[1]):
+            return gathered[1][lo - gathered[0] : hi - gathered[0] + 1]
+        return chunk[:, lo : hi + 1, columns[name]].T
+
+    def evaluate(self, node: Formula, lo: int, hi: int) -> np.ndarray:
+        """``r(node, t)`` for ``t = lo..hi`` on the loaded chunk, ``[hi − lo + 1, B]``.
+
+        The first chunk of each size records its numpy calls; later ones replay them. The result
+        is the arena's: copy it out before the next :meth:`load`.
+        """
+        key = (self.arena.batch, lo, hi)
+        recorded = self.replays.get(key)
+        if recorded is not None:
+            calls, result = recorded
+            replay(calls)
+            return result
+        self.replays.clear()  # the arrays of other chunk sizes are handed out again
+        self.arena.record()
+        try:
+            result = self.values(node, lo, hi)
+        finally:
+            calls = self.arena.stop()
+        self.replays[key] = (calls, result)
+        return result
+
+    # --- nodes --------------------------------------------------------------------------------
 
     def full(self, rows: int, value: float) -> np.ndarray:
         out = self.new(rows)
-        out.fill(value)
+        self.run(np.copyto, out, value)
         return out
-
-    def release(self) -> None:
-        """Give every buffer back to the pool (the evaluator is not used afterwards)."""
-        self.cache.clear()
-        self.series.clear()
-        self.gathered = []
-        self.pool.give_back([buffer for buffer in self.arena if buffer.size >= _POOLED_SIZE])
-        self.arena = []
-
-    def load(self, chunk: np.ndarray, columns: dict[str, int], reads: dict[str, tuple[int, int]]) -> None:
-        """Start the chunk ``chunk`` ``[B, T+1, D]``: gather each signal's steps ``reads[name]``.
-
-        The gather is numpy's transposing copy into time-major blocks. Where the formula reads
-        every column, one copy of all of them over the union of the steps is cheaper than one per
-        signal (the interleaved samples of a step share cache lines); otherwise each signal read
-        is gathered alone.
-        """
-        self.batch = chunk.shape[0]
-        self.used = 0
-        self.cache.clear()
-        self.series.clear()
-        self.gathered = []
-        if not reads:
-            return
-        width = chunk.shape[2]
-        if len({columns[name] for name in reads}) == width:
-            first = min(lo for lo, _ in reads.values())
-            final = max(hi for _, hi in reads.values())
-            rows = final - first + 1
-            block = self.new(rows * width).reshape(rows, width, self.batch)
-            np.copyto(block, chunk[:, first : final + 1, :].transpose(1, 2, 0))
-            self.gathered.append(block)
-            for name, (lo, hi) in reads.items():
-                self.series[name] = (lo, block[lo - first : hi - first + 1, columns[name]])
-            return
-        for name, (lo, hi) in reads.items():
-            out = self.new(hi - lo + 1)
-            np.copyto(out, chunk[:, lo : hi + 1, columns[name]].T)
-            self.series[name] = (lo, out)
-            self.gathered.append(out)
-
-    # --- nodes --------------------------------------------------------------------------------
 
     def values(self, node: Formula, lo: int, hi: int) -> np.ndarray:
         """``r(node, t)`` for ``t = lo..hi`` as ``[hi − lo + 1, B]`` (NaN where undefined).
@@ -217,24 +189,28 @@ class Evaluator:
 
     def _compute(self, node: Formula, lo: int, hi: int) -> np.ndarray:
         steps = hi - lo + 1
+        run = self.run
         match node:
             case Const(value=value):
                 return self.full(steps, _INF if value else -_INF)
             case Predicate():
-                return self._predicate(node, lo, hi)
+                return self._compare(node, self._linear(node.terms, lo, hi), nan_possible=False)
             case Not(child=child):
-                return np.negative(self.values(child, lo, hi), out=self.new(steps))
+                return run(np.negative, self.values(child, lo, hi), out=self.new(steps))
             case And(operands=operands) | Or(operands=operands):
                 combine = np.minimum if isinstance(node, And) else np.maximum
-                out = combine(
-                    self.values(operands[0], lo, hi), self.values(operands[1], lo, hi), out=self.new(steps)
+                out = run(
+                    combine,
+                    self.values(operands[0], lo, hi),
+                    self.values(operands[1], lo, hi),
+                    out=self.new(steps),
                 )
                 for operand in operands[2:]:
-                    combine(out, self.values(operand, lo, hi), out=out)
+                    run(combine, out, self.values(operand, lo, hi), out=out)
                 return out
             case Implies(left=left, right=right):
-                out = np.negative(self.values(left, lo, hi), out=self.new(steps))
-                return np.maximum(out, self.values(right, lo, hi), out=out)
+                out = run(np.negative, self.values(left, lo, hi), out=self.new(steps))
+                return run(np.maximum, out, self.values(right, lo, hi), out=out)
             case Always() | Eventually():
                 return self._temporal(node, lo, hi)
             case Until(left=left, right=right, interval=interval):
@@ -247,76 +223,39 @@ class Evaluator:
         first, values = self.series[name]
         return values[lo - first : hi - first + 1]
 
-    def _linear(self, terms: tuple[tuple[float, str], ...], lo: int, hi: int) -> np.ndarray:
-        """``aᵀy(t)`` for ``t = lo..hi``, shared by every predicate with the same terms.
-
-        Summed term by term in the order written (``c₁y₁ + c₂y₂ + …``, each product rounded),
-        exactly as the definition reads, so verdicts at exactly 0 do not depend on a library's
-        summation order; a coefficient of ±1 adds or subtracts the signal without a product.
-        A single term ``1·y`` is a view of the signal itself. A form of two or more terms is
-        computed once per chunk on every step any predicate needs it (:attr:`forms`), and each
-        product ``c·y`` once for every form it is in; predicates take views.
-        """
-        if len(terms) == 1:
-            coef, name = terms[0]
-            if coef == 1.0:
-                return self._column(name, lo, hi)
-            return self._product(coef, name, lo, hi)
-        first, final = self.forms.get(terms, (lo, hi))
-        if first > lo or final < hi:  # not planned on these steps (not expected): on its own
-            first, final = lo, hi
-        key = ("form", terms, first, final)
-        total = self.cache.get(key)
-        if total is None:
-            total = self.new(final - first + 1)
-            coef, name = terms[0]
-            current = (
-                self._column(name, first, final) if coef == 1.0 else self._product(coef, name, first, final)
-            )
-            for coef, name in terms[1:]:
-                if coef == 1.0:
-                    np.add(current, self._column(name, first, final), out=total)
-                elif coef == -1.0:
-                    np.subtract(current, self._column(name, first, final), out=total)
-                else:
-                    np.add(current, self._product(coef, name, first, final), out=total)
-                current = total
-            self.cache[key] = total
-        return total[lo - first : hi - first + 1]
-
-    def _product(self, coef: float, name: str, lo: int, hi: int) -> np.ndarray:
-        """``c·y(t)`` (rounded) for ``t = lo..hi``: computed once per chunk on the steps of every
-        form that holds it (predicates of one term ask for their own steps)."""
-        first, final = self.products.get((coef, name), (lo, hi))
-        if first > lo or final < hi:  # a one-term predicate outside its forms' steps: on its own
-            first, final = lo, hi
-        key = ("product", coef, name, first, final)
+    def _linear(self, terms: Terms, lo: int, hi: int) -> np.ndarray:
+        """``aᵀy(t)`` for ``t = lo..hi``: a view of the chunk's form (two or more terms, see
+        :meth:`load`), a view of the signal (``1·y``), or the product ``c·y`` (rounded)."""
+        if len(terms) > 1:
+            first, values = self.forms[terms]  # loaded on every step a predicate needs it
+            return values[lo - first : hi - first + 1]
+        coef, name = terms[0]
+        if coef == 1.0:
+            return self._column(name, lo, hi)
+        key = ("product", coef, name, lo, hi)
         product = self.cache.get(key)
         if product is None:
-            product = np.multiply(self._column(name, first, final), coef, out=self.new(final - first + 1))
+            product = self.run(np.multiply, self._column(name, lo, hi), coef, out=self.new(hi - lo + 1))
             self.cache[key] = product
-        return product[lo - first : hi - first + 1]
-
-    def _predicate(self, node: Predicate, lo: int, hi: int) -> np.ndarray:
-        """``aᵀy(t) − b`` (``>``, ``>=``) or ``b − aᵀy(t)`` (``<``, ``<=``); ±1 in Boolean mode."""
-        return self._compare(node, self._linear(node.terms, lo, hi), nan_possible=False)
+        return product
 
     def _compare(self, node: Predicate, total: np.ndarray, *, nan_possible: bool) -> np.ndarray:
         """The predicate's robustness (or ±1 in Boolean mode) from ``aᵀy`` (``total``, not written)."""
+        run = self.run
         out = self.new(len(total))
         if self.boolean:
             compare = {"<": np.less, "<=": np.less_equal, ">": np.greater, ">=": np.greater_equal}[node.op]
-            holds = compare(total, node.bound)
-            np.multiply(holds, 2.0, out=out)
-            out -= 1.0
+            run(compare, total, node.bound, out=out)  # 1.0 where it holds, 0.0 where not
+            run(np.multiply, out, 2.0, out=out)
+            run(np.subtract, out, 1.0, out=out)
             if nan_possible:
-                np.copyto(out, np.nan, where=np.isnan(total))  # undefined stays undefined
+                undefined = self.arena.new_mask(len(total))
+                run(np.isnan, total, out=undefined)
+                run(np.copyto, out, np.nan, where=undefined)  # undefined stays undefined
             return out
         if node.is_greater:
-            return np.subtract(total, node.bound, out=out)
-        return np.subtract(node.bound, total, out=out)
-
-    # --- G and F ------------------------------------------------------------------------------
+            return run(np.subtract, total, node.bound, out=out)
+        return run(np.subtract, node.bound, total, out=out)
 
     def _temporal(self, node: Always | Eventually, lo: int, hi: int) -> np.ndarray:
         """``G``/``F``: min/max of the child over ``[t+a, min(t+b, T)]`` for ``t = lo..hi``.
@@ -328,7 +267,7 @@ class Evaluator:
         ``c < 0`` — which saves a full pass and a copy per level, and lets ``G[20,57] (v > 1)`` and
         ``F[20,57] (v < 0)`` share one window minimum.
         """
-        source = _monotone_source(node)
+        source = monotone_source(node)
         if source is None:
             combine, identity = (np.minimum, _INF) if isinstance(node, Always) else (np.maximum, -_INF)
             child_lo, child_hi = self._child_range(node, lo, hi)
@@ -337,7 +276,7 @@ class Evaluator:
         predicate, increasing = source
         raw = self._raw(node, lo, hi, increasing)
         if len(predicate.terms) == 1 and predicate.terms[0][0] != 1.0:
-            raw = np.multiply(raw, predicate.terms[0][0], out=self.new(len(raw)))
+            raw = self.run(np.multiply, raw, predicate.terms[0][0], out=self.new(len(raw)))
         return self._compare(predicate, raw, nan_possible=True)
 
     def _raw(self, node: Formula, lo: int, hi: int, increasing: bool) -> np.ndarray:
@@ -387,13 +326,13 @@ class Evaluator:
         if defined <= 0 or values is None:
             return self.full(steps, np.nan)
         if defined == 1:  # one window: all of `values`
-            result = combine.reduce(values, axis=0, keepdims=True, out=self.new(1))
+            result = self.run(combine.reduce, values, axis=0, keepdims=True, out=self.new(1))
         elif lo + end >= self.last:  # every window reaches the end: a suffix min/max
             result = self.new(len(values))
-            combine.accumulate(values[::-1], axis=0, out=result[::-1])
+            self.run(combine.accumulate, values[::-1], axis=0, out=result[::-1])
             result = result[:defined]
         else:
-            result = sliding(self.new, combine, identity, values, end - start + 1, defined)
+            result = sliding(self.arena, combine, identity, values, end - start + 1, defined)
         return self._pad_undefined(result, steps)
 
     # --- until --------------------------------------------------------------------------------
@@ -405,13 +344,14 @@ class Evaluator:
 
         Three algorithms, all linear in memory (a few arrays the size of the operands):
 
-        - one step (the value at ``t = 0``): a running minimum of ``φ`` and one pass over ``ψ``;
+        - one step (the value at ``t = 0``): a balanced reduction over blocks of witnesses
+          (:func:`~stlgan.formula.windows.until_once`);
         - windows that all reach the end of the signal (unbounded until, or ``lo + b ≥ T``): the
           backward recurrence ``ρ(t) = max(ψ(t), min(φ(t), ρ(t+1)))``, ``ρ(T) = ψ(T)``, run by
-          blocks (:func:`_recurrence_to_end`);
+          blocks (:func:`~stlgan.formula.windows.recurrence_to_end`);
         - other bounded windows: doubling on pairs ``(U, L)``, folding each block of the binary
           expansion of the width into the result as soon as its level is built
-          (:meth:`_until_windows`).
+          (:func:`~stlgan.formula.windows.until_windows`).
         """
         start, end = bounds(interval, lo, self.last)
         steps = hi - lo + 1
@@ -423,11 +363,11 @@ class Evaluator:
         # φ on [lo, right_hi − 1]: it is never needed at right_hi itself.
         lefts = self.values(left, lo, right_hi - 1) if right_hi - 1 >= lo else None
         if defined == 1:
-            result = until_once(self.new, lefts, rights, start)
+            result = until_once(self.arena, lefts, rights, start)
         elif lo + end >= self.last:
-            result = until_to_end(self.new, lefts, rights, start, defined)
+            result = until_to_end(self.arena, lefts, rights, start, defined)
         else:
-            result = until_windows(self.new, lefts, rights, start, end - start + 1, defined)
+            result = until_windows(self.arena, lefts, rights, start, end - start + 1, defined)
         return self._pad_undefined(result, steps)
 
     def _pad_undefined(self, values: np.ndarray, steps: int) -> np.ndarray:
@@ -435,12 +375,12 @@ class Evaluator:
         if len(values) == steps:
             return values
         out = self.new(steps)
-        out[: len(values)] = values
-        out[len(values) :] = np.nan
+        self.run(np.copyto, out[: len(values)], values)
+        self.run(np.copyto, out[len(values) :], np.nan)
         return out
 
 
-def _monotone_source(node: Formula) -> tuple[Predicate, bool] | None:
+def monotone_source(node: Formula) -> tuple[Predicate, bool] | None:
     """For a chain of ``G``/``F`` ending in a predicate: the predicate and whether its map ``g``
     (source → robustness; the source is the signal for one term, ``aᵀy`` for more) is
     increasing; None for anything else."""
@@ -466,12 +406,12 @@ def _chain_key(node: Formula, increasing: bool) -> tuple:
 
 
 def _product_ranges(
-    forms: dict[tuple[tuple[float, str], ...], tuple[int, int]],
+    forms: dict[Terms, tuple[int, int]],
 ) -> dict[tuple[float, str], tuple[int, int]]:
     """``(c, y)`` → the union of the steps of the forms that multiply ``y`` by ``c``.
 
     A form's first term is a product unless ``c = 1``; a later one unless ``c = ±1`` (added or
-    subtracted as it is), as :meth:`Evaluator._linear` computes them.
+    subtracted as it is), as :meth:`Evaluator.load` computes them.
     """
     products: dict[tuple[float, str], tuple[int, int]] = {}
     for terms, (first, final) in forms.items():

@@ -64,7 +64,7 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
-from stlgan.formula.evaluator import Evaluator, pool
+from stlgan.formula.evaluator import Evaluator, Needs, widen
 from stlgan.formula.windows import bounds
 
 __all__ = ["check_defined", "robustness", "satisfied"]
@@ -107,7 +107,7 @@ def check_defined(formula: Formula, length: int) -> None:
     """
     if length < 1:
         raise ValueError(f"length must be at least 1, got {length}")
-    _plan(formula, 0, 0, length - 1, {}, strict=True)
+    _plan(formula, 0, 0, length - 1, Needs(), strict=True)
 
 
 def satisfied(formula: Formula, signals: np.ndarray, names: Sequence[str]) -> np.ndarray:
@@ -198,26 +198,16 @@ def _label(node: Formula) -> str:
     return to_string(node, "ascii")
 
 
-def _plan(
-    node: Formula,
-    lo: int,
-    hi: int,
-    last: int,
-    reads: dict[str, tuple[int, int]],
-    *,
-    strict: bool,
-    forms: dict[tuple[tuple[float, str], ...], tuple[int, int]] | None = None,
-) -> None:
-    """Check that ``node`` on steps ``lo..hi`` is defined and record the steps each signal is read.
+def _plan(node: Formula, lo: int, hi: int, last: int, needs: Needs, *, strict: bool) -> None:
+    """Check that ``node`` on steps ``lo..hi`` is defined and record the steps each input is needed on.
 
     With ``strict=False`` nothing is raised: the steps whose window starts past the end are left out
     (they evaluate to NaN).
 
     The ranges are exact: a temporal operator needed on ``[lo, hi]`` needs its child on every step of
     ``[lo+a, min(hi+b, T)]`` (Until: the right child there, the left child on
-    ``[lo, min(hi+b, T) − 1]``). ``reads`` accumulates, per signal name, the union ``(first, last)``
-    of the steps predicates read, and ``forms`` (if given), per linear form of two or more terms,
-    the union of the steps predicates need it on.
+    ``[lo, min(hi+b, T) − 1]``). ``needs`` accumulates the union ``(first, last)`` of the steps
+    predicates read, per signal and per linear form (:class:`~stlgan.formula.evaluator.Needs`).
 
     Raises:
         EvaluationError: ``strict`` and a needed window starts past the end (``t + a > T``).
@@ -227,19 +217,19 @@ def _plan(
             return
         case Predicate():
             for name in node.names:
-                first, final = reads.get(name, (lo, hi))
-                reads[name] = (min(first, lo), max(final, hi))
-            if forms is not None and len(node.terms) > 1:
-                first, final = forms.get(node.terms, (lo, hi))
-                forms[node.terms] = (min(first, lo), max(final, hi))
+                widen(needs.reads, name, lo, hi)
+            if len(node.terms) > 1:
+                widen(needs.forms, node.terms, lo, hi)
+            else:
+                widen(needs.direct, node.terms[0][1], lo, hi)
         case Not(child=child):
-            _plan(child, lo, hi, last, reads, strict=strict, forms=forms)
+            _plan(child, lo, hi, last, needs, strict=strict)
         case And(operands=operands) | Or(operands=operands):
             for operand in operands:
-                _plan(operand, lo, hi, last, reads, strict=strict, forms=forms)
+                _plan(operand, lo, hi, last, needs, strict=strict)
         case Implies(left=left, right=right):
-            _plan(left, lo, hi, last, reads, strict=strict, forms=forms)
-            _plan(right, lo, hi, last, reads, strict=strict, forms=forms)
+            _plan(left, lo, hi, last, needs, strict=strict)
+            _plan(right, lo, hi, last, needs, strict=strict)
         case Always(child=child, interval=interval) | Eventually(child=child, interval=interval):
             start, end = bounds(interval, lo, last)
             if strict:
@@ -247,7 +237,7 @@ def _plan(
             hi = min(hi, last - start)  # the steps whose window has samples
             if hi < lo:
                 return
-            _plan(child, lo + start, min(hi + end, last), last, reads, strict=strict, forms=forms)
+            _plan(child, lo + start, min(hi + end, last), last, needs, strict=strict)
         case Until(left=left, right=right, interval=interval):
             start, end = bounds(interval, lo, last)
             if strict:
@@ -256,9 +246,9 @@ def _plan(
             if hi < lo:
                 return
             right_end = min(hi + end, last)
-            _plan(right, lo + start, right_end, last, reads, strict=strict, forms=forms)
+            _plan(right, lo + start, right_end, last, needs, strict=strict)
             if right_end - 1 >= lo:
-                _plan(left, lo, right_end - 1, last, reads, strict=strict, forms=forms)
+                _plan(left, lo, right_end - 1, last, needs, strict=strict)
         case _:
             raise TypeError(f"unknown formula node {type(node).__name__}")
 
@@ -285,7 +275,7 @@ CHUNK = 2048
 #: close, and numpy's transposing gather, which reads a cache line once per sample it holds, reads
 #: it from L2 rather than from the L3 cache shared by the cores. Chunks of short traces are sized
 #: by this (565 traces of 58 steps), long ones by :data:`MIN_CHUNK` and :data:`CHUNK_ELEMENTS`.
-CACHE_ELEMENTS = 1 << 15
+CACHE_ELEMENTS = 1 << 14
 
 #: Traces per chunk at least, however long they are (unless :data:`CHUNK_ELEMENTS` allows fewer).
 MIN_CHUNK = 16
@@ -334,33 +324,48 @@ def _evaluate(
 ) -> np.ndarray:
     array, columns = _checked_inputs(formula, signals, names)
     batch, last = array.shape[0], array.shape[1] - 1
-    reads: dict[str, tuple[int, int]] = {}
-    forms: dict[tuple[tuple[float, str], ...], tuple[int, int]] = {}
-    _plan(formula, 0, 0, last, reads, strict=True, forms=forms)
+    needs = Needs()
+    _plan(formula, 0, 0, last, needs, strict=True)
     if trace:
-        reads, forms = {}, {}
-        _plan(formula, 0, last, last, reads, strict=False, forms=forms)
+        needs = Needs()
+        _plan(formula, 0, last, last, needs, strict=False)
     result = np.empty((batch, last + 1) if trace else (batch,))
-    longest = max((final - first + 1 for first, final in reads.values()), default=1)
+    longest = max((final - first + 1 for first, final in needs.reads.values()), default=1)
     rows = max(longest, last + 1 if trace else 1)
     per_chunk = max(1, min(CHUNK, CHUNK_ELEMENTS // rows, max(MIN_CHUNK, CACHE_ELEMENTS // rows)))
-    evaluator = Evaluator(last, boolean, _node_keys(formula), forms, pool())
+    evaluator = Evaluator(last, boolean, _node_keys(formula), needs)
     try:
         for chunk_start in range(0, batch, per_chunk):
             chunk = array[chunk_start : chunk_start + per_chunk]
-            evaluator.load(chunk, columns, reads)
-            # One sum per gathered block finds any NaN/inf cheaply (a huge finite sum may also
-            # overflow: then the exact check below finds nothing and the chunk goes on).
-            if not all(np.isfinite(np.add.reduce(block, axis=None)) for block in evaluator.gathered):
-                for name, (first, values) in evaluator.series.items():
-                    if not np.isfinite(values).all():
-                        final = first + len(values) - 1
-                        _report_non_finite(chunk[:, first : final + 1], columns, name, first, chunk_start)
+            evaluator.load(chunk, columns)
+            if not _sums_are_finite(evaluator.checked):
+                _check_finite(chunk, columns, needs.reads, chunk_start)
             stop = chunk_start + chunk.shape[0]
             if trace:
-                result[chunk_start:stop] = evaluator.values(formula, 0, last).T
+                result[chunk_start:stop] = evaluator.evaluate(formula, 0, last).T
             else:
-                result[chunk_start:stop] = evaluator.values(formula, 0, 0)[0]
+                result[chunk_start:stop] = evaluator.evaluate(formula, 0, 0)[0]
     finally:
         evaluator.release()
     return result
+
+
+@np.errstate(over="ignore", invalid="ignore")  # the sums are a test, not a result
+def _sums_are_finite(arrays: list[np.ndarray]) -> bool:
+    """Whether every array's sum is finite: true when all their values are, and cheaper to test.
+
+    A NaN/inf value makes the sum NaN/inf; a false alarm (finite values whose sum overflows) only
+    sends the chunk through the exact :func:`_check_finite`, which then finds nothing.
+    """
+    return all(np.isfinite(np.add.reduce(values, axis=None)) for values in arrays)
+
+
+def _check_finite(
+    chunk: np.ndarray, columns: dict[str, int], reads: dict[str, tuple[int, int]], first_trace: int
+) -> None:
+    """Raise SchemaError for the first NaN/inf of the first signal (in ``reads`` order) that has one
+    on the steps it is read."""
+    for name, (first, final) in reads.items():
+        window = chunk[:, first : final + 1]
+        if not np.isfinite(window[:, :, columns[name]]).all():
+            _report_non_finite(window, columns, name, first, first_trace)

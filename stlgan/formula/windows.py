@@ -1,21 +1,19 @@
 """Sliding-window and until kernels of the exact monitor, on time-major ``[steps, B]`` arrays.
 
 Internal to :mod:`stlgan.formula.semantics` (the semantics and their definitions are documented
-there). Every kernel takes ``new(rows)``, the evaluator's allocator of uninitialised ``[rows, B]``
-float64 arrays (pooled between calls), and never writes into its inputs.
+there). Every kernel takes the evaluator's :class:`~stlgan.formula.scratch.Arena`: its arrays come
+from ``arena.new(rows)`` (``[rows, B]`` float64), every numpy call on them goes through
+``arena.run`` (so that later chunks can replay it), and it never writes into its inputs.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 
 import numpy as np
 
 from stlgan.formula.ast import Interval
-
-#: ``new(rows)``: an uninitialised ``[rows, B]`` float64 array.
-Allocator = Callable[[int], np.ndarray]
+from stlgan.formula.scratch import Arena
 
 _INF = np.inf
 
@@ -30,7 +28,7 @@ def bounds(interval: Interval | None, lo: int, last: int) -> tuple[int, int]:
 
 
 def sliding(
-    new: Allocator, combine: np.ufunc, identity: float, values: np.ndarray, width: int, count: int
+    arena: Arena, combine: np.ufunc, identity: float, values: np.ndarray, width: int, count: int
 ) -> np.ndarray:
     """``out[i] = combine(values[i .. i+width−1])`` for ``i < count``, entries past the end = identity.
 
@@ -39,30 +37,32 @@ def sliding(
     """
     needed = count - 1 + width
     if len(values) < needed:
-        padded = new(needed)
-        padded[: len(values)] = values
-        padded[len(values) :] = identity
+        padded = arena.new(needed)
+        arena.run(np.copyto, padded[: len(values)], values)
+        arena.run(np.copyto, padded[len(values) :], identity)
         values = padded
     if width == 1:
-        out = new(count)
-        out[...] = values[:count]
+        out = arena.new(count)
+        arena.run(np.copyto, out, values[:count])
         return out
     length = needed - 1
-    level = combine(values[:length], values[1 : length + 1], out=new(length))
-    spare = new(length) if width >= 4 else level
+    level = arena.run(combine, values[:length], values[1 : length + 1], out=arena.new(length))
+    spare = arena.new(length) if width >= 4 else level
     block = 2
     while block * 2 <= width:
         length -= block
-        combine(level[:length], level[block : block + length], out=spare[:length])
+        arena.run(combine, level[:length], level[block : block + length], out=spare[:length])
         level, spare = spare, level
         block *= 2
-    return combine(level[:count], level[width - block : width - block + count], out=new(count))
+    return arena.run(
+        combine, level[:count], level[width - block : width - block + count], out=arena.new(count)
+    )
 
 
 # --- until --------------------------------------------------------------------------------
 
 
-def until_once(new: Allocator, lefts: np.ndarray | None, rights: np.ndarray, start: int) -> np.ndarray:
+def until_once(arena: Arena, lefts: np.ndarray | None, rights: np.ndarray, start: int) -> np.ndarray:
     """The until at the single step ``lo`` (``[1, B]``).
 
     ``rights[k] = ψ(lo+a+k)`` for the ``n`` witnesses, ``lefts[j] = φ(lo+j)`` for ``j < a+n−1``
@@ -83,25 +83,25 @@ def until_once(new: Allocator, lefts: np.ndarray | None, rights: np.ndarray, sta
         pairs, odd = count // 2, count & 1
         rows = pairs + odd
         assert low is not None  # count > 1: φ is read on the witnesses but the last
-        next_u = new(rows)
-        np.minimum(low[0 : 2 * pairs : 2], u[1 : 2 * pairs : 2], out=next_u[:pairs])
-        np.maximum(u[0 : 2 * pairs : 2], next_u[:pairs], out=next_u[:pairs])
+        next_u = arena.new(rows)
+        arena.run(np.minimum, low[0 : 2 * pairs : 2], u[1 : 2 * pairs : 2], out=next_u[:pairs])
+        arena.run(np.maximum, u[0 : 2 * pairs : 2], next_u[:pairs], out=next_u[:pairs])
         if odd:
-            next_u[pairs] = u[count - 1]
+            arena.run(np.copyto, next_u[pairs], u[count - 1])
         if rows > 1:  # the new blocks' L, but the last one's
-            next_low = new(rows - 1)
-            np.minimum(low[0 : 2 * (rows - 1) : 2], low[1 : 2 * (rows - 1) : 2], out=next_low)
+            next_low = arena.new(rows - 1)
+            arena.run(np.minimum, low[0 : 2 * (rows - 1) : 2], low[1 : 2 * (rows - 1) : 2], out=next_low)
             low = next_low
         u, count = next_u, rows
     if start == 0:
         return u
     assert lefts is not None  # a > 0: φ is read on [lo, lo+a)
-    before = np.minimum.reduce(lefts[:start], axis=0, keepdims=True, out=new(1))
-    return np.minimum(before, u, out=before)
+    before = arena.run(np.minimum.reduce, lefts[:start], axis=0, keepdims=True, out=arena.new(1))
+    return arena.run(np.minimum, before, u, out=before)
 
 
 def until_to_end(
-    new: Allocator, lefts: np.ndarray | None, rights: np.ndarray, start: int, count: int
+    arena: Arena, lefts: np.ndarray | None, rights: np.ndarray, start: int, count: int
 ) -> np.ndarray:
     """Until on ``count`` steps whose windows all reach the end: ``[count, B]``.
 
@@ -109,18 +109,18 @@ def until_to_end(
     ``V(T) = ψ(T)``, ``V(t') = max(ψ(t'), min(φ(t'), V(t'+1)))``; the until at ``t`` is
     ``min(min φ[t, t+a), V(t+a))``.
     """
-    values = recurrence_to_end(new, rights, lefts[start:] if lefts is not None else None)
+    values = recurrence_to_end(arena, rights, lefts[start:] if lefts is not None else None)
     result = values[:count]
     if start > 0:
         assert lefts is not None  # a > 0 and the window has samples: φ is read on [lo, lo+a)
-        before = sliding(new, np.minimum, _INF, lefts, start, count)
-        np.minimum(result, before, out=before)
+        before = sliding(arena, np.minimum, _INF, lefts, start, count)
+        arena.run(np.minimum, result, before, out=before)
         return before
     return result
 
 
 def until_windows(
-    new: Allocator, lefts: np.ndarray | None, rights: np.ndarray, start: int, width: int, count: int
+    arena: Arena, lefts: np.ndarray | None, rights: np.ndarray, start: int, width: int, count: int
 ) -> np.ndarray:
     """Bounded until on ``count`` steps whose windows of ``width`` entries need not reach the end.
 
@@ -133,22 +133,26 @@ def until_windows(
     """
     needed = count - 1 + width
     if len(rights) < needed:  # windows cut at the end: no witness past it
-        padded = new(needed)
-        padded[: len(rights)] = rights
-        padded[len(rights) :] = -_INF
+        padded = arena.new(needed)
+        arena.run(np.copyto, padded[: len(rights)], rights)
+        arena.run(np.copyto, padded[len(rights) :], -_INF)
         rights = padded
     # φ on [lo, lo + a + needed), +inf past the end (it is always at least one row short).
-    all_lefts = new(start + needed)
+    all_lefts = arena.new(start + needed)
     known = 0 if lefts is None else min(len(lefts), start + needed)
     if known:
-        all_lefts[:known] = lefts[:known]
-    all_lefts[known:] = _INF
-    before = sliding(new, np.minimum, _INF, all_lefts, start, count) if start > 0 else None
+        arena.run(np.copyto, all_lefts[:known], lefts[:known])
+    arena.run(np.copyto, all_lefts[known:], _INF)
+    before = sliding(arena, np.minimum, _INF, all_lefts, start, count) if start > 0 else None
     u, low = rights[:needed], all_lefts[start : start + needed]
-    buffers = [(new(needed - 1), new(needed - 1)), (new(needed - 1), new(needed - 1))] if width > 1 else []
-    result_u = new(count)
-    result_low = new(count) if width & (width - 1) else None  # needed only with 2+ blocks
-    scratch = new(count) if result_low is not None else None
+    buffers = (
+        [(arena.new(needed - 1), arena.new(needed - 1)), (arena.new(needed - 1), arena.new(needed - 1))]
+        if width > 1
+        else []
+    )
+    result_u = arena.new(count)
+    result_low = arena.new(count) if width & (width - 1) else None  # needed only with 2+ blocks
+    scratch = arena.new(count) if result_low is not None else None
     first = True
     offset = 0
     block = 1
@@ -157,33 +161,41 @@ def until_windows(
         if width & block:
             u_part, low_part = u[offset : offset + count], low[offset : offset + count]
             if first:
-                result_u[...] = u_part
+                arena.run(np.copyto, result_u, u_part)
                 if result_low is not None:
-                    result_low[...] = low_part
+                    arena.run(np.copyto, result_low, low_part)
                 first = False
             else:
                 assert result_low is not None and scratch is not None
-                np.minimum(result_low, u_part, out=scratch)
-                np.maximum(result_u, scratch, out=result_u)
-                np.minimum(result_low, low_part, out=result_low)
+                arena.run(np.minimum, result_low, u_part, out=scratch)
+                arena.run(np.maximum, result_u, scratch, out=result_u)
+                arena.run(np.minimum, result_low, low_part, out=result_low)
             offset += block
         if block * 2 > width:
             break
         length = len(u) - block
         next_u, next_low = buffers[level % 2]
         next_u, next_low = next_u[:length], next_low[:length]
-        np.minimum(low[:length], u[block : block + length], out=next_u)
-        np.maximum(u[:length], next_u, out=next_u)
-        np.minimum(low[:length], low[block : block + length], out=next_low)
+        arena.run(np.minimum, low[:length], u[block : block + length], out=next_u)
+        arena.run(np.maximum, u[:length], next_u, out=next_u)
+        arena.run(np.minimum, low[:length], low[block : block + length], out=next_low)
         u, low = next_u, next_low
         block *= 2
         level += 1
     if before is not None:
-        np.minimum(result_u, before, out=result_u)
+        arena.run(np.minimum, result_u, before, out=result_u)
     return result_u
 
 
-def recurrence_to_end(new: Allocator, rights: np.ndarray, lefts: np.ndarray | None) -> np.ndarray:
+def _blocks_of(rows: np.ndarray, blocks: int, size: int) -> np.ndarray:
+    """``rows`` ``[blocks·size, B]`` as ``[blocks, size, B]``: a view, never a copy (a recorded call
+    on a copy would replay on the first chunk's values)."""
+    view = rows.reshape(blocks, size, rows.shape[1])
+    assert np.may_share_memory(view, rows)
+    return view
+
+
+def recurrence_to_end(arena: Arena, rights: np.ndarray, lefts: np.ndarray | None) -> np.ndarray:
     """``V(r) = max(ψ(r), min(φ(r), V(r+1)))``, ``V(n−1) = ψ(n−1)``, for ``r < n = len(rights)``.
 
     ``rights`` is ``ψ`` ``[n, B]``, ``lefts`` holds ``φ`` on at least the first ``n − 1`` rows.
@@ -201,8 +213,8 @@ def recurrence_to_end(new: Allocator, rights: np.ndarray, lefts: np.ndarray | No
     ``4√n`` Python steps; one output array and two ``[nb, B]`` rows of extra memory.
     """
     n = len(rights)
-    out = new(n)
-    out[n - 1] = rights[n - 1]
+    out = arena.new(n)
+    arena.run(np.copyto, out[n - 1], rights[n - 1])
     if n == 1:
         return out
     assert lefts is not None and len(lefts) >= n - 1
@@ -210,28 +222,27 @@ def recurrence_to_end(new: Allocator, rights: np.ndarray, lefts: np.ndarray | No
     blocks = (n - 1) // size  # full blocks on rows [0, blocks·size); the rest is the tail
     tail_start = blocks * size
     for row in range(n - 2, tail_start - 1, -1):  # the tail, entered with V(n−1)
-        np.minimum(lefts[row], out[row + 1], out=out[row])
-        np.maximum(rights[row], out[row], out=out[row])
+        arena.run(np.minimum, lefts[row], out[row + 1], out=out[row])
+        arena.run(np.maximum, rights[row], out[row], out=out[row])
     if blocks == 0:
         return out
-    batch = rights.shape[1]
-    psi = rights[:tail_start].reshape(blocks, size, batch)
-    phi = lefts[:tail_start].reshape(blocks, size, batch)
-    result = out[:tail_start].reshape(blocks, size, batch)
-    summary = new(blocks)  # U_j
-    summary[...] = psi[:, size - 1]
+    psi = _blocks_of(rights[:tail_start], blocks, size)
+    phi = _blocks_of(lefts[:tail_start], blocks, size)
+    result = _blocks_of(out[:tail_start], blocks, size)
+    summary = arena.new(blocks)  # U_j
+    arena.run(np.copyto, summary, psi[:, size - 1])
     for k in range(size - 2, -1, -1):
-        np.minimum(phi[:, k], summary, out=summary)
-        np.maximum(psi[:, k], summary, out=summary)
-    low = np.minimum.reduce(phi, axis=1, out=new(blocks))  # L_j
-    entering = new(blocks)  # V at the first row after block j
-    entering[blocks - 1] = out[tail_start]
+        arena.run(np.minimum, phi[:, k], summary, out=summary)
+        arena.run(np.maximum, psi[:, k], summary, out=summary)
+    low = arena.run(np.minimum.reduce, phi, axis=1, out=arena.new(blocks))  # L_j
+    entering = arena.new(blocks)  # V at the first row after block j
+    arena.run(np.copyto, entering[blocks - 1], out[tail_start])
     for j in range(blocks - 1, 0, -1):
-        np.minimum(low[j], entering[j], out=entering[j - 1])
-        np.maximum(summary[j], entering[j - 1], out=entering[j - 1])
-    np.minimum(phi[:, size - 1], entering, out=result[:, size - 1])
-    np.maximum(psi[:, size - 1], result[:, size - 1], out=result[:, size - 1])
+        arena.run(np.minimum, low[j], entering[j], out=entering[j - 1])
+        arena.run(np.maximum, summary[j], entering[j - 1], out=entering[j - 1])
+    arena.run(np.minimum, phi[:, size - 1], entering, out=result[:, size - 1])
+    arena.run(np.maximum, psi[:, size - 1], result[:, size - 1], out=result[:, size - 1])
     for k in range(size - 2, -1, -1):
-        np.minimum(phi[:, k], result[:, k + 1], out=result[:, k])
-        np.maximum(psi[:, k], result[:, k], out=result[:, k])
+        arena.run(np.minimum, phi[:, k], result[:, k + 1], out=result[:, k])
+        arena.run(np.maximum, psi[:, k], result[:, k], out=result[:, k])
     return out

@@ -8,6 +8,7 @@ them chunk by chunk.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -49,7 +50,8 @@ class Needs:
     forms: dict[Terms, tuple[int, int]] = field(default_factory=dict)
 
 
-def widen(ranges: dict, key: object, lo: int, hi: int) -> None:
+def widen(ranges: dict[Any, tuple[int, int]], key: object, lo: int, hi: int) -> None:
+    """``ranges[key]`` := its union with ``(lo, hi)``."""
     first, final = ranges.get(key, (lo, hi))
     ranges[key] = (min(first, lo), max(final, hi))
 
@@ -63,9 +65,11 @@ class Evaluator:
     and every array lives in the :class:`~stlgan.formula.scratch.Arena`.
 
     Attributes:
-        series: signal name → ``(first_step, values [steps, B])``: each signal read, gathered
-            once per chunk over the steps it is read (views: later slices are cheap).
-        checked: the arrays the chunk's signals were gathered into (each read value is in one).
+        series: signal name → ``(first_step, values [steps, B])``: the signals one-term
+            predicates read, gathered once per chunk over the steps they are read.
+        forms: terms → ``(first_step, values [steps, B])``: the chunk's linear forms.
+        checked: the gathered signals and the forms. A NaN/inf among the values the formula
+            reads is in one of them, or makes a form NaN/inf (``c·inf``, ``inf − inf``, ``NaN``).
         last: T, the last step.
         boolean: predicates give ±1 (Boolean semantics) instead of their robustness.
         keys: node → small integer, equal for structurally equal nodes (the memo's key, hashed
@@ -84,7 +88,7 @@ class Evaluator:
         self.series: dict[str, tuple[int, np.ndarray]] = {}
         self.forms: dict[Terms, tuple[int, np.ndarray]] = {}
         self.checked: list[np.ndarray] = []
-        self.cache: dict[tuple, np.ndarray] = {}
+        self.cache: dict[tuple[object, ...], np.ndarray] = {}
         self.replays: dict[tuple[int, int, int], tuple[list[Call], np.ndarray]] = {}
 
     def release(self) -> None:
@@ -171,7 +175,7 @@ class Evaluator:
 
     def full(self, rows: int, value: float) -> np.ndarray:
         out = self.new(rows)
-        self.run(np.copyto, out, value)
+        self.arena.copy(out, value)
         return out
 
     def values(self, node: Formula, lo: int, hi: int) -> np.ndarray:
@@ -251,7 +255,7 @@ class Evaluator:
             if nan_possible:
                 undefined = self.arena.new_mask(len(total))
                 run(np.isnan, total, out=undefined)
-                run(np.copyto, out, np.nan, where=undefined)  # undefined stays undefined
+                self.arena.copy(out, np.nan, where=undefined)  # undefined stays undefined
             return out
         if node.is_greater:
             return run(np.subtract, total, node.bound, out=out)
@@ -375,8 +379,8 @@ class Evaluator:
         if len(values) == steps:
             return values
         out = self.new(steps)
-        self.run(np.copyto, out[: len(values)], values)
-        self.run(np.copyto, out[len(values) :], np.nan)
+        self.arena.copy(out[: len(values)], values)
+        self.arena.copy(out[len(values) :], np.nan)
         return out
 
 
@@ -393,7 +397,7 @@ def monotone_source(node: Formula) -> tuple[Predicate, bool] | None:
     return node, node.is_greater
 
 
-def _chain_key(node: Formula, increasing: bool) -> tuple:
+def _chain_key(node: Formula, increasing: bool) -> tuple[object, ...]:
     """What a raw ``G``/``F`` chain computes: its windows, min-or-max kinds and source (the signal's
     name for one term, the terms for more)."""
     parts: list[object] = []

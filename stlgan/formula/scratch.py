@@ -9,7 +9,11 @@ calls on them, only on other values. :class:`Arena` exploits both:
   first call: no page faults per call);
 - the first chunk's numpy calls are recorded (the function, the arrays themselves and the other
   arguments) and later chunks replay them, which skips the Python work of walking the formula
-  (memo look-ups, window bounds, dispatch): about three quarters of a chunk's fixed cost.
+  (memo look-ups, window bounds, dispatch): measured, a chunk's fixed cost fell from 33–84 µs
+  to 15–42 µs for the five formulas of ``benchmarks/bench_robustness.py`` (one trace per chunk).
+
+Only the code that reads the chunk itself (the evaluator's ``load``) runs again for every chunk:
+a recorded call that read the input would replay on the first chunk's values.
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ POOL_BYTES = 32 << 20
 _POOLED_SIZE = 1 << 12
 
 #: One recorded numpy call, its arguments bound (calling a ``partial`` is a C-level call).
-Call = partial
+Call = partial[Any]
 
 
 class _Pool:
@@ -127,17 +131,25 @@ class Arena:
         size = rows * self.batch
         return self._slot((size + 7) // 8).view(np.bool_)[:size].reshape(rows, self.batch)
 
-    def run(self, function: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-        """``function(*args, **kwargs)``, recorded if a recording is on.
+    def run(self, function: Callable[..., Any], *args: Any, **kwargs: Any) -> np.ndarray:
+        """``function(*args, **kwargs)`` (a numpy function writing ``out=``), recorded if a
+        recording is on; returns its result.
 
-        A recorded call must write only into arrays of this arena (``out=``, or ``np.copyto``'s
-        destination) and read only arrays of this arena or constants, so that replaying it on the
-        next chunk computes that chunk's values.
+        A recorded call must write only into arrays of this arena and read only arrays of this
+        arena or constants, so that replaying it on the next chunk computes that chunk's values.
         """
         call = partial(function, *args, **kwargs)
         if self.recording is not None:
             self.recording.append(call)
-        return call()
+        result: np.ndarray = call()
+        return result
+
+    def copy(self, target: np.ndarray, source: np.ndarray | float, **kwargs: Any) -> None:
+        """``np.copyto(target, source, **kwargs)``, recorded as :meth:`run` records."""
+        call = partial(np.copyto, target, source, **kwargs)
+        if self.recording is not None:
+            self.recording.append(call)
+        call()
 
     def record(self) -> None:
         self.recording = []

@@ -294,7 +294,7 @@ def _node_keys(formula: Formula) -> dict[int, int]:
     subtrees at every level.
     """
     ids: dict[int, int] = {}
-    classes: dict[tuple, int] = {}
+    classes: dict[tuple[object, ...], int] = {}
     stack: list[tuple[Formula, bool]] = [(formula, False)]
     while stack:
         node, expanded = stack.pop()
@@ -307,7 +307,7 @@ def _node_keys(formula: Formula) -> dict[int, int]:
             continue
         match node:
             case Predicate(terms=terms, op=op, bound=bound):
-                own: tuple = ("p", terms, op, bound)
+                own: tuple[object, ...] = ("p", terms, op, bound)
             case Const(value=value):
                 own = ("c", value)
             case Always(interval=interval) | Eventually(interval=interval) | Until(interval=interval):

@@ -38,12 +38,12 @@ def sliding(
     needed = count - 1 + width
     if len(values) < needed:
         padded = arena.new(needed)
-        arena.run(np.copyto, padded[: len(values)], values)
-        arena.run(np.copyto, padded[len(values) :], identity)
+        arena.copy(padded[: len(values)], values)
+        arena.copy(padded[len(values) :], identity)
         values = padded
     if width == 1:
         out = arena.new(count)
-        arena.run(np.copyto, out, values[:count])
+        arena.copy(out, values[:count])
         return out
     length = needed - 1
     level = arena.run(combine, values[:length], values[1 : length + 1], out=arena.new(length))
@@ -87,7 +87,7 @@ def until_once(arena: Arena, lefts: np.ndarray | None, rights: np.ndarray, start
         arena.run(np.minimum, low[0 : 2 * pairs : 2], u[1 : 2 * pairs : 2], out=next_u[:pairs])
         arena.run(np.maximum, u[0 : 2 * pairs : 2], next_u[:pairs], out=next_u[:pairs])
         if odd:
-            arena.run(np.copyto, next_u[pairs], u[count - 1])
+            arena.copy(next_u[pairs], u[count - 1])
         if rows > 1:  # the new blocks' L, but the last one's
             next_low = arena.new(rows - 1)
             arena.run(np.minimum, low[0 : 2 * (rows - 1) : 2], low[1 : 2 * (rows - 1) : 2], out=next_low)
@@ -134,15 +134,15 @@ def until_windows(
     needed = count - 1 + width
     if len(rights) < needed:  # windows cut at the end: no witness past it
         padded = arena.new(needed)
-        arena.run(np.copyto, padded[: len(rights)], rights)
-        arena.run(np.copyto, padded[len(rights) :], -_INF)
+        arena.copy(padded[: len(rights)], rights)
+        arena.copy(padded[len(rights) :], -_INF)
         rights = padded
     # φ on [lo, lo + a + needed), +inf past the end (it is always at least one row short).
     all_lefts = arena.new(start + needed)
     known = 0 if lefts is None else min(len(lefts), start + needed)
-    if known:
-        arena.run(np.copyto, all_lefts[:known], lefts[:known])
-    arena.run(np.copyto, all_lefts[known:], _INF)
+    if lefts is not None and known:
+        arena.copy(all_lefts[:known], lefts[:known])
+    arena.copy(all_lefts[known:], _INF)
     before = sliding(arena, np.minimum, _INF, all_lefts, start, count) if start > 0 else None
     u, low = rights[:needed], all_lefts[start : start + needed]
     buffers = (
@@ -161,9 +161,9 @@ def until_windows(
         if width & block:
             u_part, low_part = u[offset : offset + count], low[offset : offset + count]
             if first:
-                arena.run(np.copyto, result_u, u_part)
+                arena.copy(result_u, u_part)
                 if result_low is not None:
-                    arena.run(np.copyto, result_low, low_part)
+                    arena.copy(result_low, low_part)
                 first = False
             else:
                 assert result_low is not None and scratch is not None
@@ -214,7 +214,7 @@ def recurrence_to_end(arena: Arena, rights: np.ndarray, lefts: np.ndarray | None
     """
     n = len(rights)
     out = arena.new(n)
-    arena.run(np.copyto, out[n - 1], rights[n - 1])
+    arena.copy(out[n - 1], rights[n - 1])
     if n == 1:
         return out
     assert lefts is not None and len(lefts) >= n - 1
@@ -230,13 +230,13 @@ def recurrence_to_end(arena: Arena, rights: np.ndarray, lefts: np.ndarray | None
     phi = _blocks_of(lefts[:tail_start], blocks, size)
     result = _blocks_of(out[:tail_start], blocks, size)
     summary = arena.new(blocks)  # U_j
-    arena.run(np.copyto, summary, psi[:, size - 1])
+    arena.copy(summary, psi[:, size - 1])
     for k in range(size - 2, -1, -1):
         arena.run(np.minimum, phi[:, k], summary, out=summary)
         arena.run(np.maximum, psi[:, k], summary, out=summary)
     low = arena.run(np.minimum.reduce, phi, axis=1, out=arena.new(blocks))  # L_j
     entering = arena.new(blocks)  # V at the first row after block j
-    arena.run(np.copyto, entering[blocks - 1], out[tail_start])
+    arena.copy(entering[blocks - 1], out[tail_start])
     for j in range(blocks - 1, 0, -1):
         arena.run(np.minimum, low[j], entering[j], out=entering[j - 1])
         arena.run(np.maximum, summary[j], entering[j - 1], out=entering[j - 1])

@@ -17,8 +17,11 @@ Three measurements, each a mode of this script:
     writes its result (8 bytes per trace). The streaming bandwidth: the best rate, in bytes per
     CPU second, of numpy moving the same input: reading all of it (``np.max``, ``np.sum``) and
     copying a quarter of it into a buffer allocated and touched beforehand (a copy's read and
-    written bytes both counted, as STREAM does). The bound is the bytes at the highest of these
-    rates; the fraction is the bound's time over the call's CPU time. The rates and the calls are
+    written bytes both counted, as STREAM does). The bound is the longer of the bytes read at the
+    best read rate and all the bytes at the copy's rate; the fraction is the bound's time over
+    the call's CPU time. ``fraction_cpu_at_copy_rate`` prices every byte at the copy's rate
+    instead (about twice the read rate here: reads and writes overlap in a copy, which a
+    read-only stream cannot use), a stricter figure reported beside it. The rates and the calls are
     timed in alternating rounds and each takes its best round, so a burst of load on the shared
     machine moves neither alone.
 
@@ -162,10 +165,6 @@ class Streaming:
             run()
             self.rates[name] = max(self.rates[name], moved / max(time.process_time() - start, 1e-9))
 
-    @property
-    def best(self) -> float:
-        return max(self.rates.values())
-
 
 def time_rtamt(formula, signals: np.ndarray) -> tuple[float, float, np.ndarray]:
     """Wall and CPU seconds for rtamt to evaluate every trace (spec parsed once), and its values."""
@@ -222,15 +221,21 @@ def worker(job: dict) -> dict:
             wall = min(wall, time.perf_counter() - start)
         read = job["n"] * job["steps_read"] * len(NAMES) * 8
         written = job["n"] * 8
-        bound = (read + written) / streaming.best
+        rates = streaming.rates
+        # The call can be no faster than reading its bytes at the best read rate, nor than moving
+        # all of its bytes at the copy's rate (read + written bytes per second).
+        bound = max(read / max(rates["read_max"], rates["read_sum"]), (read + written) / rates["copy"])
+        # Stricter still, and not a rate a read-only stream reached: every byte at the copy's rate.
+        copy_bound = (read + written) / rates["copy"]
         return {
-            **{f"{name}_GB_per_cpu_s": rate / 1e9 for name, rate in streaming.rates.items()},
+            **{f"{name}_GB_per_cpu_s": rate / 1e9 for name, rate in rates.items()},
             "bytes_read": read,
             "bytes_written": written,
             "bound_cpu_ms": bound * 1e3,
             "ms_per_call": wall * 1e3,
             "cpu_ms_per_call": cpu * 1e3,
             "fraction_cpu": bound / cpu,
+            "fraction_cpu_at_copy_rate": copy_bound / cpu,
         }
     if job["mode"] == "faults":
         import resource

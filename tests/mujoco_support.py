@@ -13,7 +13,7 @@ def use_tiny_ppo(monkeypatch: pytest.MonkeyPatch, n_envs: int = 1) -> None:
     """
     from stlgan.envs import mujoco_expert
 
-    tiny = mujoco_expert.ExpertSettings(
+    tiny = mujoco_expert.PPOSettings(
         timesteps=64, ppo={"n_steps": 64, "batch_size": 32, "n_epochs": 1}, net_arch=(8,), n_envs=n_envs
     )
     for name in ("mujoco-pendulum", "mujoco-reacher"):

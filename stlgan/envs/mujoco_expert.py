@@ -36,7 +36,7 @@ _OBS_EPS = 1e-8
 
 
 @dataclass(frozen=True)
-class ExpertSettings:
+class PPOSettings:
     """How the PPO expert of one system is trained.
 
     Attributes:
@@ -62,12 +62,12 @@ class ExpertSettings:
 #: this machine they reach about −4.1 in 300 000 steps (95 s on one core), where the RL
 #: Baselines3 Zoo's (one environment, minibatches of 32) stopped at −4.6 after 2 million
 #: (docs/benchmarks.md).
-EXPERT_SETTINGS: dict[str, ExpertSettings] = {
-    "mujoco-pendulum": ExpertSettings(
+EXPERT_SETTINGS: dict[str, PPOSettings] = {
+    "mujoco-pendulum": PPOSettings(
         timesteps=60_000,
         ppo={"n_steps": 1024, "batch_size": 64, "n_epochs": 10, "learning_rate": 3e-4, "gamma": 0.99},
     ),
-    "mujoco-reacher": ExpertSettings(
+    "mujoco-reacher": PPOSettings(
         timesteps=1_000_000,
         ppo={
             "n_steps": 256,

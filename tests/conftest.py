@@ -11,6 +11,15 @@ import numpy as np
 import pytest
 
 
+@pytest.fixture(autouse=True, scope="session")
+def one_torch_thread() -> None:
+    """Every test runs torch on one thread, set before any fixture builds data: the tests' tensors
+    are tiny, and on a shared machine (or under pytest-xdist) more threads only add contention."""
+    import torch  # imported here, not at the top: most formula tests never load it
+
+    torch.set_num_threads(1)
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     """A seeded numpy generator: every test that draws random data is deterministic."""

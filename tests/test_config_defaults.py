@@ -23,6 +23,7 @@ from stlgan.data import save_demonstrations
 from stlgan.envs import get_system, list_systems
 from stlgan.errors import ConfigError
 from tests.cli.support import run_main as run
+from tests.configs import tiny_policy
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "configs"
 MODELS = {
@@ -32,14 +33,7 @@ MODELS = {
     "train-bc": BCConfig,
     "learned-dynamics": DynamicsDefaults,
 }
-TINY_POLICY = {
-    "steps": 2,
-    "batch_size": 8,
-    "hidden_size": 8,
-    "num_layers": 1,
-    "eval_every": 0,
-    "eval_size": 8,
-}
+TINY_POLICY = tiny_policy(steps=2)
 
 
 @pytest.fixture

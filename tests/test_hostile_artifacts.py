@@ -46,18 +46,10 @@ from stlgan.envs.rollout import policy_input_size
 from stlgan.errors import ArtifactError
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
+from tests.configs import tiny_inference, tiny_policy, tiny_run
 
-torch.set_num_threads(1)
-
-TINY_POLICY = {
-    "steps": 2,
-    "batch_size": 4,
-    "hidden_size": 4,
-    "num_layers": 1,
-    "eval_every": 0,
-    "eval_size": 4,
-}
-TINY_RUN = {"iterations": 1, "inference": {"epochs": 2, "batch_size": 8}, "policy": TINY_POLICY}
+TINY_POLICY = tiny_policy(steps=2, batch_size=4, hidden_size=4, eval_size=4)
+TINY_RUN = tiny_run(inference=tiny_inference(epochs=2, batch_size=8), policy=TINY_POLICY, iterations=1)
 EXIT_CODES = {0, 1, 2, 130}
 
 

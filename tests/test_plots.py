@@ -12,6 +12,7 @@ from stlgan.envs import get_system
 from stlgan.envs.generate import generate_demonstrations
 from stlgan.errors import ArtifactError
 from stlgan.formula import parse, to_string
+from tests.configs import tiny_policy
 
 plots = pytest.importorskip("stlgan.plots")
 pytest.importorskip("matplotlib")
@@ -225,15 +226,10 @@ def test_demo_figure_carries_the_learned_formula_and_the_success_rates(monkeypat
     from stlgan.formula import parse_file
     from stlgan.pipelines import demo as demo_pipeline
 
-    tiny_policy = {
-        "steps": 2,
-        "batch_size": 8,
-        "hidden_size": 8,
-        "num_layers": 1,
-        "eval_every": 0,
-        "eval_size": 8,
+    tiny = {
+        "demos": 6,
+        "config": {"iterations": 1, "inference": {"epochs": 2}, "policy": tiny_policy(steps=2)},
     }
-    tiny = {"demos": 6, "config": {"iterations": 1, "inference": {"epochs": 2}, "policy": tiny_policy}}
     monkeypatch.setattr(demo_pipeline, "DEMO_QUICK", tiny)
     monkeypatch.setattr(demo_pipeline, "DEMO_EVAL_EPISODES", (10, 4))
     drawn = {}

@@ -29,20 +29,10 @@ from stlgan.sweep import (
     select_metrics,
     summarise,
 )
+from tests.configs import tiny_inference, tiny_policy, tiny_run
 from tests.conftest import run_cli
 
-TINY = {
-    "iterations": 1,
-    "inference": {"epochs": 2, "batch_size": 16},
-    "policy": {
-        "steps": 2,
-        "batch_size": 8,
-        "hidden_size": 8,
-        "num_layers": 1,
-        "eval_every": 0,
-        "eval_size": 8,
-    },
-}
+TINY = tiny_run(inference=tiny_inference(epochs=2), policy=tiny_policy(steps=2), iterations=1)
 
 
 @pytest.fixture(scope="module")

@@ -8,14 +8,11 @@ import json
 
 import numpy as np
 import pytest
-import torch
 import yaml
 
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from tests.cli.support import run_main
-
-torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="module")

@@ -18,8 +18,6 @@ from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
 from stlgan.runs import write_run
 from tests.cli.support import run_main
 
-torch.set_num_threads(1)
-
 
 def _policy(system, seed: int = 0) -> LSTMPolicy:
     torch.manual_seed(seed)

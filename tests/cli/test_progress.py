@@ -5,15 +5,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import torch
 import yaml
 
 from stlgan.cli._progress import _ProgressLines
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from tests.cli.support import run_main
-
-torch.set_num_threads(1)
 
 
 def test_progress_lines_print_one_line_per_tenth(capsys):

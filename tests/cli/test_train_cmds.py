@@ -17,25 +17,16 @@ import time
 
 import numpy as np
 import pytest
-import torch
 import yaml
 
 from stlgan.cli.app import main
 from stlgan.data import save_demonstrations
 from stlgan.envs import get_system
 from tests.cli.support import run_main as run
+from tests.configs import tiny_policy, tiny_run
 
-torch.set_num_threads(1)
-
-TINY_POLICY = {
-    "steps": 3,
-    "batch_size": 8,
-    "hidden_size": 8,
-    "num_layers": 1,
-    "eval_every": 0,
-    "eval_size": 8,
-}
-TINY_RUN = {"inference": {"epochs": 3, "batch_size": 16}, "policy": TINY_POLICY}
+TINY_POLICY = tiny_policy()
+TINY_RUN = tiny_run()
 
 
 @pytest.fixture(scope="module")

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
@@ -15,20 +13,7 @@ from stlgan.errors import ArtifactError, ConfigError
 from stlgan.formula import parse_file
 from stlgan.nn.policy import load_policy
 from stlgan.train.adversarial import AdversarialConfig, run_adversarial
-
-torch.set_num_threads(1)
-
-TINY = {
-    "inference": {"epochs": 3, "batch_size": 16, "eval_every": 1},
-    "policy": {
-        "steps": 3,
-        "batch_size": 8,
-        "hidden_size": 8,
-        "num_layers": 1,
-        "eval_every": 0,
-        "eval_size": 8,
-    },
-}
+from tests.configs import tiny_adversarial, tiny_inference
 
 
 @pytest.fixture(scope="module")
@@ -36,10 +21,6 @@ def demos_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("data") / "nav.npz"
     save_demonstrations(path, get_system("navigation").expert(10, np.random.default_rng(7)))
     return path
-
-
-def tiny_config(iterations: int = 1) -> AdversarialConfig:
-    return AdversarialConfig.from_dict({"iterations": iterations, **json.loads(json.dumps(TINY))})
 
 
 def without_times(records):
@@ -53,7 +34,7 @@ def test_one_iteration_writes_a_complete_run_folder(tmp_path, demos_path):
         system,
         load_demonstrations(demos_path),
         run_dir,
-        config=tiny_config(1),
+        config=tiny_adversarial(1),
         seed=1,
         data_path=str(demos_path),
     )
@@ -85,7 +66,7 @@ class Interrupt(Exception):
 def test_interrupted_run_resumes_to_the_same_result_as_an_uninterrupted_one(tmp_path, demos_path):
     system = get_system("navigation")
     demos = load_demonstrations(demos_path)
-    straight = run_adversarial(system, demos, tmp_path / "a", config=tiny_config(2), seed=3)
+    straight = run_adversarial(system, demos, tmp_path / "a", config=tiny_adversarial(2), seed=3)
 
     def interrupt_in_second_iteration(event):
         if event.iteration == 1 and event.phase == "policy":
@@ -96,7 +77,7 @@ def test_interrupted_run_resumes_to_the_same_result_as_an_uninterrupted_one(tmp_
             system,
             demos,
             tmp_path / "b",
-            config=tiny_config(2),
+            config=tiny_adversarial(2),
             seed=3,
             progress=interrupt_in_second_iteration,
         )
@@ -121,7 +102,7 @@ def test_bad_run_folders_are_refused(tmp_path, demos_path):
     busy.mkdir()
     (busy / "something.txt").write_text("x")
     with pytest.raises(ArtifactError, match="not empty; pass --resume"):
-        run_adversarial(system, demos, busy, config=tiny_config())
+        run_adversarial(system, demos, busy, config=tiny_adversarial())
     with pytest.raises(ArtifactError, match="not an stlgan run folder"):
         run_adversarial(system, demos, busy, resume=True)
     with pytest.raises(ArtifactError, match="not a run folder with a policy"):
@@ -142,7 +123,7 @@ def test_inference_warm_start_is_a_choice(tmp_path, demos_path, monkeypatch, war
 
     monkeypatch.setattr(adversarial, "train_inference", recording)
     config = AdversarialConfig.from_dict(
-        {**tiny_config(2).to_dict(), "warm_start_inference": warm, "accumulate_formulas": False}
+        {**tiny_adversarial(2).to_dict(), "warm_start_inference": warm, "accumulate_formulas": False}
     )
     run_adversarial(
         get_system("navigation"), load_demonstrations(demos_path), tmp_path / "run", config=config, seed=2
@@ -159,7 +140,7 @@ def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_p
     system = get_system("navigation")
     demos = load_demonstrations(demos_path)
     config = AdversarialConfig.from_dict(
-        {**tiny_config(3).to_dict(), "accumulate_formulas": True, "minimize_formula": False}
+        {**tiny_adversarial(3).to_dict(), "accumulate_formulas": True, "minimize_formula": False}
     )
     straight = run_adversarial(system, demos, tmp_path / "a", config=config, seed=4)
     records = straight["metrics"]
@@ -208,11 +189,11 @@ def test_the_loop_minimises_its_formula_keeps_the_rules_trains_on_it_and_resumes
     rule = "G[0,24] (p_y > -5)"
     config = AdversarialConfig.from_dict(
         {
-            **tiny_config(3).to_dict(),
+            **tiny_adversarial(3).to_dict(),
             "rules": [rule],
             "max_conjuncts": 1,
             "minimize_tighten": False,  # (tightening is minimize's own test)
-            "inference": {**TINY["inference"], "epochs": 10, "n_predicates": 20},
+            "inference": {**tiny_inference(eval_every=1), "epochs": 10, "n_predicates": 20},
         }
     )
     trained_on, measured_on = [], []
@@ -317,7 +298,7 @@ def test_config_refuses_unknown_keys():
 
 
 def test_the_loop_never_changes_the_callers_config(tmp_path, demos_path):
-    config = tiny_config(1)
+    config = tiny_adversarial(1)
     before = config.to_dict()
     result = run_adversarial(
         get_system("navigation"),
@@ -346,7 +327,9 @@ def test_tlinet_and_the_policy_train_on_the_loops_device(tmp_path, demos_path, m
     monkeypatch.setattr(loop, "train_inference", inference_on)
     monkeypatch.setattr(loop, "train_policy", policy_on)
     demos = load_demonstrations(demos_path)
-    run_adversarial(get_system("navigation"), demos, tmp_path / "run", config=tiny_config(1), device="cpu")
+    run_adversarial(
+        get_system("navigation"), demos, tmp_path / "run", config=tiny_adversarial(1), device="cpu"
+    )
     assert seen == [("tlinet", "cpu", 3), ("policy", "cpu", 3)]
 
 

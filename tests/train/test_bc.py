@@ -13,8 +13,6 @@ from stlgan.envs.rollout import split_states
 from stlgan.errors import ConfigError, SchemaError
 from stlgan.train.bc import BCConfig, train_bc
 
-torch.set_num_threads(1)
-
 
 @pytest.fixture(scope="module")
 def demos():

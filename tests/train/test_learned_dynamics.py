@@ -11,6 +11,7 @@ from stlgan.config import LearnedDynamicsConfig
 from stlgan.envs.mujoco import PendulumSystem
 from stlgan.errors import ArtifactError, StlganError
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
+from tests.configs import tiny_policy
 from tests.mujoco_support import use_tiny_ppo
 
 
@@ -20,14 +21,7 @@ def _tiny_config():
     return AdversarialConfig(
         iterations=1,
         inference={"epochs": 2, "eval_every": 1, "val_split": 0.5},
-        policy={
-            "steps": 2,
-            "batch_size": 4,
-            "hidden_size": 8,
-            "num_layers": 1,
-            "eval_every": 0,
-            "eval_size": 4,
-        },
+        policy=tiny_policy(steps=2, batch_size=4, eval_size=4),
     )
 
 

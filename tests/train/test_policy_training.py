@@ -19,8 +19,6 @@ from stlgan.train.policy import (
     train_policy,
 )
 
-torch.set_num_threads(1)  # tiny tensors: threads only add contention on a shared machine
-
 TINY = PolicyConfig(
     steps=12, batch_size=16, hidden_size=16, num_layers=1, eval_every=4, eval_size=32, lr=1e-2
 )

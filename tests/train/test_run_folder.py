@@ -14,31 +14,13 @@ import shutil
 
 import numpy as np
 import pytest
-import torch
 
 from stlgan import runs
 from stlgan.data import load_demonstrations, save_demonstrations
 from stlgan.envs import get_system
 from stlgan.errors import ArtifactError
 from stlgan.train.adversarial import AdversarialConfig, run_adversarial
-
-torch.set_num_threads(1)
-
-TINY = {
-    "inference": {"epochs": 3, "batch_size": 16, "eval_every": 1},
-    "policy": {
-        "steps": 3,
-        "batch_size": 8,
-        "hidden_size": 8,
-        "num_layers": 1,
-        "eval_every": 0,
-        "eval_size": 8,
-    },
-}
-
-
-def tiny_config(iterations: int) -> AdversarialConfig:
-    return AdversarialConfig.from_dict({"iterations": iterations, **json.loads(json.dumps(TINY))})
+from tests.configs import tiny_adversarial
 
 
 def without_times(records):
@@ -56,7 +38,7 @@ def demos(tmp_path_factory):
 def straight(tmp_path_factory, demos):
     """An uninterrupted 2-iteration run: what every faulted run must come back to."""
     run_dir = tmp_path_factory.mktemp("straight") / "run"
-    result = run_adversarial(get_system("navigation"), demos, run_dir, config=tiny_config(2), seed=5)
+    result = run_adversarial(get_system("navigation"), demos, run_dir, config=tiny_adversarial(2), seed=5)
     return run_dir, result
 
 
@@ -91,7 +73,9 @@ def test_the_lock_goes_with_the_process(tmp_path):
 
 
 def test_a_new_run_that_cannot_start_leaves_no_folder(tmp_path, demos):
-    bad = AdversarialConfig.from_dict({**tiny_config(1).to_dict(), "rules": ["G[0,3] (no_such_signal > 0)"]})
+    bad = AdversarialConfig.from_dict(
+        {**tiny_adversarial(1).to_dict(), "rules": ["G[0,3] (no_such_signal > 0)"]}
+    )
     with pytest.raises(Exception, match="no_such_signal"):
         run_adversarial(get_system("navigation"), demos, tmp_path / "new", config=bad)
     assert not (tmp_path / "new").exists()
@@ -234,7 +218,7 @@ def test_a_full_disk_mid_iteration_resumes_to_the_uninterrupted_result(
     monkeypatch.setattr(os, "fsync", disk)
     with pytest.raises(ArtifactError, match="No space left on device.*--resume"):
         run_adversarial(
-            get_system("navigation"), demos, run_dir, config=tiny_config(2), seed=5, progress=disk.arm
+            get_system("navigation"), demos, run_dir, config=tiny_adversarial(2), seed=5, progress=disk.arm
         )
     monkeypatch.setattr(os, "fsync", disk.real)
     complete = len(runs.read_metrics(run_dir))

@@ -13,8 +13,6 @@ from stlgan.evaluate import dtw_score, evaluate_features, evaluate_policy, paire
 from stlgan.formula import parse
 from stlgan.nn.policy import LSTMPolicy
 
-torch.set_num_threads(1)
-
 
 def reference_dtw(a: np.ndarray, b: np.ndarray) -> float:
     """Textbook DTW: sqrt of the cheapest warping path's summed squared distances."""

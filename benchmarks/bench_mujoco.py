@@ -1,237 +1,138 @@
-"""Paper Table 2: rewards of ours, GAIL and the PPO expert on the MuJoCo tasks (needs stlgan[mujoco]).
+"""Paper Table 2 for a finished MuJoCo sweep: ours beside GAIL and the PPO expert (needs stlgan[mujoco]).
 
-For each system: the cached PPO expert's 1000 demonstrations (generated with seed 0, or read from
-``--demos``), then for each seed
+"Ours" is a sweep (examples/sweeps/pendulum.yaml, examples/sweeps/reacher.yaml: ``stlgan
+adversarial`` at the system's defaults, one trial per seed, each policy evaluated by the
+follow-up ``stlgan evaluate … -n 1000 --seed 1000000`` in the real simulator). What the sweep
+cannot run is the baselines, and this step adds them on the same episodes:
 
-- **ours**: the adversarial loop through the learned dynamics
-  (:func:`stlgan.train.learned_dynamics.run_with_learned_dynamics`), its best policy (by DTW of
-  real-simulator trajectories to the demonstrations; no reward is used) evaluated in the real
-  simulator;
-- **GAIL**: :func:`stlgan.train.gail.train_gail` on the same demonstrations;
-- **expert**: the PPO expert itself;
+- **GAIL** (:func:`stlgan.train.gail.train_gail`), trained per seed of the sweep on the sweep's
+  own demonstrations, cached as ``SWEEP_DIR/baselines/gail-seed<S>.json`` (a re-run reuses it);
+- **the PPO expert** that made the demonstrations (the cached expert, ``$STLGAN_CACHE``).
 
-each over ``--episodes`` real episodes of 50 steps (the same episode seeds for all three). It
-prints the table (mean ± std over all episodes of all seeds, as the paper pools its 5
-initialisations), the per-seed means, every learned formula and the wall time of each run, and
-writes them as JSON (``--json-out``).
+It prints the rewards per seed and pooled over every episode of every seed (mean ± std, as the
+paper pools its initialisations), the learned formulas' sizes, and writes it all as JSON::
 
-Example (docs/benchmarks.md records the exact commands of each table, one process per seed for
-the reacher)::
-
-    python benchmarks/bench_mujoco.py --systems mujoco-pendulum --seeds 0 1 2 --iterations 2 --rounds 2
-    python benchmarks/bench_mujoco.py --systems mujoco-reacher --seeds 0 --loop accumulate \
-        --iterations 1 --rounds 8 --policy-steps 300 --control-weight 1 --objective mean
+    stlgan sweep examples/sweeps/pendulum.yaml -o sweeps/pendulum --cpus 2
+    python benchmarks/bench_mujoco.py sweeps/pendulum [--gail-steps N] [--json-out table.json]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import tempfile
+import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
-
-#: ``--loop``: the paper's adversarial loop, or the counterexample-guided one (docs/training.md)
-LOOPS: dict[str, dict[str, Any]] = {
-    "paper": {"accumulate_formulas": False, "selection": "dtw", "policy_objective": "network"},
-    "accumulate": {"accumulate_formulas": True, "selection": "last", "policy_objective": "formula"},
-}
 
 
-def _stats(values: list[float] | np.ndarray) -> str:
-    values = np.asarray(values, dtype=np.float64)
-    return f"{values.mean():.2f} ± {values.std():.2f}"
+def pooled(rows: list[dict[str, float]]) -> tuple[float, float]:
+    """Mean and std over all episodes of rows ``{"reward_mean", "reward_std", "n"}`` (population std)."""
+    n = np.array([r["n"] for r in rows], dtype=np.float64)
+    mean = np.array([r["reward_mean"] for r in rows])
+    std = np.array([r["reward_std"] for r in rows])
+    total = float((n * mean).sum() / n.sum())
+    second = float((n * (std**2 + mean**2)).sum() / n.sum())
+    return total, float(np.sqrt(max(second - total**2, 0.0)))
 
 
-def _demos(system: Any, path: str | None, n: int) -> Any:
-    from stlgan.data import load_demonstrations, save_demonstrations
-    from stlgan.envs.generate import generate_demonstrations
+def _trials(sweep_dir: Path) -> list[dict[str, Any]]:
+    """The sweep's finished trials: seed, system, data, our evaluation and formula size."""
+    from stlgan.sweep import trial_metrics
 
-    if path and Path(path).exists():
-        return load_demonstrations(path)
-    demos = generate_demonstrations(system, n, seed=0)
-    if path:
-        save_demonstrations(path, demos)
-    return demos
-
-
-def run_system(name: str, args: argparse.Namespace) -> dict[str, Any]:
-    from stlgan.config import LearnedDynamicsConfig
-    from stlgan.envs import get_system
-    from stlgan.envs.mujoco_expert import expert_episodes
-    from stlgan.envs.mujoco_expert_cache import get_expert
-    from stlgan.nn.policy import load_policy
-    from stlgan.runs import iteration_dir
-    from stlgan.train.adversarial import AdversarialConfig
-    from stlgan.train.gail import train_gail
-    from stlgan.train.learned_dynamics import run_with_learned_dynamics
-
-    system = get_system(name)
-    demos_path = None if args.demos_dir is None else str(Path(args.demos_dir) / f"{name}.npz")
-    demos = _demos(system, demos_path, args.n_demos)
-    expert, _ = get_expert(name)
-    config = AdversarialConfig(
-        iterations=args.iterations,
-        inference={"epochs": args.tlinet_epochs},
-        policy={
-            "steps": args.policy_steps,
-            "batch_size": args.batch_size,
-            "control_weight": args.control_weight,
-            "objective": args.objective,
-            "margin": args.margin,
-            "expert_quantile": args.expert_quantile,
-        },
-        conjunct_coverage=args.conjunct_coverage,
-        tighten_conjuncts=args.tighten_conjuncts,
-        rollouts_per_iteration=args.rollouts,
-        random_negatives=args.rollouts,
-        **LOOPS[args.loop],
-    )
-    out: dict[str, Any] = {"system": name, "seeds": {}, "config": config.to_dict()}
-    pooled: dict[str, list[float]] = {"ours": [], "gail": [], "expert": []}
-    for seed in args.seeds:
-        torch.manual_seed(seed)
-        eval_seed = 1_000_000 + 10_000 * seed
-        row: dict[str, Any] = {}
-        if "ours" in args.methods:
-            started = time.perf_counter()
-            fresh = get_system(name)  # its own dynamics model per seed
-            with tempfile.TemporaryDirectory(prefix="bench-mujoco-") as tmp:
-                run_dir = Path(args.runs_dir or tmp) / f"{name}-seed{seed}"
-                result = run_with_learned_dynamics(
-                    fresh,
-                    demos,
-                    run_dir,
-                    config=config,
-                    seed=seed,
-                    settings=LearnedDynamicsConfig(
-                        rounds=args.rounds,
-                        real_rollouts=args.real_rollouts,
-                        dynamics_epochs=args.dynamics_epochs,
-                        selection_episodes=args.selection_episodes,
-                        exploration_episodes=args.exploration_episodes,
-                    ),
-                )
-                best = result["best_iteration"]
-                policy, _ = load_policy(iteration_dir(run_dir, best) / "policy.pt")
-            train_seconds = time.perf_counter() - started
-            rewards, _, _ = fresh.evaluate_in_simulator(policy, args.episodes, eval_seed)
-            row["ours"] = {
-                "reward_mean": float(rewards.mean()),
-                "reward_std": float(rewards.std()),
-                "formula": result["best"]["formula"],
-                "best_iteration": best,
-                "train_seconds": round(train_seconds, 1),
-                "dynamics": result["dynamics"],
-                "simulator_selection": result["simulator_selection"],
+    trials = []
+    for trial in trial_metrics(sweep_dir):
+        record = json.loads((sweep_dir / "trials" / f"{trial.id}.json").read_text())
+        argv = record["argv"]
+        evaluation = (record.get("after") or {}).get("eval") or {}
+        if "reward_mean" not in evaluation:
+            print(f"{trial.id}: no eval follow-up with a reward, skipped", file=sys.stderr)
+            continue
+        trials.append(
+            {
+                "id": trial.id,
+                "seed": trial.seed,
+                "system": argv[argv.index("--env") + 1],
+                "data": argv[1],
+                "ours": {k: evaluation[k] for k in ("n", "reward_mean", "reward_std")},
+                "conjuncts": trial.metrics.get("conjuncts"),
+                "predicates": trial.metrics.get("predicates"),
+                "formula": ((record.get("result") or {}).get("best") or {}).get("formula"),
             }
-            pooled["ours"] += rewards.tolist()
-        if "gail" in args.methods:
-            started = time.perf_counter()
-            gail_policy, metrics = train_gail(system, demos, timesteps=args.gail_steps, seed=seed)
-            rewards = expert_episodes(gail_policy, args.episodes, system.horizon, eval_seed).returns
-            row["gail"] = {
-                "reward_mean": float(rewards.mean()),
-                "reward_std": float(rewards.std()),
-                "timesteps": metrics["timesteps"],
-                "train_seconds": round(time.perf_counter() - started, 1),
-            }
-            pooled["gail"] += rewards.tolist()
-        rewards = expert_episodes(expert, args.episodes, system.horizon, eval_seed).returns
-        row["expert"] = {"reward_mean": float(rewards.mean()), "reward_std": float(rewards.std())}
-        pooled["expert"] += rewards.tolist()
-        out["seeds"][str(seed)] = row
-        out["table"] = {k: _stats(v) for k, v in pooled.items() if v}
-        if args.json_out:  # partial results survive an interrupted benchmark
-            Path(args.json_out).with_suffix(f".{name}.partial.json").write_text(
-                json.dumps(out, indent=2) + "\n"
-            )
-        print(
-            f"[{name} seed {seed}] " + json.dumps({k: v.get("reward_mean") for k, v in row.items()}),
-            flush=True,
         )
-    out["table"] = {k: _stats(v) for k, v in pooled.items() if v}
-    out["expert_info"] = expert.info
-    return out
+    return trials
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--systems", nargs="+", default=["mujoco-pendulum", "mujoco-reacher"])
-    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    parser.add_argument("--methods", nargs="+", default=["ours", "gail"], choices=["ours", "gail"])
-    parser.add_argument("--episodes", type=int, default=1000, help="evaluation episodes per seed")
-    parser.add_argument("--n-demos", type=int, default=1000)
-    parser.add_argument("--demos-dir", default=None, help="read/write the demonstrations here")
-    parser.add_argument("--iterations", type=int, default=2, help="adversarial iterations per round")
-    parser.add_argument("--rounds", type=int, default=2, help="dynamics refits (rounds)")
-    parser.add_argument("--loop", choices=sorted(LOOPS), default="paper")
-    parser.add_argument("--tlinet-epochs", type=int, default=100)
-    parser.add_argument("--policy-steps", type=int, default=150)
-    parser.add_argument("--batch-size", type=int, default=128)
-    parser.add_argument("--control-weight", type=float, default=0.0, help="policy.control_weight")
-    parser.add_argument(
-        "--objective", choices=["hinge", "mean", "expert"], default="hinge", help="policy.objective"
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--expert-quantile", type=float, default=0.5, help="policy.expert_quantile")
-    parser.add_argument("--margin", type=float, default=0.1, help="policy.margin (hinge)")
-    parser.add_argument("--conjunct-coverage", type=float, default=None, help="conjunct_coverage")
-    parser.add_argument("--tighten-conjuncts", action="store_true", help="tighten_conjuncts")
-    parser.add_argument("--rollouts", type=int, default=500, help="negatives added per iteration")
-    parser.add_argument("--real-rollouts", type=int, default=200)
-    parser.add_argument("--dynamics-epochs", type=int, default=30)
-    parser.add_argument(
-        "--exploration-episodes",
-        type=int,
-        default=200,
-        help="random-control real episodes in every dynamics fit",
-    )
-    parser.add_argument(
-        "--selection-episodes",
-        type=int,
-        default=200,
-        help="choose the best iteration by real-simulator DTW from this many demonstrations' "
-        "first states (0: the loop's DTW through the learned model)",
-    )
-    parser.add_argument(
-        "--gail-steps", type=int, default=None, help="default: stlgan.train.gail.GAIL_TIMESTEPS"
-    )
-    parser.add_argument(
-        "--runs-dir", default=None, help="keep ours' run folders here (default: a temporary folder)"
-    )
-    parser.add_argument("--json-out", default=None)
+    parser.add_argument("sweep_dir", type=Path, help="a finished pendulum or reacher sweep")
+    parser.add_argument("--episodes", type=int, default=1000, help="as the sweep's eval follow-up")
+    parser.add_argument("--eval-seed", type=int, default=1_000_000, help="as the sweep's eval follow-up")
+    parser.add_argument("--gail-steps", type=int, default=None, help="default: GAIL_TIMESTEPS")
+    parser.add_argument("--no-gail", action="store_true", help="only ours and the expert")
+    parser.add_argument("--json-out", type=Path, default=None)
     args = parser.parse_args()
+
+    import torch
+
+    from stlgan.data import load_demonstrations
+    from stlgan.envs import get_system
+    from stlgan.envs.mujoco_expert import expert_episodes
+    from stlgan.envs.mujoco_expert_cache import get_expert
+    from stlgan.train.gail import train_gail
+
     torch.set_num_threads(1)
-
-    results = []
-    for name in args.systems:
+    trials = _trials(args.sweep_dir)
+    if not trials:
+        raise SystemExit(f"error: {args.sweep_dir}: no finished trial with an eval follow-up")
+    name = trials[0]["system"]
+    system = get_system(name)
+    expert, _ = get_expert(name)
+    returns = expert_episodes(expert, args.episodes, system.horizon, args.eval_seed).returns
+    expert_row = {"n": len(returns), "reward_mean": float(returns.mean()), "reward_std": float(returns.std())}
+    cache = args.sweep_dir / "baselines"
+    for trial in trials:
+        trial["expert"] = expert_row  # the same episodes for every seed, as the sweep's evaluation
+        if args.no_gail:
+            continue
+        path = cache / f"gail-seed{trial['seed']}.json"
+        if path.is_file():
+            trial["gail"] = json.loads(path.read_text())
+            continue
         started = time.perf_counter()
-        result = run_system(name, args)
-        result["wall_seconds"] = round(time.perf_counter() - started, 1)
-        results.append(result)
-        if args.json_out:
-            Path(args.json_out).write_text(json.dumps(results, indent=2) + "\n")
+        demos = load_demonstrations(trial["data"])
+        policy, metrics = train_gail(system, demos, timesteps=args.gail_steps, seed=trial["seed"])
+        rewards = expert_episodes(policy, args.episodes, system.horizon, args.eval_seed).returns
+        trial["gail"] = {
+            "n": len(rewards),
+            "reward_mean": float(rewards.mean()),
+            "reward_std": float(rewards.std()),
+            "timesteps": metrics["timesteps"],
+            "train_seconds": round(time.perf_counter() - started, 1),
+        }
+        cache.mkdir(exist_ok=True)
+        path.write_text(json.dumps(trial["gail"], indent=1) + "\n")
+        print(f"{trial['id']}: GAIL {trial['gail']['reward_mean']:.2f}", file=sys.stderr)
 
-    print("\nTable 2 (reward over 50 steps, mean ± std over all episodes of all seeds)")
-    print(f"{'task':<18}{'ours':>18}{'GAIL':>18}{'expert':>18}")
-    for result in results:
-        t = result["table"]
-        cells = "".join(f"{t.get(k, '-'):>18}" for k in ("ours", "gail", "expert"))
-        print(f"{result['system']:<18}{cells}")
-    for result in results:
-        print(f"\n{result['system']} (wall {result['wall_seconds']} s)")
-        for seed, row in result["seeds"].items():
-            parts = [
-                f"{k} {v['reward_mean']:.2f}" + (f" ({v['train_seconds']} s)" if "train_seconds" in v else "")
-                for k, v in row.items()
-            ]
-            print(f"  seed {seed}: " + ", ".join(parts))
-            if "ours" in row:
-                print(f"    formula: {row['ours']['formula']}")
+    methods = [m for m in ("ours", "gail", "expert") if all(m in t for t in trials)]
+    print(f"{name}: reward over {system.horizon} steps, {args.episodes} episodes per seed")
+    print("| | " + " | ".join(f"seed {t['seed']}" for t in trials) + " | pooled (mean ± std) |")
+    print("|---|" + "---|" * (len(trials) + 1))
+    for method in methods:
+        mean, std = pooled([t[method] for t in trials])
+        cells = " | ".join(f"{t[method]['reward_mean']:.2f}" for t in trials)
+        print(f"| {method} | {cells} | {mean:.2f} ± {std:.2f} |")
+    sizes = " | ".join(f"{t['conjuncts']:.0f} / {t['predicates']:.0f}" for t in trials)
+    print(f"| ours: conjuncts / predicates | {sizes} | |")
+    for trial in trials:
+        print(f"- seed {trial['seed']}: `{trial['formula']}`")
+    if args.json_out:
+        table = {m: dict(zip(("mean", "std"), pooled([t[m] for t in trials]), strict=True)) for m in methods}
+        args.json_out.write_text(json.dumps({"system": name, "trials": trials, "pooled": table}, indent=1))
 
 
 if __name__ == "__main__":

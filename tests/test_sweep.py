@@ -144,6 +144,28 @@ def test_the_studies_sweep_files_plan_valid_trials(name, tmp_path) -> None:
                 parse_file(str(tmp_path / "sweeps" / part))  # relative to the sweep file's folder
 
 
+@pytest.mark.parametrize(
+    ("system", "example"),
+    [("driving", "adversarial_driving.yaml"), ("mujoco-reacher", "adversarial_reacher.yaml")],
+)
+def test_a_systems_defaults_written_out_plan_the_same_trials(system, example, tmp_path) -> None:
+    """The system's shipped defaults are part of a trial's effective config: a sweep at the
+    defaults and one with the example config they were taken from are the same trials."""
+    (tmp_path / "demos.npz").touch()
+    spec = {"command": "adversarial", "data": "demos.npz", "env": system, "seeds": 2}
+    (tmp_path / "plain.yaml").write_text(yaml.safe_dump(spec))
+    config = str(STUDIES.parent / "configs" / example)
+    (tmp_path / "spelled.yaml").write_text(yaml.safe_dump({**spec, "config": config}))
+    plain = plan_trials(load_sweep(tmp_path / "plain.yaml"), tmp_path / "out")
+    spelled = plan_trials(load_sweep(tmp_path / "spelled.yaml"), tmp_path / "out")
+    assert [t.fingerprint for t in plain] == [t.fingerprint for t in spelled]
+    assert plain[0].config == {} and plain[0].effective == spelled[0].effective
+    bare = plan_trials(load_sweep(tmp_path / "plain.yaml", overrides=["iterations=1"]), tmp_path / "out")
+    assert bare[0].effective["boolean_layers" if system == "driving" else "random_negatives"] == (
+        2 if system == "driving" else 300
+    )
+
+
 def test_final_metrics_and_the_table() -> None:
     record = {
         "status": "ok",
@@ -326,9 +348,12 @@ def test_new_follow_ups_run_without_the_command_in_the_sweep_files_folder(
     assert record["status"] == "ok" and record["result"] == first["result"]
     assert record["after"]["goal"]["formula"] == "F[0,24] (d_g2 < 0.5)"
     before = record
-    record = rerun({"goal": [*evaluate, "--formula", "goal.stl"], "truth": evaluate})
+    follow_ups = {"goal": [*evaluate, "--formula", "goal.stl"], "all": evaluate}  # not in sorted order
+    record = rerun(follow_ups)
     assert record["after_seconds"]["goal"] == before["after_seconds"]["goal"]  # kept, not re-run
-    assert list(record["after"]) == ["goal", "truth"] and record["after"]["truth"]["n"] == 4
+    assert set(record["after"]) == {"goal", "all"} and record["after"]["all"]["n"] == 4
+    assert [name for name, _ in record["after_argv"]] == ["goal", "all"]
+    assert rerun(follow_ups) == record and "skipped" in capsys.readouterr().err  # now complete
     assert trained == {p: p.stat().st_mtime_ns for p in trained}  # the run was not touched
     assert summarise(out)[0].metrics["goal.success_rate"][2] == 1
 

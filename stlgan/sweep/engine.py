@@ -168,16 +168,27 @@ def _read_record(trial: Trial) -> dict[str, Any] | None:
     return record
 
 
-def _after_templates(trial: Trial) -> dict[str, list[str]]:
-    return {name: list(template) for name, template in trial.after}
+def _after_templates(trial: Trial) -> list[list[Any]]:
+    """The follow-ups as ``[name, template]`` pairs, in order (a record keeps them so: its JSON
+    objects are written with sorted keys)."""
+    return [[name, list(template)] for name, template in trial.after]
+
+
+def _recorded_templates(record: dict[str, Any]) -> dict[str, list[str]]:
+    """A record's follow-up templates by name (pairs; an object in records of earlier versions)."""
+    recorded = record.get("after_argv")
+    if isinstance(recorded, dict):
+        return recorded
+    if isinstance(recorded, list):
+        return {pair[0]: pair[1] for pair in recorded if isinstance(pair, list) and len(pair) == 2}
+    return {}
 
 
 def _is_complete(trial: Trial, record: dict[str, Any] | None) -> bool:
     """Finished, with the follow-ups the sweep file names now (in the same order)."""
     if record is None or record.get("status") != "ok":
         return False
-    recorded = record.get("after_argv")
-    return isinstance(recorded, dict) and list(recorded.items()) == list(_after_templates(trial).items())
+    return record.get("after_argv") == _after_templates(trial)
 
 
 def _reusable(trial: Trial, previous: dict[str, Any]) -> bool:
@@ -199,14 +210,14 @@ def _run_trial(trial: Trial) -> dict[str, Any]:
     raises :class:`_TrialCrashed` so that Ray retries the task once.
     """
     previous = _read_record(trial)  # read here, so that Ray's retry sees what the first try wrote
-    templates = _after_templates(trial)
+    templates = {name: template for name, template in _after_templates(trial)}
     after: dict[str, Any] = {}
     after_argv: dict[str, list[str]] = {}
     after_seconds: dict[str, float] = {}
     if previous is not None and _reusable(trial, previous):
         argv, result = list(previous["argv"]), previous["result"]
         command_seconds = float(previous.get("command_seconds", previous.get("seconds", 0.0)))
-        recorded = previous.get("after_argv") if isinstance(previous.get("after_argv"), dict) else {}
+        recorded = _recorded_templates(previous)
         for name, template in templates.items():  # the unchanged leading follow-ups are kept
             if recorded.get(name) != template or name not in previous.get("after", {}):
                 break
@@ -250,7 +261,8 @@ def _run_trial(trial: Trial) -> dict[str, Any]:
             failed = _failure_record(trial, f"after.{name}: {_last_line(step_err) or f'exit {step_code}'}")
             # the command's result and the follow-ups before this one stay: a re-run starts here
             failed.update({k: record[k] for k in ("argv", "command_seconds", "result")})
-            failed.update(after=after, after_argv=after_argv, after_seconds=after_seconds)
+            failed.update(after=after, after_argv=[[k, v] for k, v in after_argv.items()])
+            failed["after_seconds"] = after_seconds
             failed["exit_code"] = step_code
             atomic_write_json(trial.record_path, failed)
             if step_code == 2:  # bad input: retrying cannot help
@@ -261,7 +273,7 @@ def _run_trial(trial: Trial) -> dict[str, Any]:
     record.update(
         seconds=round(command_seconds + sum(after_seconds.values()), 3),
         after=after,
-        after_argv=after_argv,
+        after_argv=[[name, template] for name, template in after_argv.items()],
         after_seconds=after_seconds,
         reused_command=reused,
     )

@@ -224,7 +224,7 @@ def plan_trials(spec: SweepSpec, sweep_dir: str | os.PathLike[str]) -> list[Tria
     for values in itertools.product(*(values for _, values in spec.grid)):
         setting = tuple(zip(keys, values, strict=True))
         config = _apply(base, [*spec.fixed, *setting])
-        effective = _validate(spec.command, config, setting_label(setting))
+        effective = _validate(spec.command, spec.env, config, setting_label(setting))
         slug = _slug(setting)
         for seed in spec.seeds:
             trial_id = f"{slug}-seed{seed}"
@@ -257,25 +257,27 @@ def _base_config(spec: SweepSpec) -> dict[str, Any]:
     return loaded
 
 
-def _validate(command: str, config: dict[str, Any], label: str) -> dict[str, Any]:
+def _validate(command: str, env: str | None, config: dict[str, Any], label: str) -> dict[str, Any]:
     """Check a setting's config with the command's own model before any trial runs.
 
     Returns:
-        the effective config: the model's every field, as the command will run with it.
+        the effective config: the model's every field, as the command will run with it — the
+        system's shipped defaults (:mod:`stlgan.config.defaults`) under the setting's config.
 
     Raises:
         ConfigError: the command would refuse it (an unknown key, a wrong type); the message
             names the setting and the field path.
     """
     from stlgan.config import AdversarialConfig, PolicyConfig, TLINetSettings, load_config
+    from stlgan.config.defaults import command_config
 
     where = f"setting {label}"
     if command == "adversarial":
-        model = load_config(config, AdversarialConfig, where=where)
+        model = command_config(command, env, config, model=AdversarialConfig, where=where)
     elif command == "infer":
         model = load_config(config, TLINetSettings, where=where)
     else:  # train-policy, finetune: a policy config, or an adversarial config's policy: section
-        model = load_config(config, PolicyConfig, where=where, section="policy")
+        model = command_config(command, env, config, model=PolicyConfig, where=where, section="policy")
     return model.to_dict()
 
 

@@ -4,8 +4,9 @@
 adversarial:
   iterations: 10
   boolean_layers: 1
-  accumulate_formulas: true   # every iteration's formula stays, frozen: the specification only tightens
-  conjunct_coverage: 0.98     # loosen each learned conjunct to accept ≥ 98 % of the demonstrations
+  accumulate_formulas: true   # the kept conjuncts stay, frozen: the specification only tightens
+  conjunct_coverage: 0.995    # loosen each learned conjunct to accept ≥ 99.5 % of the demonstrations
+  max_conjuncts: 8            # the minimised formula keeps at most 8 learned conjuncts (the task has 5)
   selection: last             # best/ = the last iteration (the tightest specification)
   policy_objective: formula   # the policy maximises the decoded formula, one hinge term per conjunct
   inference:

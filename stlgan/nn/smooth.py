@@ -313,13 +313,15 @@ class _SparseSoftmaxMaxMin(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x: torch.Tensor, w: torch.Tensor, beta: float, h: float):  # type: ignore[override]
         # The window quantities are computed on the weights' own shape and broadcast: TLINet's
-        # weights [P, L] serve a whole batch [B, P, L]. Traces that would broadcast too are
-        # expanded (their gradient is summed back).
-        ctx.trace_shape = x.shape
-        if w.dim() > x.dim() or _broadcast_shape(
-            x.shape, (1,) * (x.dim() - w.dim()) + tuple(w.shape)
-        ) != tuple(x.shape):
+        # weights [P, L] serve a whole batch [B, P, L].
+        shape = (
+            _broadcast_shape(x.shape, (1,) * (x.dim() - w.dim()) + tuple(w.shape))
+            if w.dim() <= x.dim()
+            else None
+        )
+        if shape is None or tuple(shape) != tuple(x.shape):
             x, w = torch.broadcast_tensors(x, w)
+            x = x.contiguous()
         inside = w > 0
         outside = ~inside
         total = w.sum(-1, keepdim=True)
@@ -376,11 +378,7 @@ class _SparseSoftmaxMaxMin(torch.autograd.Function):
             grad_w_hat = grad_w_hat.sum_to_size(w_hat.shape)
             grad_w = (grad_w_hat - torch.linalg.vecdot(grad_w_hat, w_hat).unsqueeze(-1)) / total_safe
             grad_w = grad_w.sum_to_size(ctx.weight_shape)
-        if grad_x is not None and ctx.needs_input_grad[0]:
-            grad_x = grad_x.sum_to_size(ctx.trace_shape)
-        else:
-            grad_x = None
-        return grad_x, grad_w, None, None
+        return (grad_x if ctx.needs_input_grad[0] else None), grad_w, None, None
 
 
 def _broadcast_shape(a: tuple[int, ...], b: tuple[int, ...]) -> tuple[int, ...]:

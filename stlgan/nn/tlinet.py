@@ -42,7 +42,8 @@ from stlgan.nn.smooth import (
     hard_window,
     minimum_beta_h,
     sliding_windows,
-    sparse_softmax_max_min,
+    sparse_softmax_max,
+    sparse_softmax_min,
     time_window,
 )
 
@@ -229,7 +230,8 @@ class TemporalLayer(nn.Module):
             )
             return out, inside.any(-1).to(r.dtype)
         kappa = self.kappa[:, None] if sliding else self.kappa
-        top, bottom = sparse_softmax_max_min(x, weights, beta, h)  # one pass for both
+        top = sparse_softmax_max(x, weights, beta, h)
+        bottom = sparse_softmax_min(x, weights, beta, h)
         out = kappa * top + (1 - kappa) * bottom
         if straight_through:
             out = _straight_through(torch.where(kappa > 0.5, top, bottom), out)

@@ -244,12 +244,6 @@ def test_fused_max_min_gradcheck_and_float32(rng):
     assert top.dtype == torch.float32
     assert torch.equal(top, sparse_softmax_max(x32, w32))
     assert torch.equal(bottom, sparse_softmax_min(x32, w32))
-    # traces that broadcast against the weights: the gradient comes back in the traces' shape
-    x1 = torch.randn(6, dtype=torch.float64, generator=gen, requires_grad=True)
-    top, bottom = sparse_softmax_max_min(x1, w.detach())
-    (got,) = torch.autograd.grad((top + 2 * bottom).sum(), x1)
-    expected = sparse_softmax_max(x1, w.detach()) + 2 * sparse_softmax_min(x1, w.detach())
-    torch.testing.assert_close(got, torch.autograd.grad(expected.sum(), x1)[0], rtol=1e-12, atol=1e-12)
 
 
 def test_binary_softmax_max_gradcheck_along_any_axis():

@@ -18,7 +18,6 @@ from stlgan.nn.smooth import (
     sliding_windows,
     sparse_bound,
     sparse_softmax_max,
-    sparse_softmax_max_min,
     sparse_softmax_min,
     time_window,
     window_mask,
@@ -190,60 +189,6 @@ def test_binary_softmax_max_is_ssm_with_binary_weights(rng):
         (g_ref,) = torch.autograd.grad(reference.sum(), x)
         torch.testing.assert_close(g_fast, g_ref, rtol=1e-10, atol=1e-12)
     assert binary_softmax_max(x.detach().float(), mask, dim=-1).dtype == torch.float32
-
-
-def _max_min_cases(rng):
-    """Windows [P, L] over traces [B, P, L]: soft edges, out-of-window zeros, an empty row, a
-    row of ones, ties at the extreme, a zero extreme and a tiny one."""
-    for case in range(8):
-        x = torch.tensor(rng.normal(size=(4, 5, 7)))
-        if case % 2:
-            x[:, :, 3] = x[:, :, 2]  # ties (a robot at rest repeats its features)
-        w = torch.tensor(rng.uniform(size=(5, 7)))
-        w[w < 0.3] = 0.0
-        w[0] = 0.0  # an empty window: value 0, no gradient
-        if case == 3:
-            w[1] = 1.0
-        if case == 5:
-            x[:, 2] = 0.0  # the extreme is 0: normaliser 1, no gradient through it
-        if case == 7:
-            x[:, 2] = 1e-200  # below the normaliser's floor
-        yield x, w
-
-
-def test_fused_max_min_equals_the_two_functions(rng):
-    for x, w in _max_min_cases(rng):
-        x.requires_grad_(True)
-        w.requires_grad_(True)
-        top, bottom = sparse_softmax_max(x, w, 2.5, 1.0), sparse_softmax_min(x, w, 2.5, 1.0)
-        fused_top, fused_bottom = sparse_softmax_max_min(x, w, 2.5, 1.0)
-        # the values: bit for bit
-        assert torch.equal(fused_top, top) and torch.equal(fused_bottom, bottom)
-        g_top, g_bottom = torch.randn_like(top), torch.randn_like(bottom)
-        expected = torch.autograd.grad((top * g_top).sum() + (bottom * g_bottom).sum(), (x, w))
-        got = torch.autograd.grad((fused_top * g_top).sum() + (fused_bottom * g_bottom).sum(), (x, w))
-        for a, b in zip(got, expected, strict=True):
-            torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
-        # one side alone (the other's gradient is None)
-        alone = torch.autograd.grad((sparse_softmax_max_min(x, w, 2.5, 1.0)[1] * g_bottom).sum(), (x, w))
-        bottom = sparse_softmax_min(x, w, 2.5, 1.0)
-        for a, b in zip(alone, torch.autograd.grad((bottom * g_bottom).sum(), (x, w)), strict=True):
-            torch.testing.assert_close(a, b, rtol=1e-12, atol=1e-12)
-
-
-def test_fused_max_min_gradcheck_and_float32(rng):
-    gen = torch.Generator().manual_seed(3)
-    x = torch.randn(3, 2, 6, dtype=torch.float64, generator=gen, requires_grad=True)
-    # strictly positive weights (at w_i = 0 the window membership jumps; zeros are checked above)
-    w = (0.1 + torch.rand(2, 6, dtype=torch.float64, generator=gen)).requires_grad_(True)
-    assert torch.autograd.gradcheck(lambda a, b: sparse_softmax_max_min(a, b, 1.5, 0.8), (x, w))
-    # weights of the traces' own shape, float32
-    x32 = torch.randn(3, 6, generator=gen)
-    w32 = torch.rand(3, 6, generator=gen)
-    top, bottom = sparse_softmax_max_min(x32, w32)
-    assert top.dtype == torch.float32
-    assert torch.equal(top, sparse_softmax_max(x32, w32))
-    assert torch.equal(bottom, sparse_softmax_min(x32, w32))
 
 
 def test_binary_softmax_max_gradcheck_along_any_axis():

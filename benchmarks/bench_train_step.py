@@ -4,11 +4,6 @@ Each pair runs the same seeded work twice per round, the two ways alternated, an
 CPU time (``time.process_time``) of each way per round, with the minimum and the median over
 the rounds (on a shared machine only such interleaved ratios are figures):
 
-- ``tlinet``: ``train_inference`` on 300 navigation demonstrations against 300 random-policy
-  rollouts (the adversarial loop's iteration 0, the example config's TLINet: 20 branches, fixed
-  ∧), the temporal modules taking their two sparse-softmax extremes from
-  ``sparse_softmax_max`` and ``sparse_softmax_min`` (before) or from the fused
-  ``sparse_softmax_max_min`` (now). Both decode the same formula (printed).
 - ``policy``: ``train_policy`` steps (batch 64, hinge objective on a 5-conjunct navigation formula)
   with the closed-loop step written out — input scaling, the cells, the head, the tanh squash,
   the objective gathering its columns per conjunct (before) — or with the folded weights of
@@ -16,7 +11,7 @@ the rounds (on a shared machine only such interleaved ratios are figures):
 - ``adam``: the two Adam updates, one call per parameter and operation (before) or one
   ``torch._foreach_*`` call per operation (now), on the policy's parameters.
 
-    python benchmarks/bench_train_step.py [--rounds 5] [--epochs 30] [--steps 40]
+    python benchmarks/bench_train_step.py --data nav300.npz [--rounds 5] [--steps 40]
 
 Make the data with ``stlgan generate navigation -n 300 --seed 0 -o nav300.npz`` (``--data``).
 """
@@ -57,44 +52,6 @@ def report(label: str, times: dict[str, list[float]]) -> None:
         f"ratio of medians {ratio:.2f}×, of minima {min(before) / min(now):.2f}×",
         flush=True,
     )
-
-
-def tlinet_pair(data: Path, epochs: int) -> dict[str, Callable[[], Any]]:
-    import stlgan.nn.tlinet as tlinet
-    from stlgan.config import AdversarialConfig, load_config
-    from stlgan.data import load_demonstrations
-    from stlgan.envs import get_system
-    from stlgan.envs.rollout import random_rollout, sample_starts, split_states
-    from stlgan.nn.smooth import sparse_softmax_max, sparse_softmax_min
-    from stlgan.train.inference import train_inference
-
-    system = get_system("navigation")
-    demos = load_demonstrations(data)
-    config = load_config(
-        Path(__file__).parents[1] / "examples/configs/adversarial_navigation.yaml", AdversarialConfig
-    )
-    _, env = split_states(system, demos)
-    rng = np.random.default_rng(0)
-    negatives = random_rollout(system, sample_starts(system, 300, rng, env), rng)[1]
-    positives = np.asarray(demos.features, dtype=np.float64)
-    architecture = config.tlinet_config(len(system.feature_names), int(system.horizon))
-    training = config.inference.training(default_patience=0).replace(epochs=epochs)
-    fused = tlinet.sparse_softmax_max_min
-
-    def two_functions(x, w, beta, h):
-        return sparse_softmax_max(x, w, beta, h), sparse_softmax_min(x, w, beta, h)
-
-    def run(extremes: Callable) -> None:
-        tlinet.sparse_softmax_max_min = extremes
-        try:
-            model, metrics = train_inference(
-                architecture, positives, negatives, tuple(system.feature_names), training=training, seed=3
-            )
-        finally:
-            tlinet.sparse_softmax_max_min = fused
-        print(f"  formula {model.decode()}, train MCR {metrics['train_mcr']:.4f}", flush=True)
-
-    return {"before": lambda: run(two_functions), "now": lambda: run(fused)}
 
 
 def _written_out_step(policy: Any, x: torch.Tensor, hidden: Any, weights: Any = None) -> Any:
@@ -194,18 +151,15 @@ def main() -> None:
     )
     parser.add_argument("--data", type=Path, required=True, help="navigation demonstrations (.npz)")
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--epochs", type=int, default=30, help="TLINet epochs per run")
     parser.add_argument("--steps", type=int, default=40, help="policy steps per run")
-    parser.add_argument("--only", choices=["tlinet", "policy", "adam"], action="append")
+    parser.add_argument("--only", choices=["policy", "adam"], action="append")
     args = parser.parse_args()
     apply_thread_policy()
-    wanted = args.only or ["tlinet", "policy", "adam"]
+    wanted = args.only or ["policy", "adam"]
     load = (
         " ".join(Path("/proc/loadavg").read_text().split()[:3]) if Path("/proc/loadavg").exists() else "n/a"
     )
     print(f"load average at the start: {load}", flush=True)
-    if "tlinet" in wanted:
-        report(f"tlinet ({args.epochs} epochs)", interleave(tlinet_pair(args.data, args.epochs), args.rounds))
     if "policy" in wanted:
         report(f"policy ({args.steps} steps)", interleave(policy_pair(args.data, args.steps), args.rounds))
     if "adam" in wanted:

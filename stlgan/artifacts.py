@@ -21,9 +21,11 @@ import hashlib
 import io
 import json
 import os
+import pickle  # for pickle.UnpicklingError only: nothing here unpickles
 import secrets
 import stat
 import warnings
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
@@ -347,7 +349,7 @@ def save_bundle(path: str | os.PathLike[str], kind: str, state: dict[str, Any], 
         state: a flat dict of tensors (a module's ``state_dict()``).
         meta: JSON-serialisable metadata (config, feature names, metrics, formula text ...).
     """
-    import torch
+    import torch  # deferred: data files and run folders use this module without torch
 
     meta_text = json.dumps(meta, sort_keys=True)
     tensors = {name: tensor.detach().cpu() for name, tensor in state.items()}
@@ -369,7 +371,7 @@ def bundle_digest(kind: str, version: int, meta_text: str, state: dict[str, Any]
     Each tensor contributes its name, dtype, shape and raw bytes (C order), in name order, each
     part length-prefixed so that no two different bundles hash the same byte stream.
     """
-    import torch
+    import torch  # deferred: data files and run folders use this module without torch
 
     digest = hashlib.sha256()
 
@@ -405,10 +407,7 @@ def load_bundle(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, Any]
             mismatch, bad metadata), or contains pickled objects other than tensors
             (``weights_only=True`` refuses to run their code).
     """
-    import pickle
-    import zipfile
-
-    import torch
+    import torch  # deferred: data files and run folders use this module without torch
 
     source = Path(path)
     if not source.is_file():

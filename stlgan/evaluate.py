@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from stlgan.errors import StlganError
+from stlgan.formula import parse, parse_file, to_string
+from stlgan.formula.semantics import robustness, satisfied
 
 # The local cost matrix is computed as tslearn computed it for each size (its pytorch backend
 # below this many cells, pairs × T_a × T_b; its numba backend above), so every score is bit for bit
@@ -37,7 +39,7 @@ def _squared_distances(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ``Σ_d (a_d − b_d)²`` summed feature by feature from 0 (the order of tslearn's numba loop).
     """
     if a.shape[0] * a.shape[1] * b.shape[1] < _NUMBA_THRESHOLD_CELLS:
-        import torch
+        import torch  # deferred: only small batches use it; large ones are numpy only
 
         return torch.cdist(torch.from_numpy(a), torch.from_numpy(b)).square().numpy()
     cost = np.zeros((a.shape[0], a.shape[1], b.shape[1]))
@@ -128,8 +130,6 @@ def policy_formula(policy_path: str | os.PathLike[str], meta: dict[str, Any]) ->
     Raises:
         StlSyntaxError: that formula does not parse.
     """
-    from stlgan.formula import parse, parse_file
-
     beside = Path(policy_path).parent / "formula.stl"
     if beside.is_file():
         return parse_file(str(beside)), str(beside)
@@ -141,8 +141,6 @@ def policy_formula(policy_path: str | os.PathLike[str], meta: dict[str, Any]) ->
 
 def robustness_summary(formula: Any, features: np.ndarray, feature_names: tuple[str, ...]) -> dict[str, Any]:
     """Exact robustness mean ± std and success rate of ``formula`` on features ``[B, T+1, D]``."""
-    from stlgan.formula.semantics import robustness, satisfied
-
     rob = robustness(formula, features, feature_names)
     ok = satisfied(formula, features, feature_names)
     return _summary(rob, ok)
@@ -177,8 +175,6 @@ def evaluate_features(
         ``{"n", "success_rate", "robustness_mean", "robustness_std", "situations": {name: summary}}``
         (``situations`` only when the system defines them).
     """
-    from stlgan.formula.semantics import robustness, satisfied
-
     names = tuple(system.feature_names)
     rob = robustness(formula, features, names)
     ok = satisfied(formula, features, names)
@@ -222,10 +218,11 @@ def evaluate_policy(
         StlganError: ``n < 1``, or no formula is given and the system has no ground truth (and
             no simulator whose reward could be reported instead).
     """
+    # deferred: torch (rollouts) loads only to evaluate a policy; the scores and summaries
+    # above run without it
     import torch
 
     from stlgan.envs.rollout import rollout, sample_starts
-    from stlgan.formula import to_string
 
     if n < 1:
         raise StlganError(f"the number of evaluation episodes must be at least 1, got {n}")
@@ -266,7 +263,7 @@ def evaluate_expert(
     demos = system.expert(n, np.random.default_rng(seed))
     env = None
     if demos.states is not None and demos.state_names is not None:
-        from stlgan.envs.rollout import split_states
+        from stlgan.envs.rollout import split_states  # deferred: rollouts load torch
 
         env = split_states(system, demos)[1]
     return evaluate_features(system, formula, np.asarray(demos.features, dtype=np.float64), env)

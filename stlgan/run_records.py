@@ -18,7 +18,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from stlgan.errors import ArtifactError
+from stlgan.errors import ArtifactError, StlganError
+from stlgan.formula.parser import parse
+from stlgan.formula.size import formula_size
 
 try:  # POSIX; elsewhere run folders are not locked
     import fcntl
@@ -144,10 +146,6 @@ class IterationMetrics:
 
 def _formula_size(text: str) -> dict[str, int] | None:
     """The size of a metrics line's formula (derived on writing; readers ignore it)."""
-    from stlgan.errors import StlganError
-    from stlgan.formula.parser import parse
-    from stlgan.formula.size import formula_size
-
     try:
         return formula_size(parse(text)).as_dict()
     except StlganError:

@@ -29,9 +29,12 @@ import io
 import json
 import os
 import shutil
+import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from stlgan.artifacts import atomic_write_bytes, atomic_write_json, atomic_write_text
 from stlgan.errors import ArtifactError
@@ -389,8 +392,6 @@ class RunFolder:
 
     def save_rollouts(self, iteration: int, features: Any) -> None:
         """Write an iteration's rollout features ``[N, T+1, D]`` as ``rollouts.npz`` (no pickles)."""
-        import numpy as np
-
         buffer = io.BytesIO()
         np.savez(buffer, features=features)
         atomic_write_bytes(self.iteration_dir(iteration) / ROLLOUTS_FILE, buffer.getvalue())
@@ -401,10 +402,6 @@ class RunFolder:
         Raises:
             ArtifactError: naming the file and the field, for a missing, truncated or damaged file.
         """
-        import zipfile
-
-        import numpy as np
-
         source = self.iteration_dir(iteration) / ROLLOUTS_FILE
         try:
             with np.load(source, allow_pickle=False) as data:

@@ -24,6 +24,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TypeVar
 
+import yaml
 from pydantic import BaseModel, ConfigDict, ValidationError
 from pydantic._internal._model_construction import ModelMetaclass
 
@@ -137,8 +138,6 @@ def load_config(
 
 def read_yaml_mapping(path: str | os.PathLike[str]) -> Any:
     """Read a YAML file safely: size-capped, UTF-8 text only, ``yaml.safe_load``; ``None`` → ``{}``."""
-    import yaml
-
     source = Path(path)
     try:
         with source.open("rb") as handle:
@@ -181,8 +180,6 @@ def parse_override(text: str) -> tuple[str, Any]:
 
     ``key=`` sets null; ``rules=["G[0,5] (x > 0)"]`` sets a list.
     """
-    import yaml
-
     key, sep, value = text.partition("=")
     key = key.strip()
     if not sep or not key:

@@ -14,18 +14,17 @@ from collections.abc import Callable
 from typing import Any
 
 from stlgan.envs.base import System, simulate
+from stlgan.envs.driving import DrivingSystem
+from stlgan.envs.mujoco import PendulumSystem, ReacherSystem
+from stlgan.envs.navigation import NavigationSystem
 from stlgan.errors import StlganError
 
 
 def _navigation() -> System:
-    from stlgan.envs.navigation import NavigationSystem
-
     return NavigationSystem("navigation")
 
 
 def _navigation_ood() -> System:
-    from stlgan.envs.navigation import NavigationSystem
-
     return NavigationSystem(
         "navigation-ood",
         goal_a_x=4.75,
@@ -36,21 +35,14 @@ def _navigation_ood() -> System:
 
 
 def _driving() -> System:
-    from stlgan.envs.driving import DrivingSystem
-
     return DrivingSystem()
 
 
 def _mujoco_pendulum() -> System:
-    # stlgan.envs.mujoco imports gymnasium only when simulating, so listing systems stays light.
-    from stlgan.envs.mujoco import PendulumSystem
-
     return PendulumSystem()
 
 
 def _mujoco_reacher() -> System:
-    from stlgan.envs.mujoco import ReacherSystem
-
     return ReacherSystem()
 
 

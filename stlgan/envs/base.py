@@ -26,6 +26,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 import torch
 
+from stlgan.data import Demonstrations
 from stlgan.errors import SchemaError, StlganError
 from stlgan.formula.ast import Formula
 from stlgan.progress import Progress
@@ -213,8 +214,6 @@ class System:
         Features are computed with :meth:`features` (float64); ``states`` are ``x_ag`` then
         ``x_env``; ``meta`` gets the system parameters under ``"system"``.
         """
-        from stlgan.data import Demonstrations
-
         with torch.no_grad():
             x_ag_t = torch.as_tensor(x_ag_traj, dtype=torch.float64)
             feats = self.features(x_ag_t, torch.as_tensor(env_traj, dtype=torch.float64)).numpy()

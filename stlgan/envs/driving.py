@@ -40,6 +40,7 @@ import torch
 from stlgan.envs.base import System, check_count
 from stlgan.errors import StlganError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Implies, Interval, Predicate
+from stlgan.formula.semantics import satisfied
 from stlgan.progress import Progress, report
 
 CROSSWALK = 40.0
@@ -286,8 +287,6 @@ class DrivingSystem(System):
         Experts must satisfy :func:`driving_rules`, every other behaviour must violate it (checked
         with the exact monitor). Returns ``(agent states, env trajectories, controls, labels)``.
         """
-        from stlgan.formula.semantics import satisfied
-
         n = kinds.shape[0]
         labels = np.where(kinds == BEHAVIOURS.index("expert"), 1, -1)
         x_ag = np.empty((n, self.horizon + 1, 2))

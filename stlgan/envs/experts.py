@@ -31,6 +31,8 @@ import numpy as np
 import torch
 
 from stlgan.envs.base import System, simulate
+from stlgan.formula.semantics import robustness, satisfied
+from stlgan.nn.compile import compile_formula
 from stlgan.progress import Progress, report
 
 
@@ -134,8 +136,6 @@ def optimise_controls(
     if formula is None:
         raise ValueError(f"system {system.name!r} has no true formula to optimise against")
     if objective is None:
-        from stlgan.nn.compile import compile_formula
-
         objective = compile_formula(formula, system.feature_names, dtype=torch.float64)
     if initial_controls is None:
         heuristic = getattr(system, "heuristic_controls", None)
@@ -190,8 +190,6 @@ class _ControlOptimiser:
         Robustness above the margin counts as equally good, and ties go to the later (smoother)
         controls.
         """
-        from stlgan.formula.semantics import robustness
-
         with torch.no_grad():
             r = robustness(self.formula, self.features(z, rows).numpy(), self.system.feature_names)
         margin = self.settings.margin
@@ -219,8 +217,6 @@ class _ControlOptimiser:
         self.keep_best(z.detach(), rows)
 
     def result(self, settings: dict[str, Any]) -> ExpertResult:
-        from stlgan.formula.semantics import robustness, satisfied
-
         every = torch.arange(self.x0.shape[0])
         with torch.no_grad():
             controls = self.controls(self.best_z)

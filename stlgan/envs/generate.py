@@ -11,6 +11,7 @@ import dataclasses
 
 import numpy as np
 
+from stlgan.data import concatenate
 from stlgan.envs.base import System, check_count
 from stlgan.errors import StlganError
 from stlgan.progress import Progress
@@ -55,8 +56,6 @@ def generate_demonstrations(
     else:
         demos = system.expert(n, np.random.default_rng(expert_seed), progress)
         if negatives:
-            from stlgan.data import concatenate
-
             demos = concatenate([demos, system.negatives(negatives, np.random.default_rng(negative_seed))])
     meta = {
         **demos.meta,

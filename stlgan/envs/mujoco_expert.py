@@ -115,7 +115,7 @@ class PPOExpert:
         obs_clip: float | None = _OBS_CLIP,
     ) -> None:
         require_extra("stable_baselines3", "PPO experts")
-        from stable_baselines3.common.policies import ActorCriticPolicy
+        from stable_baselines3.common.policies import ActorCriticPolicy  # optional extra: only here
 
         self.system_name = system_name
         self.net_arch = tuple(int(n) for n in net_arch)
@@ -191,7 +191,7 @@ def new_ppo(system_name: str, venv: Any, seed: int, net_arch: tuple[int, ...] | 
     """An untrained SB3 ``PPO`` on ``venv`` with the system's expert settings (seeds ``venv`` too);
     ``net_arch`` overrides the settings' hidden layer sizes."""
     require_extra("stable_baselines3")
-    from stable_baselines3 import PPO
+    from stable_baselines3 import PPO  # optional extra: only when training
 
     settings = EXPERT_SETTINGS[system_name]
     arch = list(settings.net_arch if net_arch is None else net_arch)
@@ -230,7 +230,7 @@ def train_expert(
             Adam's moments start afresh.
     """
     require_extra("stable_baselines3")
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback  # optional extra: only when training
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     gym_id(system_name)  # an unknown system: the clear error

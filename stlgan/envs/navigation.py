@@ -38,8 +38,10 @@ import numpy as np
 import torch
 
 from stlgan.envs.base import System, check_count, simulate
+from stlgan.envs.experts import optimise_controls
 from stlgan.errors import StlganError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Interval, Predicate
+from stlgan.formula.semantics import satisfied
 from stlgan.progress import Progress
 
 #: Region radius (goals and obstacle).
@@ -183,8 +185,6 @@ class NavigationSystem(System):
 
     def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
         """``n`` expert demonstrations: per-episode control optimisation (see :mod:`stlgan.envs.experts`)."""
-        from stlgan.envs.experts import optimise_controls
-
         n = check_count(n)
         x0 = self.sample_initial_agent(n, rng)
         env = self.sample_environment(n, rng)
@@ -209,8 +209,6 @@ class NavigationSystem(System):
         with a random speed; wandering is a random walk of the controls. Episodes that happen to
         satisfy the formula are redrawn.
         """
-        from stlgan.formula.semantics import satisfied
-
         n = check_count(n, "number of negatives")
         kinds = np.arange(n) % len(NEGATIVE_KINDS)
         states = np.empty((n, self.horizon + 1, 3))

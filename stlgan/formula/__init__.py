@@ -1,7 +1,8 @@
 """Formulas: syntax (AST, parser, printer), pure edits and exact robustness. No torch here.
 
-The submodules are imported on first use, so ``from stlgan.formula import parse`` does not pay for
-the robustness code and vice versa.
+The AST and the printer load with the package (``str(formula)`` prints through the printer); the
+other submodules are imported on first use, so ``from stlgan.formula import parse`` does not pay
+for the robustness code and vice versa.
 """
 
 from __future__ import annotations
@@ -25,12 +26,11 @@ from stlgan.formula.ast import (
     Predicate,
     Until,
 )
+from stlgan.formula.printer import STYLES, to_string  # loading the printer also makes str(formula) work
 
 _LAZY = {
     "parse": "stlgan.formula.parser",
     "parse_file": "stlgan.formula.parser",
-    "to_string": "stlgan.formula.printer",
-    "STYLES": "stlgan.formula.printer",
     "robustness": "stlgan.formula.semantics",
     "satisfied": "stlgan.formula.semantics",
     "add_conjunct": "stlgan.formula.edit",
@@ -61,5 +61,7 @@ __all__ = [
     "Or",
     "Predicate",
     "Until",
+    "STYLES",
+    "to_string",
     *_LAZY,
 ]

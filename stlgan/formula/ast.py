@@ -27,7 +27,7 @@ bounded: ``a & b & c & ...`` with any number of operands has depth 1.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Literal, TypeAlias
 
@@ -105,9 +105,22 @@ class Formula:
         return frozenset(name for node in self.walk() if isinstance(node, Predicate) for name in node.names)
 
     def __str__(self) -> str:
-        from stlgan.formula.printer import to_string  # printer imports this module
+        """The formula in the canonical ascii style (:func:`stlgan.formula.printer.to_string`)."""
+        if _ascii_printer is None:
+            raise RuntimeError("stlgan.formula.printer is not loaded, so formulas cannot print yet")
+        return _ascii_printer(self)
 
-        return to_string(self, "ascii")
+
+#: What ``str(formula)`` calls. The printer needs this module's classes, so instead of this module
+#: importing the printer back, :mod:`stlgan.formula.printer` installs its ``to_string`` here when it
+#: loads (and :mod:`stlgan.formula`, run before any of its modules, loads it).
+_ascii_printer: Callable[[Formula], str] | None = None
+
+
+def install_printer(ascii_printer: Callable[[Formula], str]) -> None:
+    """Make ``str(formula)`` print with ``ascii_printer`` (called once, by the printer module)."""
+    global _ascii_printer
+    _ascii_printer = ascii_printer
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ from stlgan.formula.ast import (
     Or,
     Predicate,
     Until,
+    install_printer,
 )
 
 __all__ = ["FILE_WIDTH", "STYLES", "file_text", "format_number", "to_string"]
@@ -415,3 +416,7 @@ def _english_operand(child: Formula) -> str:
 def _english_list(operands: tuple[Formula, ...], word: str) -> str:
     parts = [_english_operand(child) for child in operands]
     return f", {word} ".join(parts)
+
+
+# str(formula) prints the canonical ascii form (see stlgan.formula.ast.install_printer)
+install_printer(to_string)

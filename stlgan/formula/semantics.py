@@ -65,6 +65,7 @@ from stlgan.formula.ast import (
     Until,
 )
 from stlgan.formula.evaluator import Evaluator, Needs, widen
+from stlgan.formula.printer import to_string
 from stlgan.formula.windows import bounds
 
 __all__ = ["check_defined", "robustness", "satisfied"]
@@ -193,8 +194,6 @@ def _report_non_finite(
 
 def _label(node: Formula) -> str:
     """The subformula as written (ascii), for error messages: ``G[3,5] (x > 0)``."""
-    from stlgan.formula.printer import to_string  # imported on the error path only
-
     return to_string(node, "ascii")
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from stlgan.formula.ast import Always, And, Eventually, Formula, Predicate, Until
+from stlgan.formula.printer import to_string
 
 __all__ = ["FormulaSize", "formula_size", "top_level_conjuncts"]
 
@@ -55,8 +56,6 @@ def top_level_conjuncts(formula: Formula) -> tuple[Formula, ...]:
 
 def formula_size(formula: Formula) -> FormulaSize:
     """Measure ``formula`` (see :class:`FormulaSize`); linear in the number of nodes."""
-    from stlgan.formula.printer import to_string  # the printer imports the AST, not this module
-
     predicates = nodes = deepest = 0
     stack: list[tuple[Formula, int]] = [(formula, 0)]
     while stack:

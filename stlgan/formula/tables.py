@@ -27,6 +27,8 @@ from typing import Any
 
 import lark
 from lark import Lark
+from lark.grammar import Rule
+from lark.lexer import TerminalDef
 
 #: The options the parser is built with (the tables depend on them).
 OPTIONS = {"parser": "lalr", "propagate_positions": True, "maybe_placeholders": True}
@@ -46,7 +48,7 @@ def build_from_grammar(grammar: str | None = None) -> Lark:
 
 def tables_are_current(grammar: str | None = None) -> bool:
     """Whether the committed tables were made from this grammar with the installed lark."""
-    try:
+    try:  # the generated tables module may be missing (and is large): loaded only when asked
         from stlgan.formula import _stl_tables as tables
     except ImportError:
         return False
@@ -59,7 +61,7 @@ def load_parser(grammar: str | None = None) -> Lark:
     were made from this grammar text with the installed lark, else built from the grammar."""
     grammar = grammar_text() if grammar is None else grammar
     if tables_are_current(grammar):
-        from stlgan.formula import _stl_tables as tables
+        from stlgan.formula import _stl_tables as tables  # generated; checked current just above
 
         data, memo = decode(tables.TABLES)
         return Lark._load_from_dict(data, memo)
@@ -104,9 +106,6 @@ def decode(text: str) -> Any:
 
 def tables_source(grammar: str | None = None) -> str:
     """The source of :mod:`stlgan.formula._stl_tables` for ``grammar`` and the installed lark."""
-    from lark.grammar import Rule
-    from lark.lexer import TerminalDef
-
     grammar = grammar_text() if grammar is None else grammar
     data, memo = build_from_grammar(grammar).memo_serialize([TerminalDef, Rule])
     return "\n".join(

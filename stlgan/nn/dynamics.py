@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from stlgan.artifacts import load_bundle, save_bundle
 from stlgan.errors import ArtifactError, SchemaError
 
 DYNAMICS_KIND = "stlgan.dynamics"
@@ -220,8 +221,6 @@ def fit_dynamics(
 
 def save_dynamics(path: str | os.PathLike[str], model: DynamicsModel, meta: dict[str, Any]) -> None:
     """Write ``model`` with JSON ``meta`` atomically as an ``stlgan.dynamics`` bundle."""
-    from stlgan.artifacts import save_bundle
-
     save_bundle(path, DYNAMICS_KIND, model.state_dict(), {**meta, "dynamics": model.config()})
 
 
@@ -231,8 +230,6 @@ def load_dynamics(path: str | os.PathLike[str]) -> tuple[DynamicsModel, dict[str
     Raises:
         ArtifactError: not a dynamics bundle, corrupt, or its weights do not fit its configuration.
     """
-    from stlgan.artifacts import load_bundle
-
     state, meta = load_bundle(path, DYNAMICS_KIND)
     cfg = meta.get("dynamics")
     try:

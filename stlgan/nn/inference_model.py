@@ -14,14 +14,18 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
 import torch
 from torch import nn
 
+from stlgan.artifacts import load_bundle, save_bundle
 from stlgan.errors import ArtifactError, ConfigError, StlganError
-from stlgan.formula.ast import TRUE, Formula
+from stlgan.formula import parse, to_string
+from stlgan.formula.ast import TRUE, Always, Eventually, Formula, Until
+from stlgan.nn.compile import compile_formula
 from stlgan.nn.config import TLINetConfig
 from stlgan.nn.decode import conjoin, decode_tlinet
 from stlgan.nn.smooth import minimum_beta_h, sparse_softmax_min
@@ -84,8 +88,6 @@ class InferenceModel(nn.Module):
     def _compile_rule(self, rule: Any) -> Any:
         compiled: Any
         if isinstance(rule, Formula):
-            from stlgan.nn.compile import compile_formula
-
             compiled = compile_formula(rule, self.feature_names, dtype=self.tlinet.dtype)
         elif isinstance(rule, nn.Module) and isinstance(getattr(rule, "formula", None), Formula):
             compiled = rule
@@ -154,8 +156,6 @@ class InferenceModel(nn.Module):
             meta: extra JSON-serialisable metadata (e.g. ``{"metrics": {...}}``), stored alongside
                 the config, feature names, normalisation, decoded formula and rule formulas.
         """
-        from stlgan.artifacts import save_bundle
-
         state = {f"tlinet.{k}": v for k, v in self.tlinet.state_dict().items()}
         for i, mask in enumerate(self.decode_masks or []):
             state[f"decode_mask.{i}"] = mask.to(torch.bool)
@@ -183,10 +183,6 @@ class InferenceModel(nn.Module):
         Raises:
             ArtifactError: missing, corrupt, foreign or hostile file, or inconsistent contents.
         """
-        import warnings
-
-        from stlgan.artifacts import load_bundle
-
         with warnings.catch_warnings():  # torch warns about foreign pickles; the error says it all
             warnings.simplefilter("ignore")
             state, meta = load_bundle(path, BUNDLE_KIND)
@@ -357,9 +353,6 @@ def _expected_state(config: TLINetConfig) -> dict[str, tuple[tuple[int, ...], st
 
 def _stored_rule(path: Any, text: str, index: int, horizon: int, bad: Any) -> Formula:
     """Parse a stored rule; refuse it if it looks further ahead than the model's horizon."""
-    from stlgan.formula import parse
-    from stlgan.formula.ast import Always, Eventually, Until
-
     try:
         rule = parse(text, source=f"{path}: rule {index + 1}")
     except StlganError as exc:
@@ -397,8 +390,6 @@ def _short(number: int) -> str:
 
 
 def _ascii(formula: Formula) -> str:
-    from stlgan.formula import to_string
-
     return to_string(formula, "ascii")
 
 

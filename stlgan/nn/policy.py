@@ -32,7 +32,9 @@ from typing import Any
 import torch
 from torch import nn
 
+from stlgan.artifacts import load_bundle, save_bundle
 from stlgan.errors import ArtifactError
+from stlgan.runs import resolve_policy_path
 
 POLICY_KIND = "stlgan.policy"
 
@@ -226,8 +228,6 @@ class LSTMPolicy(nn.Module):
 
 def save_policy(path: str | os.PathLike[str], policy: LSTMPolicy, meta: dict[str, Any]) -> None:
     """Write ``policy`` and JSON ``meta`` (with ``system``) atomically as an ``stlgan.policy`` bundle."""
-    from stlgan.artifacts import save_bundle
-
     save_bundle(path, POLICY_KIND, policy.state_dict(), {**meta, "policy": policy.config()})
 
 
@@ -255,9 +255,6 @@ def load_policy(path: str | os.PathLike[str]) -> tuple[LSTMPolicy, dict[str, Any
         ArtifactError: not a policy file or run folder, corrupt, or its weights do not fit its
             configuration.
     """
-    from stlgan.artifacts import load_bundle
-    from stlgan.runs import resolve_policy_path
-
     path = resolve_policy_path(path)
     state, meta = load_bundle(path, POLICY_KIND)
     cfg = meta.get("policy")

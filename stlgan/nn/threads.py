@@ -51,7 +51,7 @@ def apply_thread_policy() -> int:
     Call it once at the start of anything that runs torch (each CLI command does; a sweep calls it
     in each trial's process).
     """
-    import torch
+    import torch  # deferred: the CLI reads the thread policy before it knows it needs torch
 
     threads = torch_threads()
     if torch.get_num_threads() != threads:
@@ -65,7 +65,7 @@ def thread_policy() -> Iterator[int]:
 
     For library callers (a sweep trial, a notebook) that must not change the process's setting.
     """
-    import torch
+    import torch  # deferred: as in apply_thread_policy
 
     previous = torch.get_num_threads()
     try:

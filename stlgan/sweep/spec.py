@@ -14,7 +14,15 @@ from typing import Any, Literal
 
 import yaml
 
-from stlgan.config import parse_override, read_yaml_mapping
+from stlgan.config import (
+    AdversarialConfig,
+    PolicyConfig,
+    TLINetSettings,
+    load_config,
+    parse_override,
+    read_yaml_mapping,
+)
+from stlgan.config.defaults import command_config
 from stlgan.errors import StlganError
 
 Command = Literal["adversarial", "infer", "train-policy", "finetune"]
@@ -268,9 +276,6 @@ def _validate(command: str, env: str | None, config: dict[str, Any], label: str)
         ConfigError: the command would refuse it (an unknown key, a wrong type); the message
             names the setting and the field path.
     """
-    from stlgan.config import AdversarialConfig, PolicyConfig, TLINetSettings, load_config
-    from stlgan.config.defaults import command_config
-
     where = f"setting {label}"
     if command == "adversarial":
         model = command_config(command, env, config, model=AdversarialConfig, where=where)

@@ -13,6 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from stlgan.errors import StlganError
+from stlgan.formula.parser import parse
+from stlgan.formula.size import formula_size
+from stlgan.runs import read_metrics
 from stlgan.sweep.spec import SweepError, first_line, setting_label
 
 # --------------------------------------------------------------------------------------------
@@ -170,9 +173,6 @@ def _numbers(values: Any, prefix: str = "") -> dict[str, float]:
 
 
 def _formula_measures(text: str) -> dict[str, float]:
-    from stlgan.formula.parser import parse
-    from stlgan.formula.size import formula_size
-
     try:
         size = formula_size(parse(text))
     except StlganError:
@@ -249,8 +249,6 @@ def iteration_curves(sweep_dir: str | os.PathLike[str]) -> dict[str, dict[str, l
     Metrics: ``success_rate``, ``val_mcr``, ``dtw_score`` and ``conjuncts`` of each iteration's
     formula, read from each trial's ``metrics.jsonl``.
     """
-    from stlgan.runs import read_metrics
-
     root = Path(sweep_dir)
     curves: dict[str, dict[str, list[list[float]]]] = {}
     for path in sorted((root / "trials").glob("*.json")):

@@ -19,6 +19,7 @@ import time
 from typing import Any
 
 import numpy as np
+import torch
 
 from stlgan.envs._gym import require_extra
 from stlgan.envs.mujoco import episode_lengths
@@ -79,7 +80,7 @@ def train_gail(
         "demonstrations"}``.
     """
     require_extra("imitation", "the GAIL baseline")
-    import torch
+    # the optional MuJoCo extra, loaded only when GAIL trains
     from imitation.algorithms.adversarial.gail import GAIL
     from imitation.data import types
     from imitation.rewards.reward_nets import BasicRewardNet

@@ -32,6 +32,7 @@ import torch
 from stlgan.config import TLINetTraining
 from stlgan.config.limits import check_memory, tlinet_training_bytes
 from stlgan.errors import SchemaError, StlganError
+from stlgan.formula.semantics import robustness
 from stlgan.nn.config import TLINetConfig, default_config
 from stlgan.nn.decode import fit_conjuncts_, greedy_prune, misclassified, snap_thresholds_
 from stlgan.nn.inference_model import InferenceModel
@@ -382,8 +383,6 @@ def evaluate_formula(
     y_val: torch.Tensor,
 ) -> dict[str, Any]:
     """Exact train/validation MCR and margin of the model's decoded formula (the exact monitor)."""
-    from stlgan.formula.semantics import robustness
-
     formula = model.decode()
 
     def exact(x: torch.Tensor) -> torch.Tensor:

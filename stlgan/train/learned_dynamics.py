@@ -42,6 +42,7 @@ from stlgan import runs
 from stlgan.artifacts import atomic_write_json
 from stlgan.config import LearnedDynamicsConfig
 from stlgan.errors import ArtifactError, StlganError
+from stlgan.evaluate import dtw_score
 from stlgan.nn.dynamics import Transitions, save_dynamics
 from stlgan.nn.policy import load_policy
 from stlgan.progress import Progress
@@ -273,8 +274,6 @@ def _select_in_simulator(
     fingertip is at the target (the target is environment state), and unscaled, the joint
     velocities (rad/s) would outweigh everything else.
     """
-    from stlgan.evaluate import dtw_score  # evaluate sits above train/
-
     expert = np.flatnonzero(np.asarray(demos.labels) == 1)[:n]
     if expert.size == 0:
         raise StlganError("selecting in the simulator needs expert demonstrations (label 1)")

@@ -31,6 +31,7 @@ from stlgan.artifacts import atomic_write_text
 from stlgan.config import AdversarialConfig
 from stlgan.envs.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 from stlgan.errors import SignalError
+from stlgan.evaluate import dtw_score, evaluate_features
 from stlgan.formula import parse, to_string
 from stlgan.formula.ast import TRUE
 from stlgan.formula.implication import drop_implied
@@ -408,8 +409,6 @@ class AdversarialLoop:
 
     def _score(self, policy: Any) -> tuple[float, dict[str, Any]]:
         """The policy's DTW score from the expert's starts, and its success against the true formula."""
-        from stlgan.evaluate import dtw_score, evaluate_features  # evaluate sits above train/
-
         system = self.system
         policy_ag, policy_feats = _policy_rollouts(system, policy, self.expert_starts)
         score = dtw_score(policy_ag, self.expert_ag)

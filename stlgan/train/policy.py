@@ -50,6 +50,9 @@ from stlgan.envs.rollout import (
     sample_starts,
 )
 from stlgan.errors import ConfigError, SignalError
+from stlgan.formula import to_string
+from stlgan.formula.ast import And
+from stlgan.nn.compile import compile_formula
 from stlgan.nn.optim import Adam
 from stlgan.nn.policy import LSTMPolicy
 from stlgan.progress import Progress, report
@@ -140,9 +143,6 @@ def build_objective(
         SignalError: a formula or model names a signal the system does not have.
         EvaluationError: a formula has a window that starts past the end of the system's episodes.
     """
-    from stlgan.formula import to_string
-    from stlgan.nn.compile import compile_formula
-
     names = tuple(system.feature_names)
     conjuncts: list[nn.Module] = []
     columns: list[list[int]] = []
@@ -185,8 +185,6 @@ def top_level_conjuncts(formula: Any) -> list[Any]:
     The objective's robustness is the minimum over its conjuncts either way; split, each conjunct
     gets its own hinge term.
     """
-    from stlgan.formula.ast import And
-
     if isinstance(formula, And):
         return [part for operand in formula.operands for part in top_level_conjuncts(operand)]
     return [formula]

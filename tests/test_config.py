@@ -261,7 +261,8 @@ def test_policy_training_that_cannot_fit_is_refused_before_allocating(monkeypatc
 
     from stlgan.envs import get_system
     from stlgan.formula import parse
-    from stlgan.train.policy import build_objective, train_policy
+    from stlgan.nn.objective import build_objective
+    from stlgan.train.policy import train_policy
 
     system = get_system("navigation")
     objective = build_objective(system, formulas=[parse("G[0,24] (p_y < 4)")])

@@ -13,6 +13,7 @@ edit distance between the printed forms.
 from __future__ import annotations
 
 import bisect
+from collections.abc import Sequence
 
 from stlgan.errors import EditError
 from stlgan.formula.ast import (
@@ -36,13 +37,48 @@ from stlgan.formula.printer import to_string
 __all__ = [
     "add_conjunct",
     "closest_subformulas",
+    "conjoin",
+    "disjoin",
     "negation_normal_form",
     "remove",
     "replace",
     "simplify",
+    "top_level_conjuncts",
 ]
 
 _NEGATED_COMPARISON = {"<": ">=", "<=": ">", ">": "<=", ">=": "<"}
+
+
+def top_level_conjuncts(formula: Formula) -> tuple[Formula, ...]:
+    """``a & (b & c)`` → ``(a, b, c)``: the conjuncts of ``formula``'s top-level ``And``s, nested
+    ones flattened; any other formula → ``(formula,)``."""
+    if isinstance(formula, And):
+        return tuple(part for operand in formula.operands for part in top_level_conjuncts(operand))
+    return (formula,)
+
+
+def conjoin(operands: Sequence[Formula]) -> Formula:
+    """``∧`` of the operands, flattened, with duplicates and ``true`` dropped (``false`` absorbs)."""
+    return _nary(And, operands, unit=TRUE, zero=FALSE)
+
+
+def disjoin(operands: Sequence[Formula]) -> Formula:
+    """``∨`` of the operands, flattened, with duplicates and ``false`` dropped (``true`` absorbs)."""
+    return _nary(Or, operands, unit=FALSE, zero=TRUE)
+
+
+def _nary(cls: type[And] | type[Or], operands: Sequence[Formula], *, unit: Const, zero: Const) -> Formula:
+    flat: list[Formula] = []
+    for operand in operands:
+        parts: tuple[Formula, ...] = operand.children() if isinstance(operand, cls) else (operand,)
+        for part in parts:
+            if part == zero:
+                return zero
+            if part != unit and part not in flat:
+                flat.append(part)
+    if not flat:
+        return unit
+    return flat[0] if len(flat) == 1 else cls(tuple(flat))
 
 
 def add_conjunct(formula: Formula, new: Formula) -> Formula:

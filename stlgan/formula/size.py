@@ -12,10 +12,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from stlgan.formula.ast import Always, And, Eventually, Formula, Predicate, Until
+from stlgan.formula.ast import Always, Eventually, Formula, Predicate, Until
+from stlgan.formula.edit import top_level_conjuncts
 from stlgan.formula.printer import to_string
 
-__all__ = ["FormulaSize", "formula_size", "top_level_conjuncts"]
+__all__ = ["FormulaSize", "formula_size"]
 
 
 @dataclass(frozen=True)
@@ -24,7 +25,8 @@ class FormulaSize:
 
     Attributes:
         predicates: predicate occurrences (``G[0,5](x < 1) & F[2,3](x < 1)`` has 2).
-        conjuncts: top-level conjuncts: the operands of a top-level ``&``, else 1.
+        conjuncts: top-level conjuncts (:func:`~stlgan.formula.edit.top_level_conjuncts`: the
+            operands of a top-level ``&``, nested ones flattened), else 1.
         nodes: AST nodes (every operator, predicate and constant).
         temporal_depth: the deepest nesting of ``G``/``F``/``U`` (0 for a Boolean formula).
         characters: length of the canonical one-line ascii text.
@@ -47,11 +49,6 @@ class FormulaSize:
             f"{_count(self.nodes, 'node')}, temporal depth {self.temporal_depth}, "
             f"{_count(self.characters, 'character')}"
         )
-
-
-def top_level_conjuncts(formula: Formula) -> tuple[Formula, ...]:
-    """The operands of a top-level ``And``, or ``(formula,)`` for any other formula."""
-    return formula.operands if isinstance(formula, And) else (formula,)
 
 
 def formula_size(formula: Formula) -> FormulaSize:

@@ -23,42 +23,14 @@ from collections.abc import Sequence
 import torch
 
 from stlgan.formula.ast import (
-    FALSE,
-    TRUE,
     Always,
-    And,
-    Const,
     Eventually,
     Formula,
     Interval,
-    Or,
     Predicate,
 )
+from stlgan.formula.edit import conjoin, disjoin
 from stlgan.nn.tlinet import TLINet
-
-
-def conjoin(operands: Sequence[Formula]) -> Formula:
-    """``∧`` of the operands, flattened, with duplicates and ``true`` dropped (``false`` absorbs)."""
-    return _nary(And, operands, unit=TRUE, zero=FALSE)
-
-
-def disjoin(operands: Sequence[Formula]) -> Formula:
-    """``∨`` of the operands, flattened, with duplicates and ``false`` dropped (``true`` absorbs)."""
-    return _nary(Or, operands, unit=FALSE, zero=TRUE)
-
-
-def _nary(cls: type, operands: Sequence[Formula], *, unit: Const, zero: Const) -> Formula:
-    flat: list[Formula] = []
-    for operand in operands:
-        parts: tuple[Formula, ...] = operand.children() if isinstance(operand, cls) else (operand,)
-        for part in parts:
-            if part == zero:
-                return zero
-            if part != unit and part not in flat:
-                flat.append(part)
-    if not flat:
-        return unit
-    return flat[0] if len(flat) == 1 else cls(tuple(flat))
 
 
 def decode_predicates(net: TLINet, feature_names: Sequence[str]) -> list[Predicate]:

@@ -25,9 +25,10 @@ from stlgan.artifacts import load_bundle, save_bundle
 from stlgan.errors import ArtifactError, ConfigError, StlganError
 from stlgan.formula import parse, to_string
 from stlgan.formula.ast import TRUE, Always, Eventually, Formula, Until
+from stlgan.formula.edit import conjoin
 from stlgan.nn.compile import compile_formula
 from stlgan.nn.config import TLINetConfig
-from stlgan.nn.decode import conjoin, decode_tlinet
+from stlgan.nn.decode import decode_tlinet
 from stlgan.nn.smooth import minimum_beta_h, sparse_softmax_min
 from stlgan.nn.tlinet import TLINet, torch_dtype
 

@@ -27,6 +27,7 @@ from stlgan.envs.rollout import split_states
 from stlgan.errors import ConfigError, SchemaError, UsageError
 from stlgan.formula import Formula, parse, parse_file
 from stlgan.nn.inference_model import InferenceModel
+from stlgan.nn.objective import build_objective
 from stlgan.nn.policy import save_policy
 from stlgan.progress import Progress
 from stlgan.runs import resolve_model_path
@@ -34,7 +35,7 @@ from stlgan.train.adversarial import AdversarialConfig, load_adversarial_config,
 from stlgan.train.bc import train_bc
 from stlgan.train.finetune import objective_text, policy_meta
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
-from stlgan.train.policy import build_objective, train_policy
+from stlgan.train.policy import train_policy
 
 
 def resolve_system(env: str | None, demos_path: str | Path | None, option: str = "DEMOS") -> System:

@@ -26,9 +26,10 @@ from stlgan.errors import ArtifactError, ConfigError
 from stlgan.formula import parse, to_string
 from stlgan.formula.printer import file_text
 from stlgan.nn.inference_model import InferenceModel
+from stlgan.nn.objective import Objective, build_objective
 from stlgan.nn.policy import LSTMPolicy, save_policy
 from stlgan.progress import Progress
-from stlgan.train.policy import Objective, PolicyConfig, build_objective, train_policy
+from stlgan.train.policy import PolicyConfig, train_policy
 
 RUN_KIND = "finetune"
 

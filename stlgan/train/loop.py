@@ -34,18 +34,19 @@ from stlgan.errors import SignalError
 from stlgan.evaluate import dtw_score, evaluate_features
 from stlgan.formula import parse, to_string
 from stlgan.formula.ast import TRUE
+from stlgan.formula.edit import conjoin, top_level_conjuncts
 from stlgan.formula.implication import drop_implied
 from stlgan.formula.minimize import minimize
 from stlgan.formula.printer import file_text
 from stlgan.formula.semantics import robustness, satisfied
 from stlgan.formula.size import formula_size
-from stlgan.nn.decode import conjoin
 from stlgan.nn.inference_model import InferenceModel
+from stlgan.nn.objective import build_objective
 from stlgan.nn.policy import load_policy, save_policy
 from stlgan.progress import Progress, ProgressEvent, within
 from stlgan.runs import IterationMetrics, RunFolder
 from stlgan.train.inference import train_inference
-from stlgan.train.policy import build_objective, top_level_conjuncts, train_policy
+from stlgan.train.policy import train_policy
 from stlgan.train.seeds import Purpose, Seeds
 
 #: which metrics field each of the config's ``selection`` choices maximises

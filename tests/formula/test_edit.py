@@ -13,10 +13,13 @@ from stlgan.formula.ast import FALSE, TRUE, And, Implies, Not, Or, Predicate, Un
 from stlgan.formula.edit import (
     add_conjunct,
     closest_subformulas,
+    conjoin,
+    disjoin,
     negation_normal_form,
     remove,
     replace,
     simplify,
+    top_level_conjuncts,
 )
 from tests.strategies import SIGNALS, formulas
 
@@ -221,3 +224,19 @@ def test_predicate_flip_keeps_terms():
     flipped = negation_normal_form(Not(Predicate(((2.0, "x"), (-1.0, "y")), "<", 3.0)))
     assert flipped == Predicate(((2.0, "x"), (-1.0, "y")), ">=", 3.0)
     assert negation_normal_form(Or((TRUE, Not(FALSE)))) == Or((TRUE, TRUE))
+
+
+def test_conjoin_and_disjoin_flatten_and_absorb():
+    a, b = Predicate(((1.0, "x"),), ">", 0.0), Predicate(((1.0, "y"),), "<", 1.0)
+    assert conjoin([a, And((a, b)), TRUE]) == And((a, b))
+    assert conjoin([a, FALSE]) == FALSE and conjoin([]) == TRUE
+    assert disjoin([a, Or((b, a)), FALSE]) == Or((a, b))
+    assert disjoin([a, TRUE]) == TRUE and disjoin([]) == FALSE
+
+
+def test_top_level_conjuncts_flattens_nested_conjunctions_only_at_the_top():
+    a, b, c = parse("x > 0"), parse("y < 1"), parse("F[0,2] ((x > 1) & (y > 2))")
+    assert top_level_conjuncts(And((a, And((b, c))))) == (a, b, c)
+    assert top_level_conjuncts(parse("(x > 0) & ((y < 1) & (z > 3))")) == (a, b, parse("z > 3"))
+    assert top_level_conjuncts(c) == (c,)  # an & under a temporal operator is one conjunct
+    assert top_level_conjuncts(Or((a, b))) == (Or((a, b)),)

@@ -34,3 +34,8 @@ def test_nested_temporal_depth_counts_every_level() -> None:
         1,
         1,
     )
+
+
+def test_nested_top_level_conjunctions_count_each_conjunct() -> None:
+    """``a & (b & c)`` has three conjuncts, as the policy objective splits it."""
+    assert formula_size(parse("(x > 0) & ((y < 1) & (z > 3))")).conjuncts == 3

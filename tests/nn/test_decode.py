@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from stlgan.formula.ast import FALSE, TRUE, Always, And, Eventually, Interval, Or, Predicate
+from stlgan.formula.ast import FALSE, Always, And, Eventually, Interval, Predicate
 from stlgan.formula.semantics import robustness
 from stlgan.nn.config import BooleanLayerConfig, TemporalLayerConfig, TLINetConfig, default_config
-from stlgan.nn.decode import conjoin, decode_tlinet, disjoin, greedy_prune, misclassified
+from stlgan.nn.decode import decode_tlinet, greedy_prune, misclassified
 from stlgan.nn.tlinet import TLINet
 
 NAMES = ("x", "y", "z")
@@ -152,14 +152,6 @@ def test_inactive_modules_are_pruned_and_an_empty_network_is_still_a_formula():
     with torch.no_grad():
         net.boolean[1].p.zero_()
     assert decode_tlinet(net, ("x", "y")) == FALSE  # an empty top-level ∨
-
-
-def test_conjoin_and_disjoin_flatten_and_absorb():
-    a, b = Predicate(((1.0, "x"),), ">", 0.0), Predicate(((1.0, "y"),), "<", 1.0)
-    assert conjoin([a, And((a, b)), TRUE]) == And((a, b))
-    assert conjoin([a, FALSE]) == FALSE and conjoin([]) == TRUE
-    assert disjoin([a, Or((b, a)), FALSE]) == Or((a, b))
-    assert disjoin([a, TRUE]) == TRUE and disjoin([]) == FALSE
 
 
 def test_greedy_prune_drops_a_redundant_conjunct(rng):

@@ -133,9 +133,9 @@ def test_inference_warm_start_is_a_choice(tmp_path, demos_path, monkeypatch, war
 
 def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_path, demos_path):
     from stlgan.formula import parse
+    from stlgan.formula.edit import top_level_conjuncts
     from stlgan.formula.semantics import robustness
     from stlgan.nn.inference_model import InferenceModel
-    from stlgan.train.policy import top_level_conjuncts
 
     system = get_system("navigation")
     demos = load_demonstrations(demos_path)

@@ -10,10 +10,10 @@ from stlgan.envs import get_system
 from stlgan.envs.rollout import rollout, sample_starts
 from stlgan.errors import ConfigError, EvaluationError, SignalError
 from stlgan.formula import parse
+from stlgan.nn.objective import build_objective
 from stlgan.train.policy import (
     ExpertTargets,
     PolicyConfig,
-    build_objective,
     expert_targets,
     policy_loss,
     train_policy,

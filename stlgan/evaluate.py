@@ -22,9 +22,11 @@ from typing import Any
 
 import numpy as np
 
+from stlgan.artifacts import note_input
 from stlgan.errors import StlganError
 from stlgan.formula import parse, parse_file, to_string
 from stlgan.formula.semantics import robustness, satisfied
+from stlgan.formula.size import formula_size
 
 # The local cost matrix is computed as tslearn computed it for each size (its pytorch backend
 # below this many cells, pairs × T_a × T_b; its numba backend above), so every score is bit for bit
@@ -292,10 +294,7 @@ def evaluate_policy_file(
         ArtifactError: no policy there, or one that does not fit ``system``.
         StlSyntaxError: a formula that does not parse.
     """
-    from stlgan.artifacts import note_input
-    from stlgan.envs.rollout import load_policy_for
-    from stlgan.formula import parse, parse_file
-    from stlgan.formula.size import formula_size
+    from stlgan.envs.rollout import load_policy_for  # deferred: rollouts load torch
 
     policy, meta, resolved = load_policy_for(policy_path, system)
     note_input(resolved)  # an -o naming it is refused
@@ -328,9 +327,6 @@ def monitor_summary(
     Raises:
         SignalError: the formula names a signal the demonstrations do not have.
     """
-    from stlgan.formula.printer import to_string
-    from stlgan.formula.semantics import robustness, satisfied
-
     values = robustness(formula, demos.features, demos.feature_names)
     verdicts = satisfied(formula, demos.features, demos.feature_names)
     with np.errstate(over="ignore"):  # a mean of huge robustness values is inf, said as "inf"

@@ -101,6 +101,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("evaluate",),  # scores of trajectories and policies (the adversarial loop scores with it)
     ("train",),  # inference, policy training, the adversarial loop, fine-tuning, baselines
     ("plots", "sweep"),  # figures; sweeps of the training commands
+    ("pipelines",),  # whole workflows end to end (the demo: data, training, evaluation, figure)
     ("cli", "__main__"),  # the commands
 )
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,12 @@ from stlgan.errors import StlganError
 from stlgan.formula import parse, parse_file, to_string
 from stlgan.formula.semantics import robustness, satisfied
 from stlgan.formula.size import formula_size
+
+if TYPE_CHECKING:
+    from stlgan.data import Demonstrations
+    from stlgan.envs.base import System
+    from stlgan.formula.ast import Formula
+    from stlgan.nn.policy import LSTMPolicy
 
 # The local cost matrix is computed as tslearn computed it for each size (its pytorch backend
 # below this many cells, pairs × T_a × T_b; its numba backend above), so every score is bit for bit
@@ -101,15 +107,12 @@ def dtw_score(policy_states: np.ndarray, expert_states: np.ndarray) -> float:
     return -float(paired_dtw(policy_states, expert_states).sum())
 
 
-def ground_truth(system: Any) -> Any | None:
+def ground_truth(system: System) -> Formula | None:
     """The system's ground-truth formula (or its expert rules), or None (the MuJoCo systems)."""
-    formula = getattr(system, "true_formula", None)
-    if formula is None:
-        formula = getattr(system, "expert_formula", None)
-    return formula
+    return system.true_formula
 
 
-def default_formula(system: Any) -> Any:
+def default_formula(system: System) -> Formula:
     """The formula a system's policies are judged by: its ground truth, or its expert rules.
 
     Raises:
@@ -123,7 +126,7 @@ def default_formula(system: Any) -> Any:
     return formula
 
 
-def policy_formula(policy_path: str | os.PathLike[str], meta: dict[str, Any]) -> tuple[Any, str] | None:
+def policy_formula(policy_path: str | os.PathLike[str], meta: dict[str, Any]) -> tuple[Formula, str] | None:
     """The formula a policy was trained to satisfy, and where it was found; None if it has none.
 
     Looked for in the ``formula.stl`` beside the policy file (a run folder's ``best/``, a finetune
@@ -141,7 +144,9 @@ def policy_formula(policy_path: str | os.PathLike[str], meta: dict[str, Any]) ->
     return None
 
 
-def robustness_summary(formula: Any, features: np.ndarray, feature_names: tuple[str, ...]) -> dict[str, Any]:
+def robustness_summary(
+    formula: Formula, features: np.ndarray, feature_names: tuple[str, ...]
+) -> dict[str, Any]:
     """Exact robustness mean ± std and success rate of ``formula`` on features ``[B, T+1, D]``."""
     rob = robustness(formula, features, feature_names)
     ok = satisfied(formula, features, feature_names)
@@ -166,8 +171,8 @@ def _summary(rob: np.ndarray, ok: np.ndarray) -> dict[str, Any]:
 
 
 def evaluate_features(
-    system: Any,
-    formula: Any,
+    system: System,
+    formula: Formula,
     features: np.ndarray,
     env_traj: np.ndarray | None = None,
 ) -> dict[str, Any]:
@@ -181,9 +186,7 @@ def evaluate_features(
     rob = robustness(formula, features, names)
     ok = satisfied(formula, features, names)
     result = _summary(rob, ok)
-    situations = (
-        system.situations(env_traj) if env_traj is not None and hasattr(system, "situations") else None
-    )
+    situations = system.situations(env_traj) if env_traj is not None else None
     if situations:
         result["situations"] = {
             name: _summary(rob[np.asarray(mask, dtype=bool)], ok[np.asarray(mask, dtype=bool)])
@@ -193,9 +196,9 @@ def evaluate_features(
 
 
 def evaluate_policy(
-    system: Any,
-    policy: Any,
-    formula: Any | None = None,
+    system: System,
+    policy: LSTMPolicy,
+    formula: Formula | None = None,
     *,
     n: int = 1000,
     seed: int = 0,
@@ -206,8 +209,8 @@ def evaluate_policy(
     Initial agent states come from the system's ``P0`` and environments from its own generator,
     both seeded by ``seed`` (so two policies evaluated with one seed face the same episodes).
 
-    Systems with an ``evaluate_in_simulator`` method (the MuJoCo systems, whose dynamics are
-    learned) run the policy in their real simulator instead, and add the environment's own reward
+    Systems with learned dynamics (:class:`~stlgan.envs.base.LearnedDynamicsSystem`: the MuJoCo
+    systems) run the policy in their real simulator instead, and add the environment's own reward
     as ``reward_mean`` and ``reward_std`` (over episodes). They have no ground truth: without a
     ``formula`` only the reward is reported.
 
@@ -224,11 +227,12 @@ def evaluate_policy(
     # above run without it
     import torch
 
+    from stlgan.envs.base import LearnedDynamicsSystem
     from stlgan.envs.rollout import rollout, sample_starts
 
     if n < 1:
         raise StlganError(f"the number of evaluation episodes must be at least 1, got {n}")
-    if hasattr(system, "evaluate_in_simulator"):
+    if isinstance(system, LearnedDynamicsSystem):
         # Systems with learned dynamics (MuJoCo) are judged in their real simulator, which also
         # gives the environment's own reward (stlgan.envs.mujoco).
         formula = ground_truth(system) if formula is None else formula
@@ -258,7 +262,7 @@ def evaluate_policy(
 
 
 def evaluate_expert(
-    system: Any, formula: Any | None = None, *, n: int = 1000, seed: int = 0
+    system: System, formula: Formula | None = None, *, n: int = 1000, seed: int = 0
 ) -> dict[str, Any]:
     """The same summary for the system's own expert on ``n`` fresh episodes."""
     formula = default_formula(system) if formula is None else formula
@@ -272,7 +276,7 @@ def evaluate_expert(
 
 
 def evaluate_policy_file(
-    system: Any,
+    system: System,
     policy_path: str | os.PathLike[str],
     formula_path: str | os.PathLike[str] | None = None,
     *,
@@ -294,7 +298,9 @@ def evaluate_policy_file(
         ArtifactError: no policy there, or one that does not fit ``system``.
         StlSyntaxError: a formula that does not parse.
     """
-    from stlgan.envs.rollout import load_policy_for  # deferred: rollouts load torch
+    # deferred: systems and rollouts load torch
+    from stlgan.envs.base import LearnedDynamicsSystem
+    from stlgan.envs.rollout import load_policy_for
 
     policy, meta, resolved = load_policy_for(policy_path, system)
     note_input(resolved)  # an -o naming it is refused
@@ -302,7 +308,7 @@ def evaluate_policy_file(
     if formula_path is not None:
         note_input(formula_path)
         judged, source = parse_file(str(formula_path)), str(formula_path)
-    if judged is None and ground_truth(system) is None and hasattr(system, "evaluate_in_simulator"):
+    if judged is None and ground_truth(system) is None and isinstance(system, LearnedDynamicsSystem):
         found = policy_formula(resolved, meta)
         judged, source = found if found is not None else (None, None)
     result = evaluate_policy(system, policy, judged, n=n, seed=seed)
@@ -313,7 +319,7 @@ def evaluate_policy_file(
 
 
 def monitor_summary(
-    formula: Any, demos: Any, *, trace: bool = False, expect: str = "labels"
+    formula: Formula, demos: Demonstrations, *, trace: bool = False, expect: str = "labels"
 ) -> dict[str, Any]:
     """``stlgan monitor``'s verdict and statistics of ``formula`` on ``demos``, as a JSON-ready dict.
 

@@ -81,7 +81,10 @@ def test_only_the_cli_imports_typer():
 def test_importing_stlgan_does_not_import_torch():
     import subprocess
 
-    code = "import sys, stlgan, stlgan.formula, stlgan.cli; print('torch' in sys.modules)"
+    # the formula half, data files, run folders and the scores load without torch (what the lazy
+    # torch imports of HEAVY_DEPENDENCIES are for)
+    modules = "stlgan, stlgan.formula, stlgan.cli, stlgan.data, stlgan.runs, stlgan.evaluate, stlgan.config"
+    code = f"import sys, {modules}; print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

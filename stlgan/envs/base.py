@@ -21,7 +21,7 @@ A new system subclasses :class:`System`, sets the class attributes and implement
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -30,6 +30,11 @@ from stlgan.data import Demonstrations
 from stlgan.errors import SchemaError, StlganError
 from stlgan.formula.ast import Formula
 from stlgan.progress import Progress
+
+if TYPE_CHECKING:
+    from stlgan.envs.mujoco_expert import Episodes
+    from stlgan.nn.dynamics import DynamicsModel, Transitions
+    from stlgan.nn.policy import LSTMPolicy
 
 #: The ways :mod:`stlgan.plots` can draw a system's episodes (:attr:`System.figure`).
 FigureKind = Literal["features", "plane", "road"]
@@ -142,7 +147,7 @@ class System:
         """``n`` environment trajectories: ``[n, T+1, n_e]`` float64."""
         raise NotImplementedError
 
-    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
+    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None) -> Demonstrations:
         """``n`` expert demonstrations (labels +1) on fresh initial states and environments.
 
         Returns:
@@ -150,7 +155,7 @@ class System:
         """
         raise NotImplementedError
 
-    def negatives(self, n: int, rng: np.random.Generator):
+    def negatives(self, n: int, rng: np.random.Generator) -> Demonstrations:
         """``n`` plausible undesired trajectories (labels −1) that violate :attr:`true_formula`."""
         raise StlganError(f"system {self.name!r} has no generator of negative demonstrations")
 
@@ -163,6 +168,11 @@ class System:
         """Named boolean masks ``[N]`` that split episodes by situation, or None for one situation."""
         return None
 
+    def heuristic_controls(self, x_ag0: np.ndarray, env_traj: np.ndarray) -> np.ndarray | None:
+        """Starting controls ``[B, T, m]`` for the expert's control optimisation
+        (:func:`stlgan.envs.experts.optimise_controls`), or None: start from the box centre."""
+        return None
+
     # ---------------------------------------------------------------- shared helpers
     def clip_controls(self, u: torch.Tensor) -> torch.Tensor:
         """``u`` clipped into the control box (elementwise, works for ``[..., m]``)."""
@@ -170,7 +180,7 @@ class System:
         high = torch.as_tensor(self.control_high, dtype=u.dtype, device=u.device)
         return torch.maximum(torch.minimum(u, high), low)
 
-    def env_from_demos(self, demos) -> np.ndarray:
+    def env_from_demos(self, demos: Demonstrations) -> np.ndarray:
         """The environment trajectories ``[N, T+1, n_e]`` stored in a demonstrations set.
 
         Raises:
@@ -180,12 +190,12 @@ class System:
         self._check_states(demos)
         return np.asarray(demos.states[:, :, self.n_agent :], dtype=np.float64)
 
-    def agent_initial_from_demos(self, demos) -> np.ndarray:
+    def agent_initial_from_demos(self, demos: Demonstrations) -> np.ndarray:
         """The initial agent states ``[N, n_a]`` stored in a demonstrations set."""
         self._check_states(demos)
         return np.asarray(demos.states[:, 0, : self.n_agent], dtype=np.float64)
 
-    def _check_states(self, demos) -> None:
+    def _check_states(self, demos: Demonstrations) -> None:
         if demos.states is None or demos.state_names is None:
             raise SchemaError(
                 f"the demonstrations carry no states; system {self.name!r} needs states named "
@@ -208,7 +218,7 @@ class System:
         actions: np.ndarray | None,
         labels: np.ndarray,
         meta: dict[str, Any],
-    ):
+    ) -> Demonstrations:
         """Package trajectories of this system as :class:`stlgan.data.Demonstrations`.
 
         Features are computed with :meth:`features` (float64); ``states`` are ``x_ag`` then
@@ -231,6 +241,62 @@ class System:
 
     def __repr__(self) -> str:
         return f"<System {self.name}: T={self.horizon}, features={list(self.feature_names)}>"
+
+
+# -------------------------------------------------------------------- optional capabilities
+# A system has these when it has the methods (``isinstance(system, LearnedDynamicsSystem)``), so
+# a user's own system gains a capability by implementing it, without a base class to inherit.
+
+
+@runtime_checkable
+class LearnedDynamicsSystem(Protocol):
+    """A system whose dynamics are learned and whose policies run in a real simulator (the
+    MuJoCo systems, :class:`stlgan.envs.mujoco.MujocoSystem`).
+
+    :meth:`System.step` runs :attr:`dynamics`, a model fitted on recorded transitions; the loop
+    fits it before training (and may refit it on the policy's real rollouts), and policies are
+    judged by what they do in the simulator.
+    """
+
+    #: the fitted model of the agent dynamics, or None before the first fit
+    dynamics: DynamicsModel | None
+
+    def fit_dynamics(
+        self, demos: Demonstrations, *, epochs: int = ..., seed: int = ..., extra: Transitions | None = ...
+    ) -> dict[str, float]:
+        """Fit (or refine) :attr:`dynamics` on ``demos``' transitions (plus ``extra``); its metrics."""
+        ...
+
+    def simulate_policy(
+        self,
+        policy: LSTMPolicy,
+        n: int,
+        seed: int,
+        progress: Progress | None = None,
+        initial_observations: np.ndarray | None = None,
+    ) -> tuple[Episodes, np.ndarray, np.ndarray]:
+        """``(episodes, x_ag [n, T+1, n_a], x_env [n, T+1, n_e])`` of ``policy`` in the simulator."""
+        ...
+
+    def evaluate_in_simulator(
+        self, policy: LSTMPolicy, n: int, seed: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(rewards [n], features [n, T+1, D], env_traj [n, T+1, n_e])`` in the simulator."""
+        ...
+
+    def observations(self, demos: Demonstrations) -> np.ndarray:
+        """The simulator's observations ``[N, T+1, obs_dim]`` behind ``demos``' states."""
+        ...
+
+
+@runtime_checkable
+class MixedDataSystem(Protocol):
+    """A system whose data set mixes positives and negatives by design (the driving scenario):
+    ``stlgan generate -n N`` then means the whole set, not N expert demonstrations."""
+
+    def dataset(self, n: int, rng: np.random.Generator, progress: Progress | None = None) -> Demonstrations:
+        """``n`` labelled episodes, split as the system documents."""
+        ...
 
 
 def simulate(system: System, x_ag0: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:

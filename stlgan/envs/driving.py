@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlgan.data import Demonstrations
 from stlgan.envs.base import System, check_count
 from stlgan.errors import StlganError
 from stlgan.formula.ast import Always, And, Eventually, Formula, Implies, Interval, Predicate
@@ -310,7 +311,7 @@ class DrivingSystem(System):
         raise StlganError(f"could not generate {todo.size} driving episodes that follow their behaviour")
 
     # ---------------------------------------------------------------- demonstrations
-    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
+    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None) -> Demonstrations:
         """``n`` expert episodes: the first half with a pedestrian, the rest without."""
         n = check_count(n)
         pedestrian = np.arange(n) < (n + 1) // 2
@@ -319,13 +320,13 @@ class DrivingSystem(System):
         report(progress, "expert", n, n)
         return demos
 
-    def negatives(self, n: int, rng: np.random.Generator):
+    def negatives(self, n: int, rng: np.random.Generator) -> Demonstrations:
         """``n`` negative episodes, half with a pedestrian, each violating the expert rules."""
         n = check_count(n, "number of negatives")
         pedestrian = np.arange(n) < (n + 1) // 2
         return self._package(self._negative_kinds(pedestrian), pedestrian, rng)
 
-    def dataset(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
+    def dataset(self, n: int, rng: np.random.Generator, progress: Progress | None = None) -> Demonstrations:
         """The paper's mixed data set: ``n`` episodes (a multiple of 4), a quarter each of
         {positive, negative} × {pedestrian, none}, in that order."""
         n = check_count(n)
@@ -349,7 +350,7 @@ class DrivingSystem(System):
         index = np.arange(pedestrian.size)
         return np.where(pedestrian, np.take(with_ped, index % 4), np.take(without, index % 3))
 
-    def _package(self, kinds: np.ndarray, pedestrian: np.ndarray, rng: np.random.Generator):
+    def _package(self, kinds: np.ndarray, pedestrian: np.ndarray, rng: np.random.Generator) -> Demonstrations:
         x_ag, env, controls, labels = self.demonstrations(kinds, pedestrian, rng)
         meta = {
             "kind": "driving",

@@ -138,10 +138,8 @@ def optimise_controls(
     if objective is None:
         objective = compile_formula(formula, system.feature_names, dtype=torch.float64)
     if initial_controls is None:
-        heuristic = getattr(system, "heuristic_controls", None)
-        if heuristic is not None:
-            initial_controls = heuristic(x_ag0, env_traj)
-        else:
+        initial_controls = system.heuristic_controls(x_ag0, env_traj)
+        if initial_controls is None:
             centre = (system.control_low + system.control_high) / 2
             initial_controls = np.broadcast_to(centre, (x_ag0.shape[0], system.horizon, system.n_controls))
     with _single_thread():

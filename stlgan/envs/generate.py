@@ -11,8 +11,8 @@ import dataclasses
 
 import numpy as np
 
-from stlgan.data import concatenate
-from stlgan.envs.base import System, check_count
+from stlgan.data import Demonstrations, concatenate
+from stlgan.envs.base import MixedDataSystem, System, check_count
 from stlgan.errors import StlganError
 from stlgan.progress import Progress
 
@@ -24,12 +24,13 @@ def generate_demonstrations(
     negatives: int = 0,
     seed: int = 0,
     progress: Progress | None = None,
-):
+) -> Demonstrations:
     """The demonstrations ``stlgan generate`` writes.
 
     Args:
         system: the system to generate for.
-        n: expert demonstrations; for a system with a mixed data set (``system.dataset``, the
+        n: expert demonstrations; for a system with a mixed data set (a
+            :class:`~stlgan.envs.base.MixedDataSystem`, the
             driving scenario) the total, split as that system documents.
         negatives: extra negatives (labelled −1) appended after the experts; not for mixed sets.
         seed: random seed.
@@ -45,14 +46,13 @@ def generate_demonstrations(
     if isinstance(negatives, bool) or not isinstance(negatives, (int, np.integer)) or negatives < 0:
         raise StlganError(f"the number of negatives must be a non-negative integer, got {negatives!r}")
     expert_seed, negative_seed = np.random.SeedSequence(seed).spawn(2)
-    dataset = getattr(system, "dataset", None)
-    if dataset is not None:
+    if isinstance(system, MixedDataSystem):
         if negatives:
             raise StlganError(
                 f"{system.name}: -n is the total of a mixed data set (positives and negatives); "
                 "--negatives does not apply"
             )
-        demos = dataset(n, np.random.default_rng(expert_seed), progress)
+        demos = system.dataset(n, np.random.default_rng(expert_seed), progress)
     else:
         demos = system.expert(n, np.random.default_rng(expert_seed), progress)
         if negatives:

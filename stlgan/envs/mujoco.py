@@ -34,12 +34,14 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlgan.data import Demonstrations
 from stlgan.envs._gym import GYM_IDS
 from stlgan.envs.base import System, check_count
-from stlgan.envs.mujoco_expert import expert_episodes, run_episodes
+from stlgan.envs.mujoco_expert import Episodes, expert_episodes, run_episodes
 from stlgan.envs.mujoco_expert_cache import get_expert
 from stlgan.errors import SchemaError, StlganError
 from stlgan.nn.dynamics import DynamicsModel, Transitions, fit_dynamics
+from stlgan.nn.policy import LSTMPolicy
 from stlgan.progress import Progress, within
 
 # ---------------------------------------------------------------------- the systems
@@ -63,7 +65,9 @@ class MujocoSystem(System):
     horizon = HORIZON
     gym_id: str = ""
 
-    def __init__(self, dynamics: Any = None, cache_dir: str | None = None, retrain: bool = False) -> None:
+    def __init__(
+        self, dynamics: DynamicsModel | None = None, cache_dir: str | None = None, retrain: bool = False
+    ) -> None:
         self.dynamics = dynamics
         self.cache_dir = cache_dir
         self.retrain = retrain
@@ -77,7 +81,7 @@ class MujocoSystem(System):
         """The gymnasium observation ``[..., obs_dim]`` as ``(x_ag [..., n_a], x_env [..., n_e])``."""
         raise NotImplementedError
 
-    def observations(self, demos: Any) -> np.ndarray:
+    def observations(self, demos: Demonstrations) -> np.ndarray:
         """The gymnasium observations ``[N, T+1, obs_dim]`` of this system's demonstrations."""
         self._check_states(demos)
         return np.asarray(demos.states, dtype=np.float64)
@@ -96,7 +100,7 @@ class MujocoSystem(System):
             )
         return self.dynamics(x_ag, u)
 
-    def transitions(self, demos: Any):
+    def transitions(self, demos: Demonstrations) -> Transitions:
         """The agent-state :class:`~stlgan.nn.dynamics.Transitions` of ``demos`` (states and actions;
         padding after an early termination, recorded in ``meta["lengths"]``, is skipped)."""
         if demos.actions is None:
@@ -107,7 +111,7 @@ class MujocoSystem(System):
         )
 
     def fit_dynamics(
-        self, demos: Any, *, epochs: int = 30, seed: int = 0, extra: Any = None
+        self, demos: Demonstrations, *, epochs: int = 30, seed: int = 0, extra: Transitions | None = None
     ) -> dict[str, float]:
         """Fit (or refine) the learned dynamics on the transitions of ``demos``.
 
@@ -136,12 +140,12 @@ class MujocoSystem(System):
 
     def simulate_policy(
         self,
-        policy: Any,
+        policy: LSTMPolicy,
         n: int,
         seed: int,
         progress: Progress | None = None,
         initial_observations: np.ndarray | None = None,
-    ):
+    ) -> tuple[Episodes, np.ndarray, np.ndarray]:
         """Run an :class:`~stlgan.nn.policy.LSTMPolicy` for ``n`` episodes in the real MuJoCo environment.
 
         The policy reads :meth:`policy_input` of the state taken from each observation and acts
@@ -174,7 +178,7 @@ class MujocoSystem(System):
         return episodes, x_ag, x_env
 
     def evaluate_in_simulator(
-        self, policy: Any, n: int, seed: int
+        self, policy: LSTMPolicy, n: int, seed: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Rewards and trajectories of ``policy`` in the real simulator (what ``stlgan evaluate`` reports).
 
@@ -187,7 +191,9 @@ class MujocoSystem(System):
             feats = self.features(torch.as_tensor(x_ag), torch.as_tensor(x_env)).numpy()
         return episodes.returns, feats, x_env
 
-    def episodes_to_demonstrations(self, episodes: Any, labels: np.ndarray, meta: dict[str, Any]):
+    def episodes_to_demonstrations(
+        self, episodes: Episodes, labels: np.ndarray, meta: dict[str, Any]
+    ) -> Demonstrations:
         """Recorded :class:`~stlgan.envs.mujoco_expert.Episodes` as demonstrations of this system.
 
         ``meta`` gains ``rewards`` (each episode's return), ``reward_mean``, ``reward_std`` and
@@ -214,7 +220,7 @@ class MujocoSystem(System):
         n: int,
         rng: np.random.Generator,
         progress: Progress | None = None,
-    ):
+    ) -> Demonstrations:
         """``n`` demonstrations of the cached PPO expert (trained first if the cache has none, or
         if :attr:`retrain` is set), recorded in the real simulator.
 
@@ -239,7 +245,7 @@ class MujocoSystem(System):
             },
         )
 
-    def negatives(self, n: int, rng: np.random.Generator):
+    def negatives(self, n: int, rng: np.random.Generator) -> Demonstrations:
         """``n`` episodes of uniformly random controls in the real simulator (labels −1)."""
         n = check_count(n, "number of negatives")
         low, high = self.control_low, self.control_high
@@ -265,7 +271,9 @@ class PendulumSystem(MujocoSystem):
     control_names = ("force",)
     dt = 0.04  # 2 MuJoCo steps of 0.02 s
 
-    def __init__(self, dynamics: Any = None, cache_dir: str | None = None, retrain: bool = False) -> None:
+    def __init__(
+        self, dynamics: DynamicsModel | None = None, cache_dir: str | None = None, retrain: bool = False
+    ) -> None:
         super().__init__(dynamics, cache_dir, retrain)
         self.control_low = np.array([-3.0])
         self.control_high = np.array([3.0])
@@ -304,7 +312,9 @@ class ReacherSystem(MujocoSystem):
     control_names = ("tau1", "tau2")
     dt = 0.02  # 2 MuJoCo steps of 0.01 s
 
-    def __init__(self, dynamics: Any = None, cache_dir: str | None = None, retrain: bool = False) -> None:
+    def __init__(
+        self, dynamics: DynamicsModel | None = None, cache_dir: str | None = None, retrain: bool = False
+    ) -> None:
         super().__init__(dynamics, cache_dir, retrain)
         self.control_low = np.array([-1.0, -1.0])
         self.control_high = np.array([1.0, 1.0])
@@ -334,7 +344,7 @@ class ReacherSystem(MujocoSystem):
         qvel = np.concatenate([obs[:, 6:8], np.zeros((len(obs), 2))], axis=1)
         return qpos, qvel
 
-    def observations(self, demos: Any) -> np.ndarray:
+    def observations(self, demos: Demonstrations) -> np.ndarray:
         """The 11-D observations ``[N, T+1, 11]`` rebuilt from the states and the ``d_x, d_y`` features.
 
         (gymnasium's own ``d`` lags one MuJoCo sub-step behind the joint angles, since it reads the
@@ -397,7 +407,7 @@ class ReacherSystem(MujocoSystem):
         return np.repeat(targets[:, None, :], self.horizon + 1, axis=1)
 
 
-def episode_lengths(demos: Any) -> np.ndarray:
+def episode_lengths(demos: Demonstrations) -> np.ndarray:
     """Steps simulated per demonstration ``[N]``: ``meta["lengths"]`` (written by these systems,
     kept aligned by ``subset``/``concatenate``), or ``T`` for every row when absent or mismatched."""
     n, horizon = len(demos.labels), demos.horizon

@@ -84,7 +84,7 @@ EXPERT_SETTINGS: dict[str, PPOSettings] = {
 }
 
 
-def make_env(system_name: str):
+def make_env(system_name: str) -> Any:
     """A fresh gymnasium environment of ``system_name`` (passive checker off: gymnasium 0.29's
     checker uses ``np.bool8``, which numpy 2 removed)."""
     gym = require_extra("gymnasium")

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlgan.data import Demonstrations
 from stlgan.envs.base import System, check_count, simulate
 from stlgan.envs.experts import optimise_controls
 from stlgan.errors import StlganError
@@ -183,7 +184,7 @@ class NavigationSystem(System):
         switch_by = np.full((x_ag0.shape[0], 1), 7)
         return steer_towards(self, x_ag0, np.stack((g1, g2), axis=1), switch_by=switch_by)[1]
 
-    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None):
+    def expert(self, n: int, rng: np.random.Generator, progress: Progress | None = None) -> Demonstrations:
         """``n`` expert demonstrations: per-episode control optimisation (see :mod:`stlgan.envs.experts`)."""
         n = check_count(n)
         x0 = self.sample_initial_agent(n, rng)
@@ -201,7 +202,7 @@ class NavigationSystem(System):
             {"kind": "expert", "expert": result.settings, "behaviour": ["expert"] * n},
         )
 
-    def negatives(self, n: int, rng: np.random.Generator):
+    def negatives(self, n: int, rng: np.random.Generator) -> Demonstrations:
         """``n`` plausible failures, each verified to violate the ground truth by the exact monitor.
 
         Four kinds in turn (:data:`NEGATIVE_KINDS`): goals in the wrong order, the second goal

@@ -20,9 +20,11 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlgan.data import Demonstrations
 from stlgan.envs import get_system
+from stlgan.envs.base import System
 from stlgan.errors import ArtifactError, StlganError
-from stlgan.nn.policy import load_policy
+from stlgan.nn.policy import LSTMPolicy, load_policy
 from stlgan.runs import resolve_policy_path
 
 DTYPE = torch.float32
@@ -47,8 +49,8 @@ class Starts:
 
 
 def rollout(
-    system: Any,
-    policy: Any,
+    system: System,
+    policy: LSTMPolicy,
     x_ag0: torch.Tensor | np.ndarray,
     env_traj: torch.Tensor | np.ndarray,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -86,7 +88,7 @@ def rollout(
     return x_ag_traj, torch.stack(actions, dim=1), features
 
 
-def random_rollout(system: Any, starts: Starts, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def random_rollout(system: System, starts: Starts, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Roll out the uniformly random policy (each action drawn independently in the box).
 
     Used by the adversarial loop's iteration 0 as negatives when the data has none.
@@ -108,18 +110,18 @@ def random_rollout(system: Any, starts: Starts, rng: np.random.Generator) -> tup
     return x_ag_traj.numpy().astype(np.float64), features.numpy().astype(np.float64)
 
 
-def policy_input_size(system: Any) -> int:
+def policy_input_size(system: System) -> int:
     """Size of the policy's input (:meth:`~stlgan.envs.base.System.policy_input`)."""
     return len(system.policy_input_names)
 
 
-def policy_inputs(system: Any, states: np.ndarray | torch.Tensor) -> torch.Tensor:
+def policy_inputs(system: System, states: np.ndarray | torch.Tensor) -> torch.Tensor:
     """The policy inputs ``[..., len(policy_input_names)]`` of states ``[..., n_a + n_e]`` (float32)."""
     states = torch.as_tensor(np.asarray(states), dtype=torch.float32)
     return system.policy_input(states[..., : system.n_agent], states[..., system.n_agent :])
 
 
-def check_policy_fits(policy: Any, system: Any, where: str) -> None:
+def check_policy_fits(policy: LSTMPolicy, system: System, where: str) -> None:
     """Refuse a policy whose input or control sizes are not ``system``'s.
 
     Raises:
@@ -133,7 +135,7 @@ def check_policy_fits(policy: Any, system: Any, where: str) -> None:
         )
 
 
-def load_policy_for(path: str | os.PathLike[str], system: Any) -> tuple[Any, dict[str, Any], Path]:
+def load_policy_for(path: str | os.PathLike[str], system: System) -> tuple[LSTMPolicy, dict[str, Any], Path]:
     """Load the policy at ``path`` (a policy file or a run folder's best) and check it fits ``system``.
 
     The one compatibility check of every command that takes a policy. A policy fits when it was
@@ -168,7 +170,7 @@ def load_policy_for(path: str | os.PathLike[str], system: Any) -> tuple[Any, dic
     return policy, meta, resolved
 
 
-def split_states(system: Any, demos: Any) -> tuple[np.ndarray, np.ndarray]:
+def split_states(system: System, demos: Demonstrations) -> tuple[np.ndarray, np.ndarray]:
     """The agent and environment state trajectories recorded in a demonstrations file.
 
     Returns:
@@ -183,7 +185,7 @@ def split_states(system: Any, demos: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def sample_starts(
-    system: Any,
+    system: System,
     n: int,
     rng: np.random.Generator,
     env_pool: np.ndarray | None = None,

@@ -76,7 +76,8 @@ class Formula:
     def depth(self) -> int:
         """Operators on the longest path down to a predicate or constant (0 for those), at most
         :data:`MAX_DEPTH`."""
-        return self._depth  # type: ignore[attr-defined]
+        depth: int = self._depth  # type: ignore[attr-defined]  # set in __post_init__, not a field
+        return depth
 
     def children(self) -> tuple[Formula, ...]:
         """The direct subformulas, left to right."""

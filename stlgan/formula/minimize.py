@@ -226,7 +226,8 @@ class _Skeleton:
         if self.kind is None:
             return verdicts[self.leaf]  # type: ignore[index]
         rows = np.stack([child.verdict(verdicts) for child in self.children])
-        return rows.all(axis=0) if self.kind is And else rows.any(axis=0)
+        combined: np.ndarray = np.all(rows, axis=0) if self.kind is And else np.any(rows, axis=0)
+        return combined
 
     def removable(self, prefix: tuple[int, ...] = ()) -> list[tuple[int, ...]]:
         """Paths of the operands that can be removed (every child of an ``&``/``|``)."""

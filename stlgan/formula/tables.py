@@ -64,7 +64,8 @@ def load_parser(grammar: str | None = None) -> Lark:
         from stlgan.formula import _stl_tables as tables  # generated; checked current just above
 
         data, memo = decode(tables.TABLES)
-        return Lark._load_from_dict(data, memo)
+        parser: Lark = Lark._load_from_dict(data, memo)  # type: ignore[no-untyped-call]  # lark leaves it untyped
+        return parser
     return build_from_grammar(grammar)
 
 
@@ -93,7 +94,7 @@ def encode(value: Any) -> str:
 def decode(text: str) -> Any:
     """The inverse of :func:`encode`."""
 
-    def restore(obj: dict) -> Any:
+    def restore(obj: dict[str, Any]) -> Any:
         if len(obj) == 1:
             if _TUPLE in obj:
                 return tuple(obj[_TUPLE])

@@ -22,15 +22,16 @@ import torch
 from stlgan import plots
 from stlgan.config import AdversarialConfig
 from stlgan.config.defaults import command_config
-from stlgan.data import save_demonstrations
+from stlgan.data import Demonstrations, save_demonstrations
 from stlgan.envs import get_system
+from stlgan.envs.base import System
 from stlgan.envs.rollout import rollout, split_states
 from stlgan.errors import UsageError
 from stlgan.evaluate import evaluate_features, evaluate_policy
 from stlgan.formula import Formula, parse_file, to_string
 from stlgan.formula.semantics import satisfied
 from stlgan.formula.size import FormulaSize, formula_size
-from stlgan.nn.policy import load_policy
+from stlgan.nn.policy import LSTMPolicy, load_policy
 from stlgan.progress import Progress
 from stlgan.runs import resolve_policy_path
 from stlgan.train.adversarial import run_adversarial
@@ -195,9 +196,9 @@ def run_demo(
 
 
 def _draw(
-    system: Any,
-    demos: Any,
-    policy: Any,
+    system: System,
+    demos: Demonstrations,
+    policy: LSTMPolicy,
     figure: Path,
     learned: Formula,
     *,

@@ -303,7 +303,7 @@ def _apply(config: Mapping[str, Any], overrides: Sequence[tuple[str, Any]]) -> d
 
 def _command_line(spec: SweepSpec, config_path: Path, run_dir: Path, seed: int) -> tuple[str, ...]:
     output = run_dir / OUTPUT_FILE[spec.command] if spec.command in OUTPUT_FILE else run_dir
-    argv = [spec.command]
+    argv: list[str] = [spec.command]
     if spec.command == "train-policy":
         argv += ["--data", str(spec.data)]
     else:

@@ -41,6 +41,8 @@ from stlgan import runs
 from stlgan.config import AdversarialConfig, load_config
 from stlgan.config._base import Override
 from stlgan.config.defaults import command_config
+from stlgan.data import Demonstrations
+from stlgan.envs.base import System
 from stlgan.errors import ArtifactError, ConfigError, SchemaError
 from stlgan.progress import Progress
 from stlgan.runs import RunFolder
@@ -78,8 +80,8 @@ def load_adversarial_config(
 
 # ----------------------------------------------------------------------------- the entry point
 def run_adversarial(
-    system: Any,
-    demos: Any,
+    system: System,
+    demos: Demonstrations,
     run_dir: str | Path,
     *,
     config: AdversarialConfig | None = None,
@@ -176,7 +178,7 @@ def run_adversarial(
 
 def _settle_run(
     folder: RunFolder,
-    system: Any,
+    system: System,
     config: AdversarialConfig | None,
     seed: int,
     iterations: int | None,

@@ -19,6 +19,8 @@ import torch
 
 from stlgan.config import BCConfig
 from stlgan.config.limits import check_policy_training
+from stlgan.data import Demonstrations
+from stlgan.envs.base import System
 from stlgan.envs.rollout import policy_input_size, policy_inputs, split_states
 from stlgan.errors import SchemaError
 from stlgan.nn.policy import LSTMPolicy
@@ -26,8 +28,8 @@ from stlgan.progress import Progress, report
 
 
 def train_bc(
-    system: Any,
-    demos: Any,
+    system: System,
+    demos: Demonstrations,
     *,
     config: BCConfig | None = None,
     seed: int = 0,

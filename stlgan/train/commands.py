@@ -22,7 +22,7 @@ from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, load_co
 from stlgan.config.defaults import command_config
 from stlgan.data import Demonstrations, load_demonstrations
 from stlgan.envs import get_system
-from stlgan.envs.base import System
+from stlgan.envs.base import LearnedDynamicsSystem, System
 from stlgan.envs.rollout import split_states
 from stlgan.errors import ConfigError, SchemaError, UsageError
 from stlgan.formula import Formula, parse, parse_file
@@ -257,13 +257,13 @@ class DynamicsOptions:
         }
 
 
-def has_learned_dynamics(system: Any) -> bool:
+def has_learned_dynamics(system: System) -> bool:
     """Whether ``system`` rolls out through a learned model (the MuJoCo systems)."""
-    return hasattr(system, "fit_dynamics") and hasattr(system, "simulate_policy")
+    return isinstance(system, LearnedDynamicsSystem)
 
 
 def adversarial(
-    system: Any,
+    system: System,
     demos_path: str | Path,
     run_dir: str | Path,
     *,

@@ -21,6 +21,7 @@ import numpy as np
 
 from stlgan import runs
 from stlgan.artifacts import atomic_write_text
+from stlgan.envs.base import System
 from stlgan.envs.rollout import load_policy_for  # re-exported: the one policy-for-system check
 from stlgan.errors import ArtifactError, ConfigError
 from stlgan.formula import parse, to_string
@@ -35,7 +36,7 @@ RUN_KIND = "finetune"
 
 
 def finetune_policy(
-    system: Any,
+    system: System,
     policy: LSTMPolicy,
     objective: Objective,
     *,
@@ -71,7 +72,7 @@ def finetune_policy(
     )
 
 
-def policy_meta(system: Any, **extra: Any) -> dict[str, Any]:
+def policy_meta(system: System, **extra: Any) -> dict[str, Any]:
     """A policy file's metadata: the system, its state and control names, and ``extra``."""
     return {
         "system": system.name,
@@ -117,7 +118,7 @@ def run_objective_formula(run_dir: str | os.PathLike[str]) -> Any:
 
 
 def run_finetune(
-    system: Any,
+    system: System,
     source: str | os.PathLike[str],
     output: str | os.PathLike[str],
     *,

@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 import torch
 
+from stlgan.data import Demonstrations
 from stlgan.envs._gym import require_extra
+from stlgan.envs.base import System
 from stlgan.envs.mujoco import episode_lengths
 from stlgan.envs.mujoco_expert import EXPERT_SETTINGS, PPOExpert, make_env, new_ppo
 from stlgan.errors import SchemaError, StlganError
@@ -31,7 +33,7 @@ from stlgan.progress import Progress, report
 GAIL_TIMESTEPS = {"mujoco-pendulum": 60_000, "mujoco-reacher": 300_000}
 
 
-def demonstration_transitions(system: Any, demos: Any) -> dict[str, np.ndarray]:
+def demonstration_transitions(system: System, demos: Demonstrations) -> dict[str, np.ndarray]:
     """The demonstrations as flat observation transitions for imitation.
 
     Returns:
@@ -59,8 +61,8 @@ def demonstration_transitions(system: Any, demos: Any) -> dict[str, np.ndarray]:
 
 
 def train_gail(
-    system: Any,
-    demos: Any,
+    system: System,
+    demos: Demonstrations,
     *,
     timesteps: int | None = None,
     seed: int = 0,

@@ -41,6 +41,8 @@ import torch
 from stlgan import runs
 from stlgan.artifacts import atomic_write_json
 from stlgan.config import LearnedDynamicsConfig
+from stlgan.data import Demonstrations
+from stlgan.envs.base import LearnedDynamicsSystem, System
 from stlgan.errors import ArtifactError, StlganError
 from stlgan.evaluate import dtw_score
 from stlgan.nn.dynamics import Transitions, save_dynamics
@@ -186,8 +188,8 @@ class SimulatorSelection(Selection):
 
 
 def run_with_learned_dynamics(
-    system: Any,
-    demos: Any,
+    system: System,
+    demos: Demonstrations,
     run_dir: str | Path,
     *,
     config: AdversarialConfig | None = None,
@@ -224,7 +226,7 @@ def run_with_learned_dynamics(
         when ``selection_episodes > 0``), plus ``"dynamics"``: the fit metrics of every round, and
         ``"simulator_selection"``: each iteration's real-simulator DTW score and reward.
     """
-    if not hasattr(system, "fit_dynamics") or not hasattr(system, "simulate_policy"):
+    if not isinstance(system, LearnedDynamicsSystem):
         raise StlganError(f"system {system.name!r} has known dynamics; use the adversarial loop directly")
     run_path = Path(run_dir)
     if resume:
@@ -263,7 +265,12 @@ def run_with_learned_dynamics(
 
 
 def _select_in_simulator(
-    system: Any, demos: Any, run_path: Path, records: list[dict[str, Any]], n: int, simulation_seed: int
+    system: System,
+    demos: Demonstrations,
+    run_path: Path,
+    records: list[dict[str, Any]],
+    n: int,
+    simulation_seed: int,
 ) -> list[dict[str, Any]]:
     """Each iteration's real-simulator DTW score from the first states of ``n`` demonstrations.
 

@@ -29,6 +29,8 @@ import torch
 
 from stlgan.artifacts import atomic_write_text
 from stlgan.config import AdversarialConfig
+from stlgan.data import Demonstrations
+from stlgan.envs.base import LearnedDynamicsSystem, System
 from stlgan.envs.rollout import Starts, random_rollout, rollout, sample_starts, split_states
 from stlgan.errors import SignalError
 from stlgan.evaluate import dtw_score, evaluate_features
@@ -42,7 +44,7 @@ from stlgan.formula.semantics import robustness, satisfied
 from stlgan.formula.size import formula_size
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.objective import build_objective
-from stlgan.nn.policy import load_policy, save_policy
+from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
 from stlgan.progress import Progress, ProgressEvent, within
 from stlgan.runs import IterationMetrics, RunFolder
 from stlgan.train.inference import train_inference
@@ -121,8 +123,8 @@ class AdversarialLoop:
 
     def __init__(
         self,
-        system: Any,
-        demos: Any,
+        system: System,
+        demos: Demonstrations,
         folder: RunFolder,
         config: AdversarialConfig,
         *,
@@ -165,7 +167,7 @@ class AdversarialLoop:
         self.records: list[IterationMetrics] = []
         self.pool: list[np.ndarray] = []
         self.model: Any = None
-        self.policy: Any = None
+        self.policy: LSTMPolicy = None
         self.best_iteration: int | None = None
         self.best_restored: str | None = None
         self.selection_rows: list[dict[str, Any]] = []
@@ -192,7 +194,7 @@ class AdversarialLoop:
         for callback in self.callbacks:
             callback.on_run_start(self)
         system = self.system
-        if getattr(system, "fit_dynamics", None) is not None and system.dynamics is None:
+        if isinstance(system, LearnedDynamicsSystem) and system.dynamics is None:
             # Unknown dynamics (the MuJoCo systems) and no callback fitted them: learn them from
             # the demonstrations, deterministically from the seed (the same model on resume).
             system.fit_dynamics(self.demos, seed=self.seeds(Purpose.DYNAMICS_FIT, 0))
@@ -408,13 +410,13 @@ class AdversarialLoop:
         summary["size_after"] = formula_size(formula).as_dict()
         return formula, text, summary
 
-    def _score(self, policy: Any) -> tuple[float, dict[str, Any]]:
+    def _score(self, policy: LSTMPolicy) -> tuple[float, dict[str, Any]]:
         """The policy's DTW score from the expert's starts, and its success against the true formula."""
         system = self.system
         policy_ag, policy_feats = _policy_rollouts(system, policy, self.expert_starts)
         score = dtw_score(policy_ag, self.expert_ag)
         truth: dict[str, Any] = {}
-        true_formula = getattr(system, "true_formula", None)
+        true_formula = system.true_formula
         if true_formula is not None:
             summary = evaluate_features(system, true_formula, policy_feats, self.expert_env)
             truth["success_rate"] = summary["success_rate"]
@@ -459,13 +461,13 @@ class AdversarialLoop:
         }
 
 
-def _own_system(system: Any) -> Any:
+def _own_system(system: System) -> System:
     """``system``, or for a system with learned dynamics a copy with its own copy of the model.
 
     The loop fits and refits the dynamics model; working on a copy keeps the caller's system
     (and any model it carries) as it was.
     """
-    if getattr(system, "fit_dynamics", None) is None:
+    if not isinstance(system, LearnedDynamicsSystem):
         return system
     own = copy.copy(system)
     own.dynamics = copy.deepcopy(system.dynamics)
@@ -477,7 +479,7 @@ def _parse_rules(rules: Sequence[str]) -> list[Any]:
     return [parse(text, source=f"rule {i + 1}") for i, text in enumerate(rules)]
 
 
-def _policy_rollouts(system: Any, policy: Any, starts: Starts) -> tuple[np.ndarray, np.ndarray]:
+def _policy_rollouts(system: System, policy: LSTMPolicy, starts: Starts) -> tuple[np.ndarray, np.ndarray]:
     with torch.no_grad():
         x_ag, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
     return x_ag.double().numpy(), feats.double().numpy()

@@ -40,6 +40,7 @@ from torch import nn
 
 from stlgan.config import PolicyConfig
 from stlgan.config.limits import check_policy_training
+from stlgan.envs.base import System
 from stlgan.envs.rollout import (
     Starts,
     policy_input_size,
@@ -116,7 +117,7 @@ def policy_loss(
 
 
 def new_policy(
-    system: Any, config: PolicyConfig, rng: np.random.Generator, states: np.ndarray | None = None
+    system: System, config: PolicyConfig, rng: np.random.Generator, states: np.ndarray | None = None
 ) -> LSTMPolicy:
     """A fresh policy for ``system`` whose input scaling fits the policy inputs of ``states``
     ``[..., n_a + n_e]``.
@@ -139,7 +140,7 @@ def new_policy(
     return policy
 
 
-def _control_effort(actions: torch.Tensor, system: Any) -> torch.Tensor:
+def _control_effort(actions: torch.Tensor, system: System) -> torch.Tensor:
     """``mean_{j,t} Σ_i (u_i / ū_i)²`` with ``ū_i = max(|low_i|, |high_i|)`` (unit-free)."""
     scale = np.maximum(np.abs(system.control_low), np.abs(system.control_high))
     scale = torch.as_tensor(scale, dtype=actions.dtype, device=actions.device)
@@ -148,7 +149,7 @@ def _control_effort(actions: torch.Tensor, system: Any) -> torch.Tensor:
 
 def _score(
     objective: Objective,
-    system: Any,
+    system: System,
     policy: LSTMPolicy,
     starts: Starts,
     expert: ExpertTargets | None = None,
@@ -173,7 +174,7 @@ def _score(
 
 
 def train_policy(
-    system: Any,
+    system: System,
     objective: Objective,
     *,
     config: PolicyConfig | None = None,
@@ -240,7 +241,7 @@ def train_policy(
 
 
 def _train(
-    system: Any,
+    system: System,
     objective: Objective,
     config: PolicyConfig,
     policy: LSTMPolicy,

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from stlgan.envs import describe_systems, get_system, list_systems, simulate
-from stlgan.envs.base import System, check_count
+from stlgan.envs.base import LearnedDynamicsSystem, MixedDataSystem, System, check_count
 from stlgan.errors import SchemaError, StlganError
 
 CASE_STUDIES = ("navigation", "navigation-ood", "driving")
@@ -80,3 +80,28 @@ def test_env_from_demos_checks_the_system(rng):
     np.testing.assert_array_equal(driving.agent_initial_from_demos(demos), demos.states[:, 0, :2])
     with pytest.raises(SchemaError, match="expects"):
         navigation.env_from_demos(demos)
+
+
+def test_optional_capabilities_are_named_by_protocols():
+    """Learned dynamics and mixed data sets are capabilities a system has by having the methods."""
+    learned = {name for name in list_systems() if isinstance(get_system(name), LearnedDynamicsSystem)}
+    mixed = {name for name in list_systems() if isinstance(get_system(name), MixedDataSystem)}
+    assert learned == {"mujoco-pendulum", "mujoco-reacher"}
+    assert mixed == {"driving"}
+
+    class Simulated(System):  # a user's own system gains the capability without a base class
+        dynamics = None
+
+        def fit_dynamics(self, demos, *, epochs=1, seed=0, extra=None):
+            return {}
+
+        def simulate_policy(self, policy, n, seed, progress=None, initial_observations=None):
+            raise NotImplementedError
+
+        def evaluate_in_simulator(self, policy, n, seed):
+            raise NotImplementedError
+
+        def observations(self, demos):
+            raise NotImplementedError
+
+    assert isinstance(Simulated(), LearnedDynamicsSystem) and not isinstance(System(), LearnedDynamicsSystem)

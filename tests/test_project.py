@@ -28,11 +28,20 @@ def test_readme_opens_with_two_setup_commands_from_a_fresh_venv():
         assert command.startswith(fresh_venv)
 
 
-def test_ci_runs_exactly_the_readme_test_command():
+def test_ci_runs_exactly_the_readme_test_command_then_the_type_check():
     test_command = _readme_commands()[1].split(" && ")[-1]
     ci_lines = [line.strip() for line in (ROOT / ".ci" / "run").read_text().splitlines()]
+    ci_lines = [line for line in ci_lines if line and not line.startswith("#")]
     assert test_command in ci_lines, f"{test_command!r} is not a line of .ci/run"
-    assert ci_lines[-1] == test_command, ".ci/run must end with the README's test command"
+    after = ci_lines[ci_lines.index(test_command) + 1 :]
+    assert after == ["python -m mypy"], ".ci/run must end with the README's test command, then mypy"
+
+
+def test_mypy_checks_the_package_and_the_formula_half_strictly():
+    mypy = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
+    assert mypy["files"] == ["stlgan"]
+    (formula,) = [o for o in mypy["overrides"] if "stlgan.formula.*" in o["module"]]
+    assert formula["disallow_untyped_defs"] and formula["disallow_any_generics"] and formula["warn_return_any"]
 
 
 def test_every_subpackage_is_listed_for_installation():

@@ -304,7 +304,8 @@ def evaluate_policy_file(
 
     policy, meta, resolved = load_policy_for(policy_path, system)
     note_input(resolved)  # an -o naming it is refused
-    judged, source = None, "ground truth"
+    judged: Formula | None = None
+    source: str | None = "ground truth"
     if formula_path is not None:
         note_input(formula_path)
         judged, source = parse_file(str(formula_path)), str(formula_path)

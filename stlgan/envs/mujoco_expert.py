@@ -355,7 +355,7 @@ def run_episodes(
     for t in range(horizon):
         u = np.asarray(act(observations[:, t], t), dtype=np.float64).reshape(n, m)
         observations[:, t + 1] = observations[:, t]
-        for i in np.flatnonzero(alive):
+        for i in np.flatnonzero(alive).tolist():
             obs, reward, terminated, _, _ = envs[i].step(u[i].astype(np.float32))
             observations[i, t + 1] = obs
             actions[i, t] = u[i]

@@ -106,7 +106,7 @@ def _columns(feature_names: Sequence[str], wanted: Sequence[str], what: str) -> 
 
 def build_objective(
     system: FeatureSource,
-    models: Sequence[nn.Module] = (),
+    models: Sequence[InferenceModel] = (),
     formulas: Sequence[Formula] = (),
     rules: Sequence[Formula] = (),
 ) -> Objective:
@@ -127,11 +127,11 @@ def build_objective(
     labels: list[str] = []
     is_rule: list[bool] = []
     for model in models:
-        model_names = tuple(getattr(model, "feature_names", names))
+        model_names = tuple(model.feature_names)
         model_columns = _columns(names, model_names, "the inference model")
         # A model with frozen rules enters as its network plus each rule, so that the hinge
         # pulls on every part that fails rather than only on the current minimum.
-        model_rules = list(getattr(model, "rules", ()))
+        model_rules = list(model.rules)
         parts: list[tuple[nn.Module, str, bool]] = [
             (NetworkPart(model), "model", False) if model_rules else (model, "model", False)
         ]

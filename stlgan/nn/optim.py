@@ -38,8 +38,10 @@ class Adam:
         betas: tuple[float, float] = (0.9, 0.999),
         eps: float = 1e-8,
     ) -> None:
-        items = list(params)
-        raw_groups = items if items and isinstance(items[0], dict) else [{"params": items}]
+        items: list[Any] = list(params)
+        raw_groups: list[dict[str, Any]] = (
+            items if items and isinstance(items[0], dict) else [{"params": items}]
+        )
         self.betas = (float(betas[0]), float(betas[1]))
         self.eps = float(eps)
         self.param_groups: list[dict[str, Any]] = []

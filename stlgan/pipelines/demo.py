@@ -170,7 +170,9 @@ def run_demo(
     ours = evaluate_policy(system, policy, n=n_ours, seed=seed + 1)
     expert_demos = system.expert(n_expert, np.random.default_rng(seed + 2))
     fresh = np.asarray(expert_demos.features, dtype=np.float64)
-    expert = evaluate_features(system, system.true_formula, fresh)
+    truth = system.true_formula
+    assert truth is not None  # the demo's system has a ground truth
+    expert = evaluate_features(system, truth, fresh)
     learned = parse_file(str(run_dir / "best" / "formula.stl"))
     announce(4, STAGES, "drawing the figure")
     figure = out / f"{DEMO_SYSTEM}.png"
@@ -180,9 +182,9 @@ def run_demo(
     return DemoResult(
         system=DEMO_SYSTEM,
         learned=learned,
-        truth=system.true_formula,
+        truth=truth,
         learned_size=formula_size(learned),
-        true_size=formula_size(system.true_formula),
+        true_size=formula_size(truth),
         expert_acceptance=float(satisfied(learned, fresh, expert_demos.feature_names).mean()),
         policy_success_rate=ours["success_rate"],
         expert_success_rate=expert["success_rate"],

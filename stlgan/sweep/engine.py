@@ -98,7 +98,7 @@ def run_sweep(
                     if tried is not None and tried.get("fingerprint") == trial.fingerprint:
                         record = {**tried, **record, "argv": tried.get("argv", record["argv"])}
                 atomic_write_json(trial.record_path, record)
-            kind = "finished" if record["status"] == "ok" else "failed"
+            kind: Literal["finished", "failed"] = "finished" if record["status"] == "ok" else "failed"
             message = record.get("error", "")
             if kind == "finished" and record.get("reused_command"):
                 message = "its command had finished: follow-ups only"

@@ -165,7 +165,7 @@ def _score(
         _, actions, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
         per_conjunct = objective(feats)
         rob = per_conjunct.min(dim=0).values
-        key = (float((rob > 0).float().mean()), float(rob.mean()))
+        key: tuple[float, ...] = (float((rob > 0).float().mean()), float(rob.mean()))
         if expert is not None:
             loss = policy_loss(per_conjunct, "expert", 0.0, expert=expert)
             loss = loss + control_weight * _control_effort(actions, system)
@@ -257,7 +257,8 @@ def _train(
     optimiser = Adam(policy.parameters(), lr=config.lr)  # torch.optim.Adam's update, no start-up
     validation = sample_starts(system, config.eval_size, rng, env_pool)
     weights = objective.weights(config.rule_weight).to(device)
-    best_state, best_key, best_step = None, (-math.inf,) * 3, 0
+    best_key: tuple[float, ...] = (-math.inf,) * 3
+    best_state, best_step = None, 0
     loss_value = float("nan")
     rob_mean = float("nan")
     for step in range(1, config.steps + 1):

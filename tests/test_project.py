@@ -41,7 +41,13 @@ def test_mypy_checks_the_package_and_the_formula_half_strictly():
     mypy = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["mypy"]
     assert mypy["files"] == ["stlgan"]
     (formula,) = [o for o in mypy["overrides"] if "stlgan.formula.*" in o["module"]]
-    assert formula["disallow_untyped_defs"] and formula["disallow_any_generics"] and formula["warn_return_any"]
+    for flag in (
+        "disallow_untyped_defs",
+        "disallow_any_generics",
+        "warn_return_any",
+        "disallow_untyped_calls",
+    ):
+        assert formula[flag] is True, flag
 
 
 def test_every_subpackage_is_listed_for_installation():

@@ -35,6 +35,7 @@ from pydantic import Field
 
 from stlgan.config._base import ConfigModel, Model, Override, load_config, read_yaml_mapping
 from stlgan.config.limits import MAX_EPOCHS, MAX_ITERATIONS, MAX_ROLLOUTS
+from stlgan.config.training import AdversarialConfig, BCConfig, PolicyConfig
 from stlgan.errors import ConfigError
 
 __all__ = [
@@ -65,8 +66,6 @@ class DynamicsDefaults(ConfigModel):
 
 
 def _command_models() -> dict[str, type[ConfigModel]]:
-    from stlgan.config.training import AdversarialConfig, BCConfig, PolicyConfig
-
     return {
         "adversarial": AdversarialConfig,
         "finetune": PolicyConfig,

@@ -17,6 +17,7 @@ from lark import Lark
 
 from stlgan.errors import StlganError
 from stlgan.formula.syntax_errors import shorten
+from stlgan.formula.tables import load_parser
 
 __all__ = ["grammar_text", "lark_parser", "signal_name_problem"]
 
@@ -62,8 +63,6 @@ def lark_parser() -> Lark:
     load) when they match the grammar and the installed lark; otherwise lark builds them from the
     grammar.
     """
-    from stlgan.formula.tables import load_parser
-
     return load_parser(grammar_text())
 
 

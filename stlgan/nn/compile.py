@@ -59,6 +59,7 @@ from stlgan.errors import EvaluationError, SchemaError, SignalError
 from stlgan.formula import ir
 from stlgan.formula.ast import Always, Eventually, Formula, Until
 from stlgan.formula.edit import negation_normal_form
+from stlgan.formula.semantics import check_defined, robustness
 from stlgan.nn.smooth import DEFAULT_BETA, binary_softmax_max, minimum_beta_h, sliding_windows
 
 __all__ = ["CompiledFormula", "compile_formula"]
@@ -229,8 +230,6 @@ class CompiledFormula(nn.Module):
 
     def _check_defined(self, length: int) -> None:
         """Raise EvaluationError (the exact monitor's message) if t = 0 needs a window past the end."""
-        from stlgan.formula.semantics import check_defined  # numpy only
-
         check_defined(self.formula, length)
 
     def _defined_steps(self, length: int) -> np.ndarray:
@@ -241,8 +240,6 @@ class CompiledFormula(nn.Module):
         """
         cached = self._definedness.get(length)
         if cached is None:
-            from stlgan.formula.semantics import robustness  # numpy only; also raises the error
-
             zeros = np.zeros((1, length, len(self.feature_names)))
             cached = ~np.isnan(robustness(self.formula, zeros, self.feature_names, trace=True)[0])
             self._definedness[length] = cached

@@ -3,13 +3,17 @@
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stlgan.errors import StlganError
+from stlgan import runs
+from stlgan.errors import ArtifactError, StlganError
+from stlgan.formula import parse
+from stlgan.formula.size import formula_size
 from stlgan.plots.figure import EXPERT_COLOUR, POLICY_COLOUR, check_figure_path, finish, pyplot, save
 
 __all__ = [
@@ -68,9 +72,6 @@ def plot_sweep_curves(curves: dict[str, dict[str, list[list[float]]]], path: str
 
 def count_conjuncts(text: str) -> int:
     """Top-level conjuncts of a formula written as text (:func:`stlgan.formula.size.formula_size`)."""
-    from stlgan.formula import parse
-    from stlgan.formula.size import formula_size
-
     return formula_size(parse(text)).conjuncts
 
 
@@ -101,9 +102,6 @@ def run_figure(run_dir: str | os.PathLike[str], *, title: str | None = None) -> 
     Raises:
         ArtifactError: ``run_dir`` is not an adversarial run folder, or no iteration is complete.
     """
-    from stlgan import runs
-    from stlgan.errors import ArtifactError
-
     info = runs.read_run(run_dir)
     if info.get("kind") != "adversarial":
         raise ArtifactError(
@@ -200,9 +198,6 @@ SELECTION_NOTES = {
 
 def _best_iteration(run_dir: Path) -> int | None:
     """The iteration ``best/`` holds, from ``best/best.json`` (None when absent or unreadable)."""
-    import json
-
-    from stlgan import runs
 
     try:
         value = json.loads((run_dir / runs.BEST_DIR / runs.BEST_FILE).read_text(encoding="utf-8"))[

@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 
 from stlgan.errors import StlganError
+from stlgan.formula import to_string
+from stlgan.formula.ast import Always, And, Predicate
 from stlgan.plots.figure import (
     EXPERT_COLOUR,
     NEGATIVE_COLOUR,
@@ -86,8 +88,6 @@ def upper_bounds(formula: Any, signal: str) -> list[tuple[int, int, float, str]]
     conjunction under the ``G``, give ``(a, b, u / c, text)``. An unbounded ``G`` gives
     ``b = -1``: to the end of the episode.
     """
-    from stlgan.formula import to_string
-    from stlgan.formula.ast import Always, And, Predicate
 
     def conjuncts(node: Any) -> list[Any]:
         if isinstance(node, And):
@@ -190,7 +190,7 @@ def demonstrations_figure(
 def _plane_figure(plt: Any, demos: Any, system: Any, rows: dict[str, np.ndarray], policy_states: Any) -> Any:
     """One panel per episode: the agent's path among the goal and obstacle discs (x, y columns of
     the agent state; regions ``(goal, goal, obstacle)`` centres from the environment state)."""
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle  # the optional plot extra
 
     radius = system.params()["radius"]
     index = np.concatenate(list(rows.values()))

@@ -10,6 +10,8 @@ from typing import Any
 
 from stlgan.artifacts import atomic_open
 from stlgan.errors import StlganError
+from stlgan.formula import to_string
+from stlgan.formula.ast import And
 
 __all__ = [
     "EXPERT_COLOUR",
@@ -35,12 +37,12 @@ NEGATIVE_COLOUR = "tab:purple"
 
 def pyplot() -> Any:
     """matplotlib.pyplot on the Agg backend (no display needed); a clear error without matplotlib."""
-    try:
+    try:  # the optional plot extra, loaded only to draw
         import matplotlib
     except ImportError as exc:
         raise StlganError("plotting needs matplotlib: pip install stlgan[plot]") from exc
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # after choosing the backend
 
     return plt
 
@@ -80,9 +82,6 @@ MAX_FORMULA_LINES = 8
 
 def formula_lines(formula: Any, width: int) -> list[str]:
     """The formula in unicode, wrapped between top-level conjuncts into lines of ~``width`` characters."""
-    from stlgan.formula import to_string
-    from stlgan.formula.ast import And
-
     parts = (
         [to_string(p, "unicode") for p in formula.operands]
         if isinstance(formula, And)

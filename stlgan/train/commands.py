@@ -19,7 +19,7 @@ import numpy as np
 
 from stlgan.artifacts import check_output_target, note_input
 from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, load_config
-from stlgan.config.defaults import command_config
+from stlgan.config.defaults import DynamicsDefaults, command_config
 from stlgan.data import Demonstrations, load_demonstrations
 from stlgan.envs import get_system
 from stlgan.envs.base import LearnedDynamicsSystem, System
@@ -242,8 +242,6 @@ class DynamicsOptions:
     def with_defaults(self, system: str) -> DynamicsOptions:
         """These options, with the ones not given taken from ``system``'s ``learned-dynamics``
         defaults (:mod:`stlgan.config.defaults`): a flag wins over the system's default."""
-        from stlgan.config.defaults import DynamicsDefaults, command_config
-
         base = command_config("learned-dynamics", system, None, model=DynamicsDefaults)
         given = {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
         return DynamicsOptions(**{**base.to_dict(), **given})

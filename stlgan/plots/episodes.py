@@ -14,13 +14,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from stlgan.errors import StlganError
 from stlgan.formula import to_string
-from stlgan.formula.ast import Always, And, Predicate
+from stlgan.formula.ast import Always, And, Formula, Predicate
 from stlgan.plots.figure import (
     EXPERT_COLOUR,
     NEGATIVE_COLOUR,
@@ -32,6 +32,10 @@ from stlgan.plots.figure import (
     pyplot,
     save,
 )
+
+if TYPE_CHECKING:  # types only: drawing needs neither torch nor the systems
+    from stlgan.data import Demonstrations
+    from stlgan.envs.base import System
 
 __all__ = [
     "LABEL_CHOICES",
@@ -46,7 +50,7 @@ LABEL_CHOICES = ("positive", "negative", "all")
 
 
 def select_episodes(
-    demos: Any, n: int, situations: dict[str, np.ndarray] | None = None, which: str = "positive"
+    demos: Demonstrations, n: int, situations: dict[str, np.ndarray] | None = None, which: str = "positive"
 ) -> dict[str, np.ndarray]:
     """Row indices to plot: the first ``n`` episodes of kind ``which`` per situation.
 
@@ -80,7 +84,7 @@ def _both_classes(labels: np.ndarray, mask: np.ndarray, n: int) -> np.ndarray:
     return np.concatenate([positives[:n_pos], negatives[:n_neg]])
 
 
-def upper_bounds(formula: Any, signal: str) -> list[tuple[int, int, float, str]]:
+def upper_bounds(formula: Formula, signal: str) -> list[tuple[int, int, float, str]]:
     """The upper bounds on ``signal`` that ``formula`` imposes at every step of a window.
 
     Conjuncts reached from the top through ``&`` only (a bound inside ``|``, ``->`` or ``!`` does
@@ -112,8 +116,8 @@ def upper_bounds(formula: Any, signal: str) -> list[tuple[int, int, float, str]]
 
 
 def plot_demonstrations(
-    demos: Any,
-    system: Any,
+    demos: Demonstrations,
+    system: System,
     path: str | os.PathLike[str],
     *,
     n: int = 4,
@@ -121,7 +125,7 @@ def plot_demonstrations(
     rows: dict[str, np.ndarray] | None = None,
     title: str | None = None,
     summary: str | None = None,
-    formula: Any = None,
+    formula: Formula | None = None,
     formula_label: str = "formula",
 ) -> Path:
     """Draw :func:`demonstrations_figure` and save it atomically to ``path`` (``.png``, ``.pdf``, ``.svg``).
@@ -145,15 +149,15 @@ def plot_demonstrations(
 
 
 def demonstrations_figure(
-    demos: Any,
-    system: Any,
+    demos: Demonstrations,
+    system: System,
     *,
     n: int = 4,
     policy_states: np.ndarray | None = None,
     rows: dict[str, np.ndarray] | None = None,
     title: str | None = None,
     summary: str | None = None,
-    formula: Any = None,
+    formula: Formula | None = None,
     formula_label: str = "formula",
 ) -> Any:
     """The matplotlib figure of episodes of ``demos`` (and optionally a policy's rollouts).
@@ -187,7 +191,9 @@ def demonstrations_figure(
     return fig
 
 
-def _plane_figure(plt: Any, demos: Any, system: Any, rows: dict[str, np.ndarray], policy_states: Any) -> Any:
+def _plane_figure(
+    plt: Any, demos: Demonstrations, system: System, rows: dict[str, np.ndarray], policy_states: Any
+) -> Any:
     """One panel per episode: the agent's path among the goal and obstacle discs (x, y columns of
     the agent state; regions ``(goal, goal, obstacle)`` centres from the environment state)."""
     from matplotlib.patches import Circle  # the optional plot extra
@@ -255,11 +261,11 @@ def _curve(
 
 def _road_figure(
     plt: Any,
-    demos: Any,
-    system: Any,
+    demos: Demonstrations,
+    system: System,
     rows: dict[str, np.ndarray],
     policy_states: Any,
-    formula: Any = None,
+    formula: Formula | None = None,
 ) -> Any:
     """One row per situation: positions (left) and speeds (right) over time."""
     crosswalk = system.params()["crosswalk"]
@@ -310,7 +316,7 @@ def _road_figure(
     return fig
 
 
-def _features_figure(plt: Any, demos: Any, rows: dict[str, np.ndarray]) -> Any:
+def _features_figure(plt: Any, demos: Demonstrations, rows: dict[str, np.ndarray]) -> Any:
     index = np.concatenate(list(rows.values()))
     names = demos.feature_names
     fig, axes = plt.subplots(len(names), 1, figsize=(7.0, 1.8 * len(names)), squeeze=False, sharex=True)

@@ -11,7 +11,7 @@ from typing import Any
 from stlgan.artifacts import atomic_open
 from stlgan.errors import StlganError
 from stlgan.formula import to_string
-from stlgan.formula.ast import And
+from stlgan.formula.ast import And, Formula
 
 __all__ = [
     "EXPERT_COLOUR",
@@ -80,7 +80,7 @@ def grid_shape(panels: int, max_cols: int = 4) -> tuple[int, int]:
 MAX_FORMULA_LINES = 8
 
 
-def formula_lines(formula: Any, width: int) -> list[str]:
+def formula_lines(formula: Formula, width: int) -> list[str]:
     """The formula in unicode, wrapped between top-level conjuncts into lines of ~``width`` characters."""
     parts = (
         [to_string(p, "unicode") for p in formula.operands]
@@ -103,7 +103,7 @@ def formula_lines(formula: Any, width: int) -> list[str]:
 
 
 def finish(
-    fig: Any, title: str | None, summary: str | None, formula: Any, formula_label: str = "formula"
+    fig: Any, title: str | None, summary: str | None, formula: Formula | None, formula_label: str = "formula"
 ) -> None:
     """Title and summary above the panels, the wrapped formula below; panels laid out in between."""
     width_in, height_in = fig.get_size_inches()

@@ -187,16 +187,21 @@ class System:
             SchemaError: the demonstrations have no states, or their state names are not this
                 system's.
         """
-        self._check_states(demos)
-        return np.asarray(demos.states[:, :, self.n_agent :], dtype=np.float64)
+        return np.asarray(self.states_from_demos(demos)[:, :, self.n_agent :], dtype=np.float64)
 
     def agent_initial_from_demos(self, demos: Demonstrations) -> np.ndarray:
         """The initial agent states ``[N, n_a]`` stored in a demonstrations set."""
-        self._check_states(demos)
-        return np.asarray(demos.states[:, 0, : self.n_agent], dtype=np.float64)
+        return np.asarray(self.states_from_demos(demos)[:, 0, : self.n_agent], dtype=np.float64)
 
-    def _check_states(self, demos: Demonstrations) -> None:
-        if demos.states is None or demos.state_names is None:
+    def states_from_demos(self, demos: Demonstrations) -> np.ndarray:
+        """The states ``[N, T+1, n_a + n_e]`` stored in a demonstrations set, checked to be this
+        system's (names and horizon).
+
+        Raises:
+            SchemaError: the demonstrations have no states, or states or horizon of another system.
+        """
+        states = demos.states
+        if states is None or demos.state_names is None:
             raise SchemaError(
                 f"the demonstrations carry no states; system {self.name!r} needs states named "
                 f"{list(self.state_names)} to take initial states and environments from them"
@@ -210,6 +215,7 @@ class System:
             raise SchemaError(
                 f"the demonstrations have horizon {demos.horizon}, system {self.name!r} has {self.horizon}"
             )
+        return states
 
     def make_demonstrations(
         self,
@@ -244,28 +250,28 @@ class System:
 
 
 # -------------------------------------------------------------------- optional capabilities
-# A system has these when it has the methods (``isinstance(system, LearnedDynamicsSystem)``), so
-# a user's own system gains a capability by implementing it, without a base class to inherit.
-
-
-@runtime_checkable
-class LearnedDynamicsSystem(Protocol):
+class LearnedDynamicsSystem(System):
     """A system whose dynamics are learned and whose policies run in a real simulator (the
-    MuJoCo systems, :class:`stlgan.envs.mujoco.MujocoSystem`).
+    MuJoCo systems, :class:`stlgan.envs.mujoco.MujocoSystem`); test with ``isinstance``.
 
-    :meth:`System.step` runs :attr:`dynamics`, a model fitted on recorded transitions; the loop
-    fits it before training (and may refit it on the policy's real rollouts), and policies are
-    judged by what they do in the simulator.
+    :meth:`System.step` runs :attr:`dynamics`, a model fitted on recorded transitions: the
+    adversarial loop fits it before training (and may refit it on the policy's real rollouts),
+    and policies are judged by what they do in the simulator. A subclass (not a protocol): the
+    loop needs everything a :class:`System` has as well.
     """
 
     #: the fitted model of the agent dynamics, or None before the first fit
-    dynamics: DynamicsModel | None
+    dynamics: DynamicsModel | None = None
+
+    def transitions(self, demos: Demonstrations) -> Transitions:
+        """The agent-state transitions recorded in ``demos`` (what the dynamics are fitted on)."""
+        raise NotImplementedError
 
     def fit_dynamics(
-        self, demos: Demonstrations, *, epochs: int = ..., seed: int = ..., extra: Transitions | None = ...
+        self, demos: Demonstrations, *, epochs: int = 30, seed: int = 0, extra: Transitions | None = None
     ) -> dict[str, float]:
         """Fit (or refine) :attr:`dynamics` on ``demos``' transitions (plus ``extra``); its metrics."""
-        ...
+        raise NotImplementedError
 
     def simulate_policy(
         self,
@@ -276,17 +282,21 @@ class LearnedDynamicsSystem(Protocol):
         initial_observations: np.ndarray | None = None,
     ) -> tuple[Episodes, np.ndarray, np.ndarray]:
         """``(episodes, x_ag [n, T+1, n_a], x_env [n, T+1, n_e])`` of ``policy`` in the simulator."""
-        ...
+        raise NotImplementedError
 
     def evaluate_in_simulator(
         self, policy: LSTMPolicy, n: int, seed: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(rewards [n], features [n, T+1, D], env_traj [n, T+1, n_e])`` in the simulator."""
-        ...
+        raise NotImplementedError
 
     def observations(self, demos: Demonstrations) -> np.ndarray:
         """The simulator's observations ``[N, T+1, obs_dim]`` behind ``demos``' states."""
-        ...
+        raise NotImplementedError
+
+
+# A system has this one when it has the method (``isinstance(system, MixedDataSystem)``): a
+# user's own system gains it by implementing ``dataset``, with no base class to inherit.
 
 
 @runtime_checkable

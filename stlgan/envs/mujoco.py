@@ -36,7 +36,7 @@ import torch
 
 from stlgan.data import Demonstrations
 from stlgan.envs._gym import GYM_IDS
-from stlgan.envs.base import System, check_count
+from stlgan.envs.base import LearnedDynamicsSystem, check_count
 from stlgan.envs.mujoco_expert import Episodes, expert_episodes, run_episodes
 from stlgan.envs.mujoco_expert_cache import get_expert
 from stlgan.errors import SchemaError, StlganError
@@ -51,7 +51,7 @@ HORIZON = 50
 REACHER_LINKS = (0.1, 0.11)
 
 
-class MujocoSystem(System):
+class MujocoSystem(LearnedDynamicsSystem):
     """A MuJoCo task with learned dynamics: base of :class:`PendulumSystem` and :class:`ReacherSystem`.
 
     Args:
@@ -83,8 +83,7 @@ class MujocoSystem(System):
 
     def observations(self, demos: Demonstrations) -> np.ndarray:
         """The gymnasium observations ``[N, T+1, obs_dim]`` of this system's demonstrations."""
-        self._check_states(demos)
-        return np.asarray(demos.states, dtype=np.float64)
+        return np.asarray(self.states_from_demos(demos), dtype=np.float64)
 
     # ---------------------------------------------------------------- learned dynamics
     def step(self, x_ag: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
@@ -105,9 +104,9 @@ class MujocoSystem(System):
         padding after an early termination, recorded in ``meta["lengths"]``, is skipped)."""
         if demos.actions is None:
             raise SchemaError(f"fitting the {self.name} dynamics needs demonstrations with actions")
-        self._check_states(demos)
+        states = self.states_from_demos(demos)
         return Transitions.from_trajectories(
-            demos.states[:, :, : self.n_agent], demos.actions, episode_lengths(demos)
+            states[:, :, : self.n_agent], demos.actions, episode_lengths(demos)
         )
 
     def fit_dynamics(
@@ -351,8 +350,8 @@ class ReacherSystem(MujocoSystem):
         body positions computed before the last integration; the rebuilt ``d`` is the exact one,
         at most ~0.005 away.)
         """
-        self._check_states(demos)
-        x_ag, x_env = demos.states[..., : self.n_agent], demos.states[..., self.n_agent :]
+        states = self.states_from_demos(demos)
+        x_ag, x_env = states[..., : self.n_agent], states[..., self.n_agent :]
         names = list(demos.feature_names)
         d = demos.features[..., [names.index("d_x"), names.index("d_y")]]
         zeros = np.zeros(x_ag.shape[:-1] + (1,))

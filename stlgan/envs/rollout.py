@@ -178,10 +178,10 @@ def split_states(system: System, demos: Demonstrations) -> tuple[np.ndarray, np.
 
     Raises:
         SchemaError: the file has no states, or states or horizon of another system
-            (checked by :meth:`stlgan.envs.base.System.env_from_demos`).
+            (checked by :meth:`stlgan.envs.base.System.states_from_demos`).
     """
-    env = system.env_from_demos(demos)
-    return np.asarray(demos.states[:, :, : system.n_agent], dtype=np.float64), env
+    states = system.states_from_demos(demos)
+    return np.asarray(states[:, :, : system.n_agent], dtype=np.float64), system.env_from_demos(demos)
 
 
 def sample_starts(

@@ -137,7 +137,10 @@ def build_objective(
         ]
         # A model's rules weigh as much as its network: they may be earlier iterations'
         # learned formulas; requirements come in as ``rules`` (and the loop flags its config's).
-        parts += [(rule, to_string(rule.formula), False) for rule in model_rules]
+        parts += [
+            (rule, to_string(formula), False)
+            for rule, formula in zip(model_rules, model.rule_formulas, strict=True)
+        ]
         for module, label, flag in parts:
             conjuncts.append(module)
             columns.append(model_columns)

@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -85,8 +86,8 @@ class LSTMPolicy(nn.Module):
     def __init__(
         self,
         n_inputs: int,
-        low: Sequence[float],
-        high: Sequence[float],
+        low: Sequence[float] | np.ndarray,
+        high: Sequence[float] | np.ndarray,
         *,
         hidden_size: int = 64,
         num_layers: int = 3,

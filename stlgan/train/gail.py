@@ -23,7 +23,7 @@ import torch
 
 from stlgan.data import Demonstrations
 from stlgan.envs._gym import require_extra
-from stlgan.envs.base import System
+from stlgan.envs.base import LearnedDynamicsSystem, System
 from stlgan.envs.mujoco import episode_lengths
 from stlgan.envs.mujoco_expert import EXPERT_SETTINGS, PPOExpert, make_env, new_ppo
 from stlgan.errors import SchemaError, StlganError
@@ -33,7 +33,7 @@ from stlgan.progress import Progress, report
 GAIL_TIMESTEPS = {"mujoco-pendulum": 60_000, "mujoco-reacher": 300_000}
 
 
-def demonstration_transitions(system: System, demos: Demonstrations) -> dict[str, np.ndarray]:
+def demonstration_transitions(system: LearnedDynamicsSystem, demos: Demonstrations) -> dict[str, np.ndarray]:
     """The demonstrations as flat observation transitions for imitation.
 
     Returns:
@@ -46,8 +46,7 @@ def demonstration_transitions(system: System, demos: Demonstrations) -> dict[str
     """
     if demos.actions is None:
         raise SchemaError("GAIL needs demonstrations with actions")
-    system._check_states(demos)
-    obs = system.observations(demos)
+    obs = system.observations(demos)  # checks the states are this system's
     horizon = demos.horizon
     lengths = episode_lengths(demos)
     keep = np.arange(horizon)[None, :] < lengths[:, None]
@@ -91,7 +90,7 @@ def train_gail(
     from imitation.util.networks import RunningNorm
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    if system.name not in EXPERT_SETTINGS:
+    if system.name not in EXPERT_SETTINGS or not isinstance(system, LearnedDynamicsSystem):
         raise StlganError(f"GAIL runs on the MuJoCo systems {sorted(EXPERT_SETTINGS)}, not {system.name!r}")
     positives = demos.positives()
     if len(positives.labels) == 0:

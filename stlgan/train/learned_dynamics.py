@@ -66,6 +66,13 @@ DYNAMICS_FILE = "dynamics.pt"
 RECORD_FILE = "dynamics.json"
 
 
+def _learned(loop: AdversarialLoop) -> LearnedDynamicsSystem:
+    """The loop's system, which these callbacks need to have learned dynamics."""
+    if not isinstance(loop.system, LearnedDynamicsSystem):
+        raise StlganError(f"system {loop.system.name!r} has known dynamics: nothing to fit or refit")
+    return loop.system
+
+
 class DynamicsRefits(LoopCallback):
     """Fit the loop's dynamics model before the run; refit it on real rollouts after each round.
 
@@ -92,7 +99,7 @@ class DynamicsRefits(LoopCallback):
         return int(self.settings.iterations_per_round or 1)  # filled in when the run starts
 
     def on_run_start(self, loop: AdversarialLoop) -> None:
-        system, seeds, settings = loop.system, loop.seeds, self.settings
+        system, seeds, settings = _learned(loop), loop.seeds, self.settings
         done = len(loop.folder.metrics())
         self.extra = None
         if settings.exploration_episodes:
@@ -127,7 +134,7 @@ class DynamicsRefits(LoopCallback):
 
     def _refit(self, loop: AdversarialLoop, r: int) -> None:
         """Round ``r``'s refit: its last policy in the real simulator, then fit ``r + 1``."""
-        system, seeds, settings = loop.system, loop.seeds, self.settings
+        system, seeds, settings = _learned(loop), loop.seeds, self.settings
         end = self.per_round * (r + 1)
         loop.report("dynamics", end - 1)
         policy, _ = load_policy(loop.folder.iteration_dir(end - 1) / "policy.pt")
@@ -154,7 +161,9 @@ class DynamicsRefits(LoopCallback):
 
     def _save_model(self, loop: AdversarialLoop, r: int) -> None:
         save_dynamics(
-            loop.folder.path / DYNAMICS_FILE, loop.system.dynamics, {"system": loop.system.name, "round": r}
+            loop.folder.path / DYNAMICS_FILE,
+            _learned(loop).dynamics,
+            {"system": loop.system.name, "round": r},
         )
 
     def _write_record(self, loop: AdversarialLoop, selection: list[dict[str, Any]]) -> None:
@@ -177,7 +186,7 @@ class SimulatorSelection(Selection):
 
     def scores(self, loop: AdversarialLoop) -> list[dict[str, Any]]:
         self.rows = _select_in_simulator(
-            loop.system,
+            _learned(loop),
             loop.demos,
             loop.folder.path,
             [r.to_json() for r in loop.records],
@@ -265,7 +274,7 @@ def run_with_learned_dynamics(
 
 
 def _select_in_simulator(
-    system: System,
+    system: LearnedDynamicsSystem,
     demos: Demonstrations,
     run_path: Path,
     records: list[dict[str, Any]],

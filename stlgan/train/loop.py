@@ -167,7 +167,7 @@ class AdversarialLoop:
         self.records: list[IterationMetrics] = []
         self.pool: list[np.ndarray] = []
         self.model: Any = None
-        self.policy: LSTMPolicy = None
+        self.policy: LSTMPolicy | None = None
         self.best_iteration: int | None = None
         self.best_restored: str | None = None
         self.selection_rows: list[dict[str, Any]] = []

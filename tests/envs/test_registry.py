@@ -82,26 +82,17 @@ def test_env_from_demos_checks_the_system(rng):
         navigation.env_from_demos(demos)
 
 
-def test_optional_capabilities_are_named_by_protocols():
-    """Learned dynamics and mixed data sets are capabilities a system has by having the methods."""
+def test_optional_capabilities_have_names():
+    """Learned dynamics is a kind of system (a subclass); a mixed data set is one method (a protocol)."""
     learned = {name for name in list_systems() if isinstance(get_system(name), LearnedDynamicsSystem)}
     mixed = {name for name in list_systems() if isinstance(get_system(name), MixedDataSystem)}
     assert learned == {"mujoco-pendulum", "mujoco-reacher"}
     assert mixed == {"driving"}
 
-    class Simulated(System):  # a user's own system gains the capability without a base class
-        dynamics = None
-
-        def fit_dynamics(self, demos, *, epochs=1, seed=0, extra=None):
-            return {}
-
-        def simulate_policy(self, policy, n, seed, progress=None, initial_observations=None):
+    class Labelled(System):  # a user's own system gains the method's capability without a base class
+        def dataset(self, n, rng, progress=None):
             raise NotImplementedError
 
-        def evaluate_in_simulator(self, policy, n, seed):
-            raise NotImplementedError
-
-        def observations(self, demos):
-            raise NotImplementedError
-
-    assert isinstance(Simulated(), LearnedDynamicsSystem) and not isinstance(System(), LearnedDynamicsSystem)
+    assert isinstance(Labelled(), MixedDataSystem) and not isinstance(System(), MixedDataSystem)
+    with pytest.raises(NotImplementedError):  # the capability's methods are the subclass's to write
+        LearnedDynamicsSystem().simulate_policy(None, 1, 0)

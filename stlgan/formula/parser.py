@@ -86,7 +86,8 @@ def parse(text: str, *, source: str = "<formula>") -> Formula:
     except UnexpectedInput as exc:
         raise syntax_error(lark_parser(), text, exc, source) from None
     try:
-        return ToAst(text, source).transform(tree)
+        formula: Formula = ToAst(text, source).transform(tree)
+        return formula
     except VisitError as exc:
         if isinstance(exc.orig_exc, StlSyntaxError):
             raise exc.orig_exc from None
@@ -104,13 +105,13 @@ def parse(text: str, *, source: str = "<formula>") -> Formula:
         raise
 
 
-def _position(tree: Tree) -> tuple[int, int]:
+def _position(tree: Tree[Token] | Token) -> tuple[int, int]:
     """Where a parse tree starts: its position meta (which counts the operator tokens the tree
     leaves out), else its leftmost token (found iteratively: the tree may be deep)."""
     meta = getattr(tree, "meta", None)
     if meta is not None and not getattr(meta, "empty", True):
         return meta.line, meta.column
-    stack: list[Tree | Token | None] = [tree]
+    stack: list[Tree[Token] | Token | None] = [tree]
     while stack:
         node = stack.pop()
         if isinstance(node, Token):

@@ -128,7 +128,7 @@ def syntax_error(parser: Lark, text: str, exc: UnexpectedInput, source: str) -> 
 
     token: Token = exc.token
     try:  # the exact set of tokens the parser state accepts (exc.expected is the lexer's wider set)
-        expected = set(exc.interactive_parser.accepts())
+        expected = set(exc.interactive_parser.accepts())  # type: ignore[no-untyped-call]  # untyped in lark
     except Exception:  # pragma: no cover - older lark without an interactive parser
         expected = set(exc.expected)
     at_end = token.type == "$END"

@@ -42,7 +42,7 @@ _MIRRORED = {"<": ">", "<=": ">=", ">": "<", ">=": "<="}
 
 
 @v_args(inline=True)
-class ToAst(Transformer_NonRecursive):
+class ToAst(Transformer_NonRecursive[Token, Formula]):
     """Builds the AST bottom-up, without recursion (a deep formula cannot exhaust the stack).
 
     Raises StlSyntaxError or FormulaDepthError, wrapped by lark in VisitError.

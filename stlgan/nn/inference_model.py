@@ -26,7 +26,7 @@ from stlgan.errors import ArtifactError, ConfigError, StlganError
 from stlgan.formula import parse, to_string
 from stlgan.formula.ast import TRUE, Always, Eventually, Formula, Until
 from stlgan.formula.edit import conjoin
-from stlgan.nn.compile import compile_formula
+from stlgan.nn.compile import CompiledFormula, compile_formula
 from stlgan.nn.config import TLINetConfig
 from stlgan.nn.decode import decode_tlinet
 from stlgan.nn.smooth import minimum_beta_h, sparse_softmax_min
@@ -58,7 +58,7 @@ class InferenceModel(nn.Module):
         self,
         config: TLINetConfig,
         feature_names: Sequence[str],
-        rules: Sequence[Any] = (),
+        rules: Sequence[Formula | CompiledFormula] = (),
         *,
         generator: torch.Generator | None = None,
     ):
@@ -86,7 +86,7 @@ class InferenceModel(nn.Module):
     def config(self) -> TLINetConfig:
         return self.tlinet.config
 
-    def _compile_rule(self, rule: Any) -> Any:
+    def _compile_rule(self, rule: object) -> CompiledFormula:
         compiled: Any
         if isinstance(rule, Formula):
             compiled = compile_formula(rule, self.feature_names, dtype=self.tlinet.dtype)

@@ -24,7 +24,7 @@ from stlgan.artifacts import atomic_write_text
 from stlgan.envs.base import System
 from stlgan.envs.rollout import load_policy_for  # re-exported: the one policy-for-system check
 from stlgan.errors import ArtifactError, ConfigError
-from stlgan.formula import parse, to_string
+from stlgan.formula import Formula, parse, to_string
 from stlgan.formula.printer import file_text
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.objective import Objective, build_objective
@@ -82,7 +82,7 @@ def policy_meta(system: System, **extra: Any) -> dict[str, Any]:
     }
 
 
-def objective_text(models: Sequence[InferenceModel], formulas: Sequence[Any]) -> str:
+def objective_text(models: Sequence[InferenceModel], formulas: Sequence[Formula]) -> str:
     """The objective as one formula text: the models' decoded formulas, then ``formulas``, conjoined.
 
     One part is written alone; several are each parenthesised and joined by ``&``.
@@ -123,8 +123,8 @@ def run_finetune(
     output: str | os.PathLike[str],
     *,
     model_paths: Sequence[str | os.PathLike[str]] = (),
-    formulas: Sequence[Any] = (),
-    rules: Sequence[Any] = (),
+    formulas: Sequence[Formula] = (),
+    rules: Sequence[Formula] = (),
     config: PolicyConfig | None = None,
     reference_features: np.ndarray | None = None,
     seed: int = 0,

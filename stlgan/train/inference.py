@@ -32,7 +32,9 @@ import torch
 from stlgan.config import TLINetTraining
 from stlgan.config.limits import check_memory, tlinet_training_bytes
 from stlgan.errors import SchemaError, StlganError
+from stlgan.formula.ast import Formula
 from stlgan.formula.semantics import robustness
+from stlgan.nn.compile import CompiledFormula
 from stlgan.nn.config import TLINetConfig, default_config
 from stlgan.nn.decode import fit_conjuncts_, greedy_prune, misclassified, snap_thresholds_
 from stlgan.nn.inference_model import InferenceModel
@@ -142,7 +144,7 @@ def train_inference(
     training: TLINetTraining | None = None,
     seed: int = 0,
     progress: Progress | None = None,
-    rules: Sequence[Any] = (),
+    rules: Sequence[Formula | CompiledFormula] = (),
     device: str | torch.device = "cpu",
     prune: bool = True,
     round_thresholds: bool = True,

@@ -166,7 +166,7 @@ class AdversarialLoop:
         self.policy_config = config.policy
         self.records: list[IterationMetrics] = []
         self.pool: list[np.ndarray] = []
-        self.model: Any = None
+        self.model: InferenceModel | None = None
         self.policy: LSTMPolicy | None = None
         self.best_iteration: int | None = None
         self.best_restored: str | None = None

@@ -134,9 +134,11 @@ def load_demonstrations(path: str | os.PathLike[str]) -> Demonstrations:
                 f"(the schema's keys are: {', '.join(KEYS)})"
             )
         raw: dict[str, np.ndarray] = {}
+        members = archive.zip  # an open NpzFile always has its zip archive
+        assert members is not None
         for key in sorted(keys):
             member = f"{key}.npy"
-            size = archive.zip.getinfo(member).file_size if member in archive.zip.namelist() else 0
+            size = members.getinfo(member).file_size if member in members.namelist() else 0
             if key in _TEXT_KEYS and size > MAX_TEXT_MEMBER_BYTES:
                 raise SchemaError(
                     f"{source}: key {key!r} is {size:,} bytes; text keys hold at most "

@@ -117,7 +117,7 @@ def upper_bounds(formula: Formula, signal: str) -> list[tuple[int, int, float, s
 
 def plot_demonstrations(
     demos: Demonstrations,
-    system: System,
+    system: System | None,
     path: str | os.PathLike[str],
     *,
     n: int = 4,
@@ -150,7 +150,7 @@ def plot_demonstrations(
 
 def demonstrations_figure(
     demos: Demonstrations,
-    system: System,
+    system: System | None,
     *,
     n: int = 4,
     policy_states: np.ndarray | None = None,
@@ -180,10 +180,9 @@ def demonstrations_figure(
     if rows is None:
         situations = system.situations(system.env_from_demos(demos)) if system is not None else None
         rows = select_episodes(demos, n, situations)
-    kind = getattr(system, "figure", "features") if system is not None else "features"
-    if kind == "plane":
+    if system is not None and system.figure == "plane":
         fig = _plane_figure(plt, demos, system, rows, policy_states)
-    elif kind == "road":
+    elif system is not None and system.figure == "road":
         fig = _road_figure(plt, demos, system, rows, policy_states, formula)
     else:
         fig = _features_figure(plt, demos, rows)
@@ -203,7 +202,7 @@ def _plane_figure(
     lines, cols = grid_shape(len(index))
     fig, axes = plt.subplots(lines, cols, figsize=(4.2 * cols, 3.5 * lines), squeeze=False)
     env = system.env_from_demos(demos)
-    x_ag = demos.states[:, :, : system.n_agent]
+    x_ag = system.states_from_demos(demos)[:, :, : system.n_agent]
     for ax in axes.flat[len(index) :]:
         ax.set_visible(False)
     for ax, row in zip(axes.flat, index, strict=False):
@@ -271,6 +270,7 @@ def _road_figure(
     crosswalk = system.params()["crosswalk"]
     fig, axes = plt.subplots(len(rows), 2, figsize=(11.0, 3.0 * len(rows)), squeeze=False, sharex=True)
     time = np.arange(system.horizon + 1) * system.dt
+    states = system.states_from_demos(demos)
     limits = upper_bounds(formula, "v_eg") if formula is not None else []
     for (pos_ax, vel_ax), (situation, index) in zip(axes, rows.items(), strict=True):
         labelled: set[str] = set()  # one legend entry per kind of curve
@@ -282,8 +282,8 @@ def _road_figure(
             for ax, column in ((pos_ax, 0), (vel_ax, 1)):
                 # the position panel's legend names the curves; the speed panel's, the limits
                 names = labelled if ax is pos_ax else {"other vehicle", label, "ego (policy)"}
-                _curve(ax, time, names, demos.states[row, :, column + 2], OTHER_COLOUR, "other vehicle", lw=1)
-                _curve(ax, time, names, demos.states[row, :, column], colour, label)
+                _curve(ax, time, names, states[row, :, column + 2], OTHER_COLOUR, "other vehicle", lw=1)
+                _curve(ax, time, names, states[row, :, column], colour, label)
                 if policy_states is not None:
                     _curve(ax, time, names, policy_states[row, :, column], POLICY_COLOUR, "ego (policy)")
             labelled.update({"other vehicle", label, "ego (policy)"})

@@ -160,11 +160,10 @@ class DynamicsRefits(LoopCallback):
         self._write_record(loop, [])
 
     def _save_model(self, loop: AdversarialLoop, r: int) -> None:
-        save_dynamics(
-            loop.folder.path / DYNAMICS_FILE,
-            _learned(loop).dynamics,
-            {"system": loop.system.name, "round": r},
-        )
+        dynamics = _learned(loop).dynamics
+        if dynamics is None:  # saved after a fit only
+            raise StlganError(f"round {r}: no dynamics model has been fitted to save")
+        save_dynamics(loop.folder.path / DYNAMICS_FILE, dynamics, {"system": loop.system.name, "round": r})
 
     def _write_record(self, loop: AdversarialLoop, selection: list[dict[str, Any]]) -> None:
         atomic_write_json(

@@ -166,9 +166,9 @@ class InferenceModel(nn.Module):
             "config": self.config.to_dict(),
             "feature_names": list(self.feature_names),
             "normalisation": {"offset": pred.offset.tolist(), "scale": pred.scale.tolist()},
-            "formula": _ascii(self.decode()),
-            "learned_formula": _ascii(self.learned_formula()),
-            "rules": [_ascii(rule) for rule in self.rule_formulas],
+            "formula": to_string(self.decode(), "ascii"),
+            "learned_formula": to_string(self.learned_formula(), "ascii"),
+            "rules": [to_string(rule, "ascii") for rule in self.rule_formulas],
         }
         save_bundle(path, BUNDLE_KIND, state, payload)
 
@@ -388,10 +388,6 @@ def _short(number: int) -> str:
     """An integer for a message, abbreviated when it is huge (a hostile file may hold 10⁴⁰⁰⁰)."""
     text = str(number) if abs(number) < 10**30 else f"about 10^{len(str(abs(number))) - 1}"
     return text
-
-
-def _ascii(formula: Formula) -> str:
-    return to_string(formula, "ascii")
 
 
 def _is_true(rule: Any) -> bool:

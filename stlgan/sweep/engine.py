@@ -71,7 +71,7 @@ def run_sweep(
     pending: list[Trial] = []
     for trial in trials:
         record = _read_record(trial)
-        if _is_complete(trial, record):
+        if record is not None and _is_complete(trial, record):
             done += 1
             notify(SweepEvent("skipped", trial, done, len(trials), record.get("seconds"), "already finished"))
         else:  # a finished command whose follow-ups changed keeps its result (see _run_trial)

@@ -16,6 +16,7 @@ import yaml
 
 from stlgan.config import (
     AdversarialConfig,
+    ConfigModel,
     PolicyConfig,
     TLINetSettings,
     load_config,
@@ -277,6 +278,7 @@ def _validate(command: str, env: str | None, config: dict[str, Any], label: str)
             names the setting and the field path.
     """
     where = f"setting {label}"
+    model: ConfigModel
     if command == "adversarial":
         model = command_config(command, env, config, model=AdversarialConfig, where=where)
     elif command == "infer":

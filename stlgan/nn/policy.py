@@ -160,7 +160,8 @@ class LSTMPolicy(nn.Module):
         per rollout (:func:`stlgan.envs.rollout.rollout` does) and pass it to every :meth:`step`:
         per step it saves five operations and their backward passes.
         """
-        layers = [list(weights) for weights in self.lstm.all_weights]  # [w_ih, w_hh, b_ih, b_hh]
+        layers: list[list[torch.Tensor]] = [list(weights) for weights in self.lstm.all_weights]
+        # each layer: [w_ih, w_hh, b_ih, b_hh]
         first = layers[0]
         w_ih = first[0] / self.input_std
         first[0], first[2] = w_ih, first[2] - w_ih.mv(self.input_mean)

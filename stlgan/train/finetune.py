@@ -24,7 +24,7 @@ from stlgan.artifacts import atomic_write_text
 from stlgan.envs.base import System
 from stlgan.envs.rollout import load_policy_for  # re-exported: the one policy-for-system check
 from stlgan.errors import ArtifactError, ConfigError
-from stlgan.formula import Formula, parse, to_string
+from stlgan.formula import Formula, parse, parse_file, to_string
 from stlgan.formula.printer import file_text
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.objective import Objective, build_objective
@@ -99,8 +99,6 @@ def run_objective_formula(run_dir: str | os.PathLike[str]) -> Any:
     minimised formula keeps: fine-tuning continues on ``best/formula.stl``. A finetune folder
     without a ``model.pt`` was trained on its ``formula.stl``.
     """
-    from stlgan.formula import parse_file
-
     folder = Path(run_dir)
     if not runs.is_run_dir(folder):
         return None

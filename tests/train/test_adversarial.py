@@ -180,9 +180,9 @@ def test_the_loop_minimises_its_formula_keeps_the_rules_trains_on_it_and_resumes
 ):
     import stlgan.train.loop as loop_module
     from stlgan.formula import parse
+    from stlgan.formula.edit import top_level_conjuncts
     from stlgan.formula.semantics import satisfied
     from stlgan.nn.inference_model import InferenceModel
-    from stlgan.train.policy import top_level_conjuncts
 
     system = get_system("navigation")
     demos = load_demonstrations(demos_path)

@@ -3,8 +3,9 @@
 ``stlgan fmt`` must not import torch, so a shell pipeline of formula commands starts fast. This
 prints, for each command over ``--runs`` fresh processes run round-robin (so that a burst of load
 on the machine hits every command alike), the median wall time and the median CPU time of the
-child process (user + system, from the kernel's accounting: on a shared machine it counts only
-the cycles the process got), each also as a multiple of ``python -c pass``.
+child process (user + system, the kernel's accounting of that one process through ``wait4``, to
+the microsecond: on a shared machine it counts only the cycles the process got), each also as a
+multiple of ``python -c pass``.
 
 With ``--against DIR`` the stlgan commands also run with ``PYTHONPATH=DIR`` (another checkout,
 e.g. the code before a change), interleaved with this tree's.
@@ -59,13 +60,14 @@ def time_processes(runs: int, against: Path | None = None) -> dict[str, list[tup
     timings: dict[str, list[tuple[float, float]]] = {name: [] for name in table}
     for _ in range(runs):
         for name, (argv, env) in table.items():
-            before = os.times()
             start = time.perf_counter()
-            subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, cwd=NEUTRAL, env=env)
+            child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, cwd=NEUTRAL, env=env)
+            _, status, usage = os.wait4(child.pid, 0)  # this child's own CPU time, in microseconds
             wall = time.perf_counter() - start
-            after = os.times()
-            cpu = after.children_user - before.children_user + after.children_system - before.children_system
-            timings[name].append((wall, cpu))
+            child.returncode = os.waitstatus_to_exitcode(status)
+            if child.returncode:
+                raise subprocess.CalledProcessError(child.returncode, argv)
+            timings[name].append((wall, usage.ru_utime + usage.ru_stime))
     return timings
 
 

@@ -1,15 +1,9 @@
-"""Command-line interface: ``stlgan COMMAND``. See :mod:`stlgan.cli.app` for the conventions."""
+"""Command-line interface: ``stlgan COMMAND``. See :mod:`stlgan.cli.app` for the conventions.
 
-from stlgan.cli import (  # noqa: F401
-    adversarial_cmd,
-    demo_cmd,
-    env_cmds,
-    formula_cmds,
-    monitor_cmd,
-    nn_cmds,
-    policy_cmds,
-    sweep_cmds,
-)
+The command modules are not imported here: each loads when its command runs
+(:class:`stlgan.cli.app.LazyGroup`).
+"""
+
 from stlgan.cli.app import app, main
 
 __all__ = ["app", "main"]

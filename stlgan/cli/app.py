@@ -2,9 +2,12 @@
 
 Commands live in the sibling modules (``formula_cmds``, ``monitor_cmd``, ``nn_cmds``,
 ``env_cmds``, ``policy_cmds``, ``adversarial_cmd``, ``demo_cmd``, ``sweep_cmds``) and register
-themselves on :data:`app`. They stay thin: parse options → one library call → render. Heavy
-imports (torch, tslearn, matplotlib) happen inside the command functions, so
-``fmt``/``edit``/``monitor`` start without torch.
+themselves on :data:`app`. A module is imported only when one of its commands runs (or its help
+or completion is asked for): :data:`COMMANDS` names each command's module and summary, so
+``stlgan --help`` lists every command without importing any. Commands stay thin: parse options →
+one library call → render. Heavy imports (torch, tslearn, matplotlib) happen inside the command
+functions, so ``fmt``/``edit``/``monitor`` start without torch (or pydantic: see
+:mod:`stlgan.cli.help_format`).
 
 One error route: commands raise, :func:`main` reports. Exit codes: 0 success, 1 a negative
 verdict (:class:`~stlgan.errors.NegativeVerdict`: ``monitor``, ``fmt --check``, failed sweep
@@ -16,11 +19,14 @@ traceback is shown only with ``--debug`` (before or after the command) or ``STLG
 from __future__ import annotations
 
 import contextlib
+import importlib
+import inspect
 import os
 import sys
 from typing import Annotated, Any
 
 import typer
+import typer.main
 
 from stlgan.cli.help_format import StlganCommand, StlganGroup
 from stlgan.errors import NegativeVerdict, StlganError
@@ -42,9 +48,115 @@ class StlganTyper(typer.Typer):
         return super().command(*args, cls=cls or StlganCommand, **kwargs)
 
 
+#: Every command of ``stlgan``, in the order ``stlgan --help`` lists them: the module of
+#: ``stlgan.cli`` that defines it, and its summary (the first paragraph of its help; a test
+#: checks that they agree).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "generate": (
+        "env_cmds",
+        "Generate demonstrations of a case-study system (reproducible; written atomically).",
+    ),
+    "envs": ("env_cmds", "List the registered systems: name, description, horizon and features."),
+    "plot": (
+        "env_cmds",
+        "Draw demonstrations (and a policy's rollouts), or an adversarial run's per-iteration curves.",
+    ),
+    "fmt": ("formula_cmds", "Pretty-print a formula file, or check that it is in canonical form."),
+    "edit": (
+        "formula_cmds",
+        "Edit a formula: add conjuncts, replace or remove subformulas, simplify, minimise against data.",
+    ),
+    "monitor": (
+        "monitor_cmd",
+        "Check a formula on every trajectory of a demonstrations file (exact robustness at t=0).",
+    ),
+    "infer": ("nn_cmds", "Infer an STL formula that separates the positive from the negative trajectories."),
+    "extract-formula": ("nn_cmds", "Print (or write) the formula a trained inference model decodes to."),
+    "train-policy": (
+        "policy_cmds",
+        "Train a policy that maximises the robustness of models and formulas (conjoined).",
+    ),
+    "adversarial": (
+        "adversarial_cmd",
+        "The generative adversarial loop: infer a formula, train a policy, repeat; "
+        "best/ holds one iteration.",
+    ),
+    "finetune": (
+        "policy_cmds",
+        "Continue training a policy on the learned (or edited) formula in another system variant.",
+    ),
+    "evaluate": (
+        "policy_cmds",
+        "Roll a policy out on fresh episodes: success rate and robustness against a formula.",
+    ),
+    "train-bc": (
+        "policy_cmds",
+        "Behavioural cloning baseline: the same LSTM, supervised on the demonstrations' actions.",
+    ),
+    "demo": (
+        "demo_cmd",
+        "Navigation end to end: expert data → adversarial training → learned formula, success rates, figure.",
+    ),
+    "sweep": (
+        "sweep_cmds",
+        "Run one command over a grid of settings and seeds on Ray (needs `pip install 'stlgan[ray]'`).",
+    ),
+}
+
+
+class LazyGroup(StlganGroup):
+    """The ``stlgan`` group, whose commands' modules are imported when a command is first needed.
+
+    ``get_command`` imports the command's module (which registers it on :data:`app`) and builds
+    it as typer would have; the ``Commands:`` section of ``stlgan --help`` uses the summaries
+    of :data:`COMMANDS` for the modules not loaded, so it reads exactly as with every module
+    loaded.
+    """
+
+    def list_commands(self, ctx: Any) -> list[str]:
+        return [*COMMANDS, *(name for name in super().list_commands(ctx) if name not in COMMANDS)]
+
+    def get_command(self, ctx: Any, cmd_name: str) -> Any:
+        if cmd_name not in self.commands and cmd_name in COMMANDS:
+            importlib.import_module(f"stlgan.cli.{COMMANDS[cmd_name][0]}")
+            loaded = _typer_command(cmd_name)
+            if loaded is not None:
+                self.commands[cmd_name] = loaded
+        return self.commands.get(cmd_name)
+
+    def command_summaries(self, ctx: Any) -> list[tuple[str, Any]]:
+        return [
+            (name, self.commands[name] if name in self.commands else COMMANDS[name][1])
+            for name in self.list_commands(ctx)
+            if name not in self.commands or not self.commands[name].hidden
+        ]
+
+
+def _typer_command(name: str) -> Any:
+    """The click command (or group) typer builds for ``name`` registered on :data:`app`."""
+    settings = {
+        "pretty_exceptions_short": app.pretty_exceptions_short,
+        "rich_markup_mode": app.rich_markup_mode,
+        "suggest_commands": getattr(app, "suggest_commands", True),
+    }
+    for info in app.registered_commands:
+        if (info.name or typer.main.get_command_name(info.callback.__name__)) == name:
+            return _call(typer.main.get_command_from_info, info, settings)
+    for group in app.registered_groups:
+        if group.name == name:
+            return _call(typer.main.get_group_from_info, group, settings)
+    return None
+
+
+def _call(build: Any, info: Any, settings: dict[str, Any]) -> Any:
+    """``build(info, **settings)`` with the settings this typer version's ``build`` accepts."""
+    accepted = inspect.signature(build).parameters
+    return build(info, **{key: value for key, value in settings.items() if key in accepted})
+
+
 app = StlganTyper(
     name="stlgan",
-    cls=StlganGroup,
+    cls=LazyGroup,
     help="Interpretable imitation learning with Signal Temporal Logic.",
     epilog=ENVIRONMENT_HELP,
     no_args_is_help=True,

@@ -20,6 +20,13 @@ from typing import Any
 
 import typer.core
 
+from stlgan.cli._coercion import install as install_coercion
+
+try:  # typer ≥ 0.24 vendors click
+    from typer._click.utils import make_default_short_help
+except ImportError:  # pragma: no cover - older typer, on click itself
+    from click.utils import make_default_short_help
+
 
 def _default_text(param: Any) -> str | None:
     """``X`` of ``[default: X]``, or None where nothing is shown (flags, no default, hidden)."""
@@ -98,7 +105,16 @@ def write_parameters(command: Any, ctx: Any, formatter: Any) -> None:
 
 
 class StlganCommand(typer.core.TyperCommand):
-    """A command whose help page follows :mod:`stlgan.cli.help_format`'s style."""
+    """A command whose help page follows :mod:`stlgan.cli.help_format`'s style.
+
+    Its parameters convert their values without pydantic where they can
+    (:mod:`stlgan.cli._coercion`).
+    """
+
+    def get_params(self, ctx: Any) -> list[Any]:
+        params = super().get_params(ctx)  # with the help option click makes on each call
+        install_coercion(params)
+        return params
 
     def collect_usage_pieces(self, ctx: Any) -> list[str]:
         return usage_pieces(self, ctx)
@@ -110,12 +126,44 @@ class StlganCommand(typer.core.TyperCommand):
 class StlganHelpGroup(typer.core.TyperGroup):
     """A group of commands (``stlgan sweep``) whose help page follows the same style."""
 
+    def get_params(self, ctx: Any) -> list[Any]:
+        params = super().get_params(ctx)  # typer adds options after __init__, click the help option
+        install_coercion(params)
+        return params
+
     def collect_usage_pieces(self, ctx: Any) -> list[str]:
         return [*([self.options_metavar] if self.options_metavar else []), self.subcommand_metavar]
 
     def format_options(self, ctx: Any, formatter: Any) -> None:
         write_parameters(self, ctx, formatter)
         self.format_commands(ctx, formatter)
+
+    def command_summaries(self, ctx: Any) -> list[tuple[str, Any]]:
+        """``(name, command or its help text)`` of every command the help page lists.
+
+        A group that loads its commands lazily gives the text of those not loaded yet.
+        """
+        listed = [(name, self.get_command(ctx, name)) for name in self.list_commands(ctx)]
+        return [(name, command) for name, command in listed if command is not None and not command.hidden]
+
+    def format_commands(self, ctx: Any, formatter: Any) -> None:
+        """The ``Commands:`` section, as click writes it: a name and a summary cut to the width."""
+        rows = self.command_summaries(ctx)
+        if not rows:
+            return
+        limit = formatter.width - 6 - max(len(name) for name, _ in rows)
+        with formatter.section("Commands"):
+            formatter.write_dl(
+                [
+                    (
+                        name,
+                        make_default_short_help(what, limit)
+                        if isinstance(what, str)
+                        else what.get_short_help_str(limit),
+                    )
+                    for name, what in rows
+                ]
+            )
 
 
 class StlganGroup(StlganHelpGroup):
@@ -126,18 +174,6 @@ class StlganGroup(StlganHelpGroup):
     arguments before the subcommand parses them.
     """
 
-    #: The commands in the order ``stlgan --help`` and completion list them (by topic: data,
-    #: formulas, inference, policies, studies), whatever order their modules registered them in.
-    ORDER = (
-        "generate", "envs", "plot", "fmt", "edit", "monitor", "infer", "extract-formula",
-        "train-policy", "adversarial", "finetune", "evaluate", "train-bc", "demo", "sweep",
-    )  # fmt: skip
-
-    def list_commands(self, ctx: Any) -> list[str]:
-        names = super().list_commands(ctx)
-        rank = {name: i for i, name in enumerate(self.ORDER)}
-        return sorted(names, key=lambda name: rank.get(name, len(rank)))
-
     def parse_args(self, ctx: Any, args: list[str]) -> list[str]:
         import importlib
 
@@ -145,6 +181,7 @@ class StlganGroup(StlganHelpGroup):
         end = args.index("--") if "--" in args else len(args)
         # stlgan.cli.app imports this module; the name `stlgan.cli.app` is the app object there
         importlib.import_module("stlgan.cli.app").set_debug("--debug" in args[:end])
-        first_command = next((i for i, arg in enumerate(args[:end]) if arg in self.commands), end)
+        names = set(self.list_commands(ctx))
+        first_command = next((i for i, arg in enumerate(args[:end]) if arg in names), end)
         kept = [arg for i, arg in enumerate(args) if not (first_command < i < end and arg == "--debug")]
         return super().parse_args(ctx, kept)

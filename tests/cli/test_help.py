@@ -23,9 +23,11 @@ GROUP = typer.main.get_command(app)
 
 
 def _walk(group, prefix: tuple[str, ...] = ()) -> dict[str, object]:
-    """Every command by its words (``"sweep run"``), groups and their subcommands alike."""
+    """Every command by its words (``"sweep run"``), groups and their subcommands alike (the
+    root group loads each command's module as it is asked for it)."""
     found = {}
-    for name, command in group.commands.items():
+    for name in group.list_commands(None):
+        command = group.get_command(None, name)
         words = (*prefix, name)
         found[" ".join(words)] = command
         if hasattr(command, "commands"):

@@ -7,8 +7,8 @@ child process (user + system, the kernel's accounting of that one process throug
 the microsecond: on a shared machine it counts only the cycles the process got), each also as a
 multiple of ``python -c pass``.
 
-With ``--against DIR`` the stlgan commands also run with ``PYTHONPATH=DIR`` (another checkout,
-e.g. the code before a change), interleaved with this tree's.
+With ``--against DIR`` (repeatable) the stlgan commands also run with ``PYTHONPATH=DIR`` (another
+checkout, e.g. the code before a change), interleaved with this tree's.
 
 Run when the machine is quiet::
 
@@ -25,6 +25,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,11 +33,12 @@ DRIVING = ROOT / "examples" / "formulas" / "driving.stl"
 NEUTRAL = Path(tempfile.gettempdir())  # a folder with no stlgan package in it
 
 
-def commands(against: Path | None = None) -> dict[str, tuple[list[str], dict[str, str]]]:
+def commands(against: Sequence[Path] = ()) -> dict[str, tuple[list[str], dict[str, str]]]:
     """Label → (argv, environment) of every timed command.
 
     They run from a neutral folder: ``python -m`` puts the current folder first on ``sys.path``,
-    which would shadow ``PYTHONPATH``.
+    which would shadow ``PYTHONPATH``. Each checkout of ``against`` is labelled by its folder's
+    name (``[base]``).
     """
     python = sys.executable
     here = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -48,13 +50,13 @@ def commands(against: Path | None = None) -> dict[str, tuple[list[str], dict[str
     table = {"python -c pass": ([python, "-c", "pass"], here)}
     for label, argv in stlgan.items():
         table[label] = (argv, here)
-        if against is not None:
-            table[f"{label} [against]"] = (argv, {**os.environ, "PYTHONPATH": str(against)})
+        for other in against:
+            table[f"{label} [{other.name}]"] = (argv, {**os.environ, "PYTHONPATH": str(other)})
     table["python -c 'import torch' (reference)"] = ([python, "-c", "import torch"], here)
     return table
 
 
-def time_processes(runs: int, against: Path | None = None) -> dict[str, list[tuple[float, float]]]:
+def time_processes(runs: int, against: Sequence[Path] = ()) -> dict[str, list[tuple[float, float]]]:
     """Label → [(wall seconds, child CPU seconds)] over ``runs`` round-robin rounds."""
     table = commands(against)
     timings: dict[str, list[tuple[float, float]]] = {name: [] for name in table}
@@ -92,14 +94,20 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=15, help="fresh processes per command (>= 10)")
     parser.add_argument("--repeats", type=int, default=2000, help="in-process parse/print repetitions")
-    parser.add_argument("--against", type=Path, help="another stlgan checkout, timed interleaved")
+    parser.add_argument(
+        "--against",
+        type=Path,
+        action="append",
+        default=[],
+        help="another stlgan checkout, timed interleaved (repeatable; labelled by its folder's name)",
+    )
     args = parser.parse_args()
 
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}; "
         f"load average {os.getloadavg()[0]:.2f} at start"
     )
-    timings = time_processes(args.runs, args.against.resolve() if args.against else None)
+    timings = time_processes(args.runs, [path.resolve() for path in args.against])
     base_wall = statistics.median(w for w, _ in timings["python -c pass"])
     base_cpu = statistics.median(c for _, c in timings["python -c pass"])
     print(

@@ -6,6 +6,7 @@ Neither imports torch: they only need the parser and printer, so a pipeline such
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Annotated, Any
 
 import typer
@@ -56,27 +57,28 @@ def _pairs(ctx, value) -> list[tuple[str, str]]:
 FileArgument = Annotated[str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads stdin.")]
 
 
+CheckOpt = Annotated[
+    bool,
+    typer.Option(
+        "--check",
+        help="Print nothing on stdout; exit 1 if the file is not already in canonical form "
+        "(what fmt would print in --style, byte for byte: LF line ends, no byte-order mark), "
+        "showing how it differs; 0 if it is.",
+    ),
+]
+StatsOpt = Annotated[
+    bool,
+    typer.Option(
+        "--stats",
+        help="Print the formula's size instead (conjuncts, predicates, AST nodes, temporal depth, "
+        "characters).",
+    ),
+]
+
+
 @app.command("fmt")
 def fmt_command(
-    file: FileArgument,
-    style: StyleOpt = Style.ascii,
-    check: Annotated[
-        bool,
-        typer.Option(
-            "--check",
-            help="Print nothing on stdout; exit 1 if the file is not already in canonical form "
-            "(what fmt would print in --style, byte for byte: LF line ends, no byte-order mark), "
-            "showing how it differs; 0 if it is.",
-        ),
-    ] = False,
-    stats: Annotated[
-        bool,
-        typer.Option(
-            "--stats",
-            help="Print the formula's size instead (conjuncts, predicates, AST nodes, temporal depth, "
-            "characters).",
-        ),
-    ] = False,
+    file: FileArgument, style: StyleOpt = Style.ascii, check: CheckOpt = False, stats: StatsOpt = False
 ) -> None:
     """Pretty-print a formula file, or check that it is in canonical form.
 
@@ -146,64 +148,65 @@ def _lines(text: str) -> list[str]:
     return lines[:-1] if lines[-1] == "" else lines
 
 
+AddConjunctOpt = Annotated[
+    list[str] | None,
+    typer.Option("--add", metavar="FORMULA", help="Conjoin FORMULA at the top (repeatable)."),
+]
+ReplaceOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--replace",
+        metavar="OLD NEW",
+        help="Replace every subformula equal to OLD (a predicate or any subtree) by NEW (repeatable).",
+    ),
+]
+RemoveOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--remove", metavar="SUB", help="Drop the conjunct or disjunct SUB wherever it is (repeatable)."
+    ),
+]
+SimplifyOpt = Annotated[
+    bool,
+    typer.Option(
+        "--simplify",
+        help="Flatten &/|, drop duplicates and operands that another implies, absorb true/false.",
+    ),
+]
+MinimizeOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--minimize",
+        metavar="DEMOS",
+        help="After the other edits, drop the conjuncts and disjuncts whose removal misclassifies no "
+        "more labelled traces of DEMOS (.npz, both labels), then tighten the thresholds left.",
+    ),
+]
+ToleranceOpt = Annotated[
+    float,
+    typer.Option("--tolerance", metavar="T", help="With --minimize: let the MCR rise by at most T (0 to 1)."),
+]
+ReportOpt = Annotated[
+    bool,
+    typer.Option(
+        "--json",
+        help="With --minimize: print its report (sizes and MCR before and after, what was removed "
+        "and tightened) as one JSON object; the formula then goes only to -o or --in-place.",
+    ),
+]
+EditOutputOpt = Annotated[
+    str | None, typer.Option("--output", "-o", metavar="PATH", help="Write to PATH ('-': stdout).")
+]
+InPlaceOpt = Annotated[bool, typer.Option("--in-place", "-i", help="Rewrite FILE (atomically).")]
+
+
 @app.command("edit", cls=_EditCommand)
 def edit_command(
-    ctx: typer.Context,
-    file: FileArgument,
-    add: Annotated[
-        list[str] | None,
-        typer.Option("--add", metavar="FORMULA", help="Conjoin FORMULA at the top (repeatable)."),
-    ] = None,
-    replace: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--replace",
-            metavar="OLD NEW",
-            help="Replace every subformula equal to OLD (a predicate or any subtree) by NEW (repeatable).",
-        ),
-    ] = None,
-    remove: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--remove", metavar="SUB", help="Drop the conjunct or disjunct SUB wherever it is (repeatable)."
-        ),
-    ] = None,
-    simplify: Annotated[
-        bool,
-        typer.Option(
-            "--simplify",
-            help="Flatten &/|, drop duplicates and operands that another implies, absorb true/false.",
-        ),
-    ] = False,
-    minimize: Annotated[
-        str | None,
-        typer.Option(
-            "--minimize",
-            metavar="DEMOS",
-            help="After the other edits, drop the conjuncts and disjuncts whose removal misclassifies no "
-            "more labelled traces of DEMOS (.npz, both labels), then tighten the thresholds left.",
-        ),
-    ] = None,
-    tolerance: Annotated[
-        float,
-        typer.Option(
-            "--tolerance", metavar="T", help="With --minimize: let the MCR rise by at most T (0 to 1)."
-        ),
-    ] = 0.0,
-    as_json: Annotated[
-        bool,
-        typer.Option(
-            "--json",
-            help="With --minimize: print its report (sizes and MCR before and after, what was removed "
-            "and tightened) as one JSON object; the formula then goes only to -o or --in-place.",
-        ),
-    ] = False,
-    output: Annotated[
-        str | None, typer.Option("--output", "-o", metavar="PATH", help="Write to PATH ('-': stdout).")
-    ] = None,
-    in_place: Annotated[bool, typer.Option("--in-place", "-i", help="Rewrite FILE (atomically).")] = False,
-    style: StyleOpt = Style.ascii,
-) -> None:
+    ctx: typer.Context, file: FileArgument, add: AddConjunctOpt = None, replace: ReplaceOpt = None,
+    remove: RemoveOpt = None, simplify: SimplifyOpt = False, minimize: MinimizeOpt = None,
+    tolerance: ToleranceOpt = 0.0, as_json: ReportOpt = False, output: EditOutputOpt = None,
+    in_place: InPlaceOpt = False, style: StyleOpt = Style.ascii,
+) -> None:  # fmt: skip
     """Edit a formula: add conjuncts, replace or remove subformulas, simplify, minimise against data.
 
     The edits apply one after the other in their command-line order (--simplify included, where
@@ -211,11 +214,7 @@ def edit_command(
     written atomically, and nothing is written when any edit fails. The comment lines at the top
     of FILE are kept.
     """
-    from stlgan.artifacts import atomic_write_text
-    from stlgan.cli._pipes import write_stdout
-    from stlgan.errors import EditError
     from stlgan.formula import edit
-    from stlgan.formula.ast import FormulaDepthError
     from stlgan.formula.parser import leading_comments, parse, read_formula_text
     from stlgan.formula.printer import file_text
 
@@ -223,33 +222,51 @@ def edit_command(
         raise UsageError("use either -o/--output or --in-place, not both")
     if in_place and file == "-":
         raise UsageError("--in-place needs a file; standard input cannot be rewritten")
-
     text, source = read_formula_text(file)
-    formula = parse(text, source=source)
-    for kind, value in ctx.meta[_EDIT_STEPS]:  # command-line order, see _EditCommand
-        try:
-            formula = _apply(edit, parse, formula, kind, value)
-        except FormulaDepthError as exc:  # the edit itself went past the limit (docs/formulas.md)
-            raise EditError(f"--{kind}: {exc}") from None
-
+    formula = edit.apply(parse(text, source=source), _parsed_steps(ctx.meta[_EDIT_STEPS]))
     report = None
     if minimize is not None:
         formula, report = _minimized(formula, minimize, tolerance)
     elif as_json:
         raise UsageError("--json reports a minimisation: use it with --minimize DEMOS")
+    _write_edited(
+        file_text(formula, style.value, leading_comments(text)), file if in_place else output, report
+    )
 
-    result = file_text(formula, style.value, leading_comments(text))
-    target = file if in_place else output
-    if as_json:
-        import json
 
+def _parsed_steps(steps: list[tuple[str, Any]]) -> Iterator[tuple[str, Any]]:
+    """The edits in command-line order (see :class:`_EditCommand`), each parsed when it is reached,
+    as :func:`stlgan.formula.edit.apply` takes them."""
+    from stlgan.formula.parser import parse
+
+    for kind, value in steps:
+        if kind == "add":
+            yield kind, parse(str(value), source="--add")
+        elif kind == "replace":
+            old, new = value
+            yield kind, (parse(old, source="--replace OLD"), parse(new, source="--replace NEW"))
+        elif kind == "remove":
+            yield kind, parse(str(value), source="--remove")
+        else:
+            yield kind, None
+
+
+def _write_edited(text: str, target: str | None, report: dict[str, Any] | None) -> None:
+    """The edited formula to ``target`` (a file; None or '-': stdout); with a report (``--json``),
+    the report to stdout and the formula only to a file."""
+    import json
+
+    from stlgan.artifacts import atomic_write_text
+    from stlgan.cli._pipes import write_stdout
+
+    if report is not None:
         write_stdout(json.dumps(report, sort_keys=True) + "\n")
         if target is not None and target != "-":
-            atomic_write_text(target, result)
+            atomic_write_text(target, text)
     elif target is None or target == "-":
-        write_stdout(result)
+        write_stdout(text)
     else:
-        atomic_write_text(target, result)
+        atomic_write_text(target, text)
 
 
 def _minimized(formula: Any, demos_path: str, tolerance: float) -> tuple[Any, dict[str, Any]]:
@@ -269,15 +286,3 @@ def _minimized(formula: Any, demos_path: str, tolerance: float) -> tuple[Any, di
         file=sys.stderr,
     )
     return result.formula, {"data": demos_path, "tolerance": tolerance, **result.as_dict()}
-
-
-def _apply(edit: Any, parse: Any, formula: Any, kind: str, value: Any) -> Any:
-    """One edit step of ``stlgan edit`` (``kind``: add, replace, remove or simplify)."""
-    if kind == "add":
-        return edit.add_conjunct(formula, parse(str(value), source="--add"))
-    if kind == "replace":
-        old, new = value
-        return edit.replace(formula, parse(old, source="--replace OLD"), parse(new, source="--replace NEW"))
-    if kind == "remove":
-        return edit.remove(formula, parse(str(value), source="--remove"))
-    return edit.simplify(formula)

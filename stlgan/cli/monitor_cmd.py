@@ -62,32 +62,36 @@ def _never_a_verdict() -> Iterator[None]:
         ) from None
 
 
+MonitorFileArg = Annotated[
+    str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads standard input.")
+]
+MonitorDemosArg = Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")]
+ExpectOpt = Annotated[
+    Expect,
+    typer.Option(
+        "--expect",
+        case_sensitive=False,
+        metavar="labels|satisfied",
+        help="What passes: labels (positives satisfy and negatives violate; unlabelled data: "
+        "every trace satisfies) or satisfied (every trace satisfies, whatever its label).",
+    ),
+]
+MonitorJsonOpt = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+TraceOpt = Annotated[
+    bool,
+    typer.Option(
+        "--trace",
+        help="Also give the robustness at every step (JSON: 'trace', one list per trajectory; "
+        "null where the signal is too short to decide).",
+    ),
+]
+
+
 @app.command("monitor")
 def monitor(
-    formula_file: Annotated[
-        str, typer.Argument(metavar="FILE|-", help="Formula file (.stl); '-' reads standard input.")
-    ],
-    demos_path: Annotated[Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz).")],
-    expect: Annotated[
-        Expect,
-        typer.Option(
-            "--expect",
-            case_sensitive=False,
-            metavar="labels|satisfied",
-            help="What passes: labels (positives satisfy and negatives violate; unlabelled data: "
-            "every trace satisfies) or satisfied (every trace satisfies, whatever its label).",
-        ),
-    ] = Expect.labels,
-    as_json: Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")] = False,
-    trace: Annotated[
-        bool,
-        typer.Option(
-            "--trace",
-            help="Also give the robustness at every step (JSON: 'trace', one list per trajectory; "
-            "null where the signal is too short to decide).",
-        ),
-    ] = False,
-) -> None:
+    formula_file: MonitorFileArg, demos_path: MonitorDemosArg, expect: ExpectOpt = Expect.labels,
+    as_json: MonitorJsonOpt = False, trace: TraceOpt = False,
+) -> None:  # fmt: skip
     """Check a formula on every trajectory of a demonstrations file (exact robustness at t=0).
 
     Exit code 0 when every trace is as expected (--expect labels: positives satisfy, negatives

@@ -1,7 +1,8 @@
 """Commands: ``infer`` (train TLINet on demonstrations) and ``extract-formula`` (decode a model).
 
-Both stay thin: parse options → one library call → render. torch and the trainer are imported
-inside the functions, so other commands start without them.
+Both stay thin: parse options → one library call (:func:`stlgan.train.commands.infer_file`, an
+:class:`~stlgan.nn.inference_model.InferenceModel` loaded) → render. torch and the trainer are
+imported inside the functions, so other commands start without them.
 """
 
 from __future__ import annotations
@@ -13,10 +14,19 @@ from typing import Annotated, Any
 
 import typer
 
-from stlgan.cli._options import Device, DeviceOpt, SetOpt, Style, check_device, overrides, style_option
+from stlgan.cli._options import (
+    Device,
+    DeviceOpt,
+    JsonOpt,
+    SeedOpt,
+    SetOpt,
+    Style,
+    check_device,
+    overrides,
+    style_option,
+)
 from stlgan.cli._progress import progress_log
 from stlgan.cli.app import app
-from stlgan.errors import ConfigError
 from stlgan.progress import ProgressEvent
 
 
@@ -43,170 +53,151 @@ def model_file(path: Path) -> Path:
     return resolved
 
 
-def _style(requested: str | None) -> str:
-    from stlgan.formula import STYLES
-
+def _style(requested: Style | None) -> str:
+    """The style asked for, else unicode on a terminal and ascii in pipes and files."""
     if requested is None:
         return "unicode" if sys.stdout.isatty() else "ascii"
-    if requested not in STYLES:
-        raise ConfigError(f"--style must be one of {', '.join(STYLES)}, got {requested!r}")
-    return requested
+    return requested.value
 
 
 def _percent(value: float | None) -> str:
     return "n/a" if value is None else f"{100 * value:.2f}%"
 
 
+# ------------------------------------------------------------------------------------------ infer
+InferDemosArg = Annotated[
+    Path, typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz) with positives and negatives.")
+]
+TLINetConfigOpt = Annotated[
+    Path | None, typer.Option("-c", "--config", metavar="PATH", help="TLINet YAML config.")
+]
+ModelOutputOpt = Annotated[
+    Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the model here (.pt).")
+]
+EpochsOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--epochs", metavar="N", help="Training epochs (same as --set epochs=N).", show_default="the config's"
+    ),
+]
+PatienceOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--patience",
+        metavar="N",
+        help="Stop after N epochs without a better validation MCR or margin (0 trains every epoch; "
+        "same as --set patience=N).",
+        show_default="the config's, 40",
+    ),
+]
+ValSplitOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--val-split",
+        metavar="FRACTION",
+        help="Fraction held out for validation (same as --set val_split=F).",
+        show_default="the config's",
+    ),
+]
+BooleanLayersOpt = Annotated[
+    int,
+    typer.Option(
+        "--boolean-layers", metavar="N", help="1 or 2 Boolean layers (where the config gives none)."
+    ),
+]
+FrozenAddOpt = Annotated[
+    list[str] | None,
+    typer.Option("--add", metavar="FORMULA", help="A frozen rule conjoined with the network (repeatable)."),
+]
+RulesOpt = Annotated[
+    list[Path] | None,
+    typer.Option("--rules", metavar="FILE", help="A formula file of frozen rules (repeatable)."),
+]
+
+
 @app.command("infer")
 def infer(
-    demos: Annotated[
-        Path,
-        typer.Argument(metavar="DEMOS", help="Demonstrations file (.npz) with positives and negatives."),
-    ],
-    config: Annotated[
-        Path | None, typer.Option("-c", "--config", metavar="PATH", help="TLINet YAML config.")
-    ] = None,
-    set_: SetOpt = None,
-    output: Annotated[
-        Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the model here (.pt).")
-    ] = None,
-    seed: Annotated[
-        int, typer.Option("--seed", metavar="SEED", help="Random seed (same seed → same result on the CPU).")
-    ] = 0,
-    epochs: Annotated[
-        int | None,
-        typer.Option(
-            "--epochs",
-            metavar="N",
-            help="Training epochs (same as --set epochs=N).",
-            show_default="the config's",
-        ),
-    ] = None,
-    patience: Annotated[
-        int | None,
-        typer.Option(
-            "--patience",
-            metavar="N",
-            help="Stop after N epochs without a better validation MCR or margin (0 trains every epoch; "
-            "same as --set patience=N).",
-            show_default="the config's, 40",
-        ),
-    ] = None,
-    val_split: Annotated[
-        float | None,
-        typer.Option(
-            "--val-split",
-            metavar="FRACTION",
-            help="Fraction held out for validation (same as --set val_split=F).",
-            show_default="the config's",
-        ),
-    ] = None,
-    boolean_layers: Annotated[
-        int,
-        typer.Option(
-            "--boolean-layers", metavar="N", help="1 or 2 Boolean layers (where the config gives none)."
-        ),
-    ] = 1,
-    add: Annotated[
-        list[str] | None,
-        typer.Option(
-            "--add", metavar="FORMULA", help="A frozen rule conjoined with the network (repeatable)."
-        ),
-    ] = None,
-    rules: Annotated[
-        list[Path] | None,
-        typer.Option("--rules", metavar="FILE", help="A formula file of frozen rules (repeatable)."),
-    ] = None,
-    device: DeviceOpt = Device.cpu,
-    as_json: Annotated[
-        bool, typer.Option("--json", help="Print the result as one JSON object on stdout.")
-    ] = False,
-) -> None:
+    demos: InferDemosArg, config: TLINetConfigOpt = None, set_: SetOpt = None, output: ModelOutputOpt = None,
+    seed: SeedOpt = 0, epochs: EpochsOpt = None, patience: PatienceOpt = None, val_split: ValSplitOpt = None,
+    boolean_layers: BooleanLayersOpt = 1, add: FrozenAddOpt = None, rules: RulesOpt = None,
+    device: DeviceOpt = Device.cpu, as_json: JsonOpt = False,
+) -> None:  # fmt: skip
     """Infer an STL formula that separates the positive from the negative trajectories."""
-    from stlgan.artifacts import check_output_target, note_input
     from stlgan.config import TLINetSettings, load_config
-    from stlgan.data import load_demonstrations
-    from stlgan.formula import parse, parse_file, to_string
-    from stlgan.train.inference import train_inference
+    from stlgan.train.commands import infer_file
 
     target = check_device(device)  # with the thread policy every training command applies
     shortcuts = overrides(set_, epochs=epochs, patience=patience, val_split=val_split)
     settings = load_config(config, TLINetSettings, shortcuts)
-    data = load_demonstrations(demos)
-    note_input(demos)  # `infer d.npz -o d.npz` is refused
-    if output is not None:
-        check_output_target(output)  # before the training, not after it
-    where = str(config) if config is not None else None
-    net_config = settings.architecture(len(data.feature_names), data.horizon, boolean_layers, where=where)
-    frozen = [parse_file(str(p)) for p in rules or []] + [parse(t, source="--add") for t in add or []]
     with progress_log("training TLINet") as update:
-        model, metrics = train_inference(
-            net_config,
-            data.positives().features,
-            data.negatives().features,
-            data.feature_names,
-            training=settings.training(),
-            seed=seed,
-            rules=frozen,
-            device=target,
-            progress=_epoch_reporter(update),
-        )
-    model.to("cpu")
-    formula = model.decode()
-    if output is not None:
-        model.save(output, {"metrics": metrics, "source": str(demos), "seed": seed})
-    if as_json:
-        from stlgan.formula.size import formula_size
+        formula, metrics = infer_file(
+            demos, settings, config_path=config, boolean_layers=boolean_layers, rule_files=rules or [],
+            rules=add or [], output=output, seed=seed, device=target, progress=_epoch_reporter(update),
+        )  # fmt: skip
+    print(_inference_json(formula, metrics, output) if as_json else _inference_text(formula, metrics, output))
 
-        result = {
-            "formula": to_string(formula, "ascii"),
-            "size": formula_size(formula).as_dict(),
-            **metrics,
-            "model": str(output) if output else None,
-        }
-        print(json.dumps(result, sort_keys=True))
-        return
-    print(
+
+def _inference_json(formula: Any, metrics: dict[str, Any], output: Path | None) -> str:
+    from stlgan.formula import to_string
+    from stlgan.formula.size import formula_size
+
+    result = {
+        "formula": to_string(formula, "ascii"),
+        "size": formula_size(formula).as_dict(),
+        **metrics,
+        "model": str(output) if output else None,
+    }
+    return json.dumps(result, sort_keys=True)
+
+
+def _inference_text(formula: Any, metrics: dict[str, Any], output: Path | None) -> str:
+    """The metrics as a comment line, then the formula (unicode on a terminal, else ascii)."""
+    from stlgan.formula import to_string
+
+    margin = format(metrics["margin"], ".3g") if metrics["margin"] is not None else "n/a"
+    return (
         f"# train MCR {_percent(metrics['train_mcr'])}, validation MCR {_percent(metrics['val_mcr'])}, "
-        f"margin {format(metrics['margin'], '.3g') if metrics['margin'] is not None else 'n/a'}"
+        f"margin {margin}"
         + (f" (model: {output})" if output else "")
+        + "\n"
+        + to_string(formula, _style(None))
     )
-    print(to_string(formula, _style(None)))
+
+
+# -------------------------------------------------------------------------------- extract-formula
+ModelArg = Annotated[
+    Path, typer.Argument(metavar="MODEL", help="A model file written by `stlgan infer` (or a run folder).")
+]
+ExtractStyleOpt = Annotated[Style | None, style_option(show_default="unicode on a terminal, else ascii")]
+FormulaOutputOpt = Annotated[
+    Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the formula here.")
+]
+FormulaJsonOpt = Annotated[
+    bool, typer.Option("--json", help="Print the formula (ascii) and its size as one JSON object.")
+]
 
 
 @app.command("extract-formula")
 def extract_formula(
-    model: Annotated[
-        Path,
-        typer.Argument(metavar="MODEL", help="A model file written by `stlgan infer` (or a run folder)."),
-    ],
-    style: Annotated[Style | None, style_option(show_default="unicode on a terminal, else ascii")] = None,
-    output: Annotated[
-        Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the formula here.")
-    ] = None,
-    as_json: Annotated[
-        bool, typer.Option("--json", help="Print the formula (ascii) and its size as one JSON object.")
-    ] = False,
-) -> None:
+    model: ModelArg, style: ExtractStyleOpt = None, output: FormulaOutputOpt = None,
+    as_json: FormulaJsonOpt = False,
+) -> None:  # fmt: skip
     """Print (or write) the formula a trained inference model decodes to."""
     from stlgan.artifacts import atomic_write_text
     from stlgan.formula import to_string
     from stlgan.formula.printer import file_text
+    from stlgan.formula.size import formula_size
     from stlgan.nn.inference_model import InferenceModel
 
-    requested = None if style is None else style.value
-    chosen = _style(requested) if output is None or requested is not None else "ascii"
-    loaded = InferenceModel.load(model_file(model))
+    chosen = _style(style) if output is None or style is not None else "ascii"
+    formula = InferenceModel.load(model_file(model)).decode()
     if output is not None:
-        atomic_write_text(output, file_text(loaded.decode(), chosen))  # the form `fmt --check` expects
+        atomic_write_text(output, file_text(formula, chosen))  # the form `fmt --check` expects
     if as_json:
-        from stlgan.formula.size import formula_size
-
-        formula = loaded.decode()
         print(
             json.dumps(
                 {"formula": to_string(formula), "size": formula_size(formula).as_dict()}, sort_keys=True
             )
         )
     elif output is None:
-        print(to_string(loaded.decode(), chosen))
+        print(to_string(formula, chosen))

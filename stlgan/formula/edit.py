@@ -3,7 +3,8 @@
 These back ``stlgan edit`` and the human-in-the-loop step of the method (paper §4): conjoin a
 known rule (``add_conjunct``), tighten a threshold (``replace``), drop a learned clause
 (``remove``), tidy the result (``simplify``), and push negations down to the predicates
-(``negation_normal_form``, which the compiler and the robustness tests use).
+(``negation_normal_form``, which the compiler and the robustness tests use). :func:`apply` runs
+a sequence of these in order, as ``stlgan edit`` gives them.
 
 When the subformula to replace or remove is not in the formula, :class:`~stlgan.errors.EditError`
 names the closest subformulas that are there: first those that read the same signals, then by
@@ -13,7 +14,8 @@ edit distance between the printed forms.
 from __future__ import annotations
 
 import bisect
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 from stlgan.errors import EditError
 from stlgan.formula.ast import (
@@ -24,6 +26,7 @@ from stlgan.formula.ast import (
     Const,
     Eventually,
     Formula,
+    FormulaDepthError,
     Implies,
     Interval,
     Not,
@@ -36,6 +39,7 @@ from stlgan.formula.printer import to_string
 
 __all__ = [
     "add_conjunct",
+    "apply",
     "closest_subformulas",
     "conjoin",
     "disjoin",
@@ -79,6 +83,35 @@ def _nary(cls: type[And] | type[Or], operands: Sequence[Formula], *, unit: Const
     if not flat:
         return unit
     return flat[0] if len(flat) == 1 else cls(tuple(flat))
+
+
+def apply(formula: Formula, steps: Iterable[tuple[str, Any]]) -> Formula:
+    """Apply edit steps one after the other, in their order.
+
+    Each step is ``("add", conjunct)``, ``("replace", (old, new))``, ``("remove", sub)`` or
+    ``("simplify", None)``, as :func:`add_conjunct`, :func:`replace`, :func:`remove` and
+    :func:`simplify` take them. ``steps`` may be a generator: a step is read only after the
+    one before it has been applied.
+
+    Raises:
+        EditError: a step that cannot be applied, or one whose result nests deeper than the
+            formula depth limit (the message names the step: ``--add: ...``).
+    """
+    for kind, operand in steps:
+        try:
+            if kind == "add":
+                formula = add_conjunct(formula, operand)
+            elif kind == "replace":
+                formula = replace(formula, *operand)
+            elif kind == "remove":
+                formula = remove(formula, operand)
+            elif kind == "simplify":
+                formula = simplify(formula)
+            else:
+                raise EditError(f"unknown edit step {kind!r} (add, replace, remove or simplify)")
+        except FormulaDepthError as exc:  # the edit itself went past the limit (docs/formulas.md)
+            raise EditError(f"--{kind}: {exc}") from None
+    return formula
 
 
 def add_conjunct(formula: Formula, new: Formula) -> Formula:

@@ -1,5 +1,5 @@
-"""The training commands as library calls: what ``stlgan adversarial``, ``train-policy`` and
-``train-bc`` do with their options.
+"""The training commands as library calls: what ``stlgan infer``, ``adversarial``,
+``train-policy`` and ``train-bc`` do with their options.
 
 The command line only parses and prints; finding the system, reading and checking the inputs,
 deciding between the plain loop and the learned-dynamics method, refusing options that do not fit
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from stlgan.artifacts import check_output_target, note_input
-from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, load_config
+from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, TLINetSettings, load_config
 from stlgan.config.defaults import DynamicsDefaults, command_config
 from stlgan.data import Demonstrations, load_demonstrations
 from stlgan.envs import get_system
@@ -34,6 +34,7 @@ from stlgan.runs import resolve_model_path
 from stlgan.train.adversarial import AdversarialConfig, load_adversarial_config, run_adversarial
 from stlgan.train.bc import train_bc
 from stlgan.train.finetune import objective_text, policy_meta
+from stlgan.train.inference import train_inference
 from stlgan.train.learned_dynamics import run_with_learned_dynamics
 from stlgan.train.policy import train_policy
 
@@ -344,3 +345,48 @@ def adversarial(
         system, demos, run_dir, config=config, settings=settings, seed=seed, resume=resume,
         data_path=str(demos_path), progress=progress, device=device,
     )  # fmt: skip
+
+
+def infer_file(
+    demos_path: str | Path,
+    settings: TLINetSettings,
+    *,
+    config_path: str | Path | None = None,
+    boolean_layers: int = 1,
+    rule_files: Sequence[str | Path] = (),
+    rules: Sequence[str] = (),
+    output: str | Path | None = None,
+    seed: int = 0,
+    device: str = "cpu",
+    progress: Progress | None = None,
+) -> tuple[Formula, dict[str, Any]]:
+    """``stlgan infer``: train TLINet on a demonstrations file and decode its formula.
+
+    Args:
+        demos_path: demonstrations with positives and negatives.
+        settings: the TLINet settings (architecture and training; ``config_path`` is the file
+            they came from, named in errors of the architecture).
+        boolean_layers: 1 or 2 Boolean layers where the settings give none.
+        rule_files, rules: frozen rules conjoined with the network (formula files, formula text).
+        output: where to write the model (checked before the training); None: not written.
+        seed, device, progress: as :func:`~stlgan.train.inference.train_inference`.
+
+    Returns:
+        ``(formula, metrics)``: the decoded formula and the training metrics.
+    """
+    data = load_demonstrations(demos_path)
+    note_input(demos_path)  # `infer d.npz -o d.npz` is refused
+    if output is not None:
+        check_output_target(output)  # before the training, not after it
+    where = str(config_path) if config_path is not None else None
+    net_config = settings.architecture(len(data.feature_names), data.horizon, boolean_layers, where=where)
+    frozen = [parse_file(str(path)) for path in rule_files] + [parse(t, source="--add") for t in rules]
+    model, metrics = train_inference(
+        net_config, data.positives().features, data.negatives().features, data.feature_names,
+        training=settings.training(), seed=seed, rules=frozen, device=device, progress=progress,
+    )  # fmt: skip
+    model.to("cpu")
+    formula = model.decode()
+    if output is not None:
+        model.save(output, {"metrics": metrics, "source": str(demos_path), "seed": seed})
+    return formula, metrics

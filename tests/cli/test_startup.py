@@ -80,24 +80,21 @@ def test_every_command_is_in_the_table_with_its_own_summary():
 
 
 def test_the_listing_reads_the_same_before_and_after_the_modules_load():
-    """``stlgan --help`` in a fresh process (no command module loaded) against the same page with
-    every module loaded (here, after the table test), at two terminal widths."""
-    from stlgan.cli._progress import note  # noqa: F401 - any import; the modules load below
-
-    group = typer.main.get_command(app)
-    for name in COMMANDS:
-        group.get_command(None, name)
+    """``stlgan --help`` in a fresh process (no command module loaded) against the same page in a
+    process that imported every command module first, at two terminal widths."""
     for width in ("80", "200"):
-        env = {"COLUMNS": width, "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)}
+        env = {
+            "COLUMNS": width,
+            "PATH": "/usr/bin:/bin",
+            "PYTHONPATH": str(ROOT),
+            "PYTHONDONTWRITEBYTECODE": "1",
+        }
         fresh = subprocess.run(
             [sys.executable, "-m", "stlgan", "--help"], capture_output=True, text=True, env=env, timeout=120
         )
         probe = (
-            "import sys\n"
-            "from stlgan.cli import app, main\n"
-            "import typer.main\n"
-            "from stlgan.cli.app import COMMANDS\n"
             "import importlib\n"
+            "from stlgan.cli.app import COMMANDS, main\n"
             "[importlib.import_module('stlgan.cli.' + m) for m, _ in COMMANDS.values()]\n"
             "main(['--help'])\n"
         )
@@ -105,7 +102,7 @@ def test_the_listing_reads_the_same_before_and_after_the_modules_load():
             [sys.executable, "-c", probe], capture_output=True, text=True, env=env, timeout=120
         )
         assert fresh.returncode == loaded.returncode == 0, fresh.stderr + loaded.stderr
-        assert fresh.stdout == loaded.stdout.replace("Usage: -c ", "Usage: stlgan ")
+        assert fresh.stdout == loaded.stdout
 
 
 def _all_params():

@@ -62,7 +62,7 @@ def test_every_command_function_is_short(name, node):
 def test_the_measure_fails_a_long_command():
     source = "@app.command('x')\ndef x():\n    '''Help.'''\n" + "    a = 1\n" * 26
     node = ast.parse(source).body[0]
-    assert _is_command(node) and _sizes(node) == (26, 28)
+    assert _is_command(node) and _sizes(node) == (26, 27)  # def line + 26 body lines
 
 
 def test_commands_raise_to_the_one_boundary_and_never_exit_themselves():

@@ -11,12 +11,16 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from stlgan import plots
 from stlgan.data import Demonstrations, load_demonstrations
 from stlgan.envs import get_system
+from stlgan.envs.rollout import load_policy_for, rollout
 from stlgan.errors import UsageError
 from stlgan.formula import Formula, parse
+from stlgan.nn.policy import load_policy
+from stlgan.nn.threads import apply_thread_policy
 from stlgan.runs import is_run_dir, resolve_policy_path
 
 
@@ -93,8 +97,6 @@ def trained_formula(policy_path: str | os.PathLike[str]) -> Formula | None:
     ``train-policy`` and ``finetune`` record their ``objective``, an adversarial iteration its
     ``formula``; a behavioural-cloning policy has neither.
     """
-    from stlgan.nn.policy import load_policy  # deferred: torch
-
     meta = load_policy(resolve_policy_path(policy_path))[1]
     text = meta.get("formula") or meta.get("objective")
     return parse(text) if isinstance(text, str) else None
@@ -109,11 +111,6 @@ def policy_rollouts(
     Raises:
         ArtifactError: no policy there, or one that does not fit ``system``.
     """
-    import torch  # deferred: torch, only with a policy
-
-    from stlgan.envs.rollout import load_policy_for, rollout  # deferred: torch
-    from stlgan.nn.threads import apply_thread_policy  # deferred: torch
-
     apply_thread_policy()
     policy, _, _ = load_policy_for(policy_path, system)
     index = np.concatenate(list(rows.values()))

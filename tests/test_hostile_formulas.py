@@ -284,12 +284,12 @@ def test_monitor_exit_codes_are_only_the_verdict(tmp_path, demos, monkeypatch) -
     formula.write_text("G (x > 0)\n")  # separates the labels exactly
     assert run("monitor", str(formula), str(demos)).code == 0
     assert run("monitor", str(formula), str(demos), "--expect", "satisfied").code == 1
-    import stlgan.formula.semantics as exact
+    import stlgan.evaluate as evaluate  # monitor's verdict computes robustness there
 
     def out_of_memory(*args, **kwargs):
         raise MemoryError
 
-    monkeypatch.setattr(exact, "robustness", out_of_memory)
+    monkeypatch.setattr(evaluate, "robustness", out_of_memory)
     crashed = run("monitor", str(formula), str(demos))
     assert crashed.code == 2 and crashed.err.startswith("error: monitor ran out of memory")
 

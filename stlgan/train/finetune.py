@@ -92,23 +92,19 @@ def objective_text(models: Sequence[InferenceModel], formulas: Sequence[Formula]
 
 
 def run_objective_formula(run_dir: str | os.PathLike[str]) -> Any:
-    """The formula a run folder's policy trained on, where that was a formula file; else None.
+    """The formula a finetune folder's policy trained on, where it has no model; else None.
 
-    An adversarial run with ``policy_objective: formula`` trains its policy on its (minimised)
-    ``formula.stl``, not on its inference model, whose network and frozen parts say more than the
-    minimised formula keeps: fine-tuning continues on ``best/formula.stl``. A finetune folder
-    without a ``model.pt`` was trained on its ``formula.stl``.
+    A finetune folder without a ``model.pt`` was trained on its ``formula.stl`` alone, so
+    fine-tuning it again continues on that formula. An adversarial run continues on its inference
+    model (:func:`run_finetune`), not on ``best/formula.stl``: the minimised formula can keep
+    absolute bounds that do not transfer (navigation-ood, seed 0: 9.8 % success after fine-tuning
+    on the formula, 67.0 % on the model; docs/benchmarks.md).
     """
     folder = Path(run_dir)
     if not runs.is_run_dir(folder):
         return None
     info = runs.read_run(folder)
-    config = info.get("config")
-    if info.get("kind") == "adversarial" and isinstance(config, dict):
-        path = folder / runs.BEST_DIR / "formula.stl"
-        if config.get("policy_objective", "formula") == "formula" and path.is_file():
-            return parse_file(str(path))
-    elif info.get("kind") == RUN_KIND and not (folder / "model.pt").is_file():
+    if info.get("kind") == RUN_KIND and not (folder / "model.pt").is_file():
         path = folder / "formula.stl"
         if path.is_file():
             return parse_file(str(path))
@@ -139,8 +135,8 @@ def run_finetune(
             then ``run.json``. A folder is locked while the command works in it, and refused when
             it is where the policy is read from, a run of another kind, or a folder with other files.
         model_paths: inference models (files or run folders) in the objective. Without them and
-            without formulas, a run folder's own objective is: the ``best/formula.stl`` its
-            policy trained on (:func:`run_objective_formula`), else its best model.
+            without formulas, a run folder's own objective is its best model, or, for a finetune
+            folder without one, the formula it trained on (:func:`run_objective_formula`).
         formulas, rules: formulas in the objective (``rules`` weigh ``policy.rule_weight``).
         config: policy-training settings.
         reference_features: the old demonstrations' positives, for ``policy.objective: expert``.
@@ -157,8 +153,8 @@ def run_finetune(
     paths = list(model_paths)
     formulas = list(formulas)
     if not paths and not formulas and Path(source).is_dir():
-        # the run's learned formula (edited ones replace it): the formula file its policy trained
-        # on, or else its inference model
+        # the run's learned objective (edited ones replace it): its inference model, or the
+        # formula file a model-less finetune folder trained on
         trained_on = run_objective_formula(source)
         if trained_on is not None:
             formulas = [trained_on]

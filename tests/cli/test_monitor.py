@@ -96,7 +96,7 @@ def test_unlabelled_data_keeps_the_rule_every_trace_satisfies(cli, tmp_path, dem
 
 def test_a_crash_is_never_the_verdict_violated(tmp_path, demos_file, monkeypatch, capsys) -> None:
     """Exit 1 means "violated"; an unexpected failure exits 2 with one error line instead."""
-    import stlgan.formula.semantics as exact
+    import stlgan.evaluate as evaluate  # monitor's verdict computes robustness there
     from stlgan.cli import main
 
     path, _ = demos_file
@@ -104,7 +104,7 @@ def test_a_crash_is_never_the_verdict_violated(tmp_path, demos_file, monkeypatch
     def broken(*args, **kwargs):
         raise IndexError("index 7 is out of bounds")
 
-    monkeypatch.setattr(exact, "robustness", broken)
+    monkeypatch.setattr(evaluate, "robustness", broken)
     monkeypatch.delenv("STLGAN_DEBUG", raising=False)
     with pytest.raises(SystemExit) as exit_info:
         main(["monitor", formula_file(tmp_path, "v_eg > 0"), str(path)])

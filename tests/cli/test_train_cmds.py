@@ -194,12 +194,13 @@ def test_adversarial_killed_mid_run_resumes_then_its_folder_serves_as_model_and_
                             "-o", str(tuned), "--json")  # fmt: skip
     assert code == 0, err
     assert (tuned / "policy.pt").is_file() and (tuned / "formula.stl").is_file()
-    # the run's policy trained on its (minimised) formula, and so does the fine-tune
-    from stlgan.formula import parse, parse_file
+    # the fine-tune continues on the run's inference model (not on the minimised best/formula.stl)
+    from stlgan.formula import parse, to_string
+    from stlgan.nn.inference_model import InferenceModel
 
-    assert parse_file(str(tuned / "formula.stl")) == parse_file(str(run_dir / "best" / "formula.stl"))
-    assert parse(json.loads(stdout)["objective"]) == parse_file(str(run_dir / "best" / "formula.stl"))
-    assert not (tuned / "model.pt").exists()
+    learned = InferenceModel.load(str(run_dir / "best" / "model.pt")).decode()
+    assert parse(json.loads(stdout)["objective"]) == parse(to_string(learned))
+    assert InferenceModel.load(str(tuned / "model.pt")).decode() == learned
     code, _, err = run(capsys, "finetune", str(tuned), "--env", "navigation-ood", "-c", policy_cfg,
                        "-o", str(tampered))  # fmt: skip
     assert code == 2 and "holds a adversarial run" not in err and "an adversarial run" in err, err

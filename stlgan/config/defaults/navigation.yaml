@@ -6,7 +6,7 @@ adversarial:
   boolean_layers: 1
   accumulate_formulas: true   # the kept conjuncts stay, frozen: the specification only tightens
   conjunct_coverage: 0.995    # loosen each learned conjunct to accept ≥ 99.5 % of the demonstrations
-  max_conjuncts: 8            # the minimised formula keeps at most 8 learned conjuncts (the task has 5)
+  max_conjuncts: null         # no size budget: the budget 8 cut the demo's policy to 59–74 % (docs/benchmarks.md)
   selection: last             # best/ = the last iteration (the tightest specification)
   policy_objective: formula   # the policy maximises the decoded formula, one hinge term per conjunct
   inference:

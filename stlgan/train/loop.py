@@ -35,18 +35,14 @@ from stlgan.envs.rollout import Starts, random_rollout, rollout, sample_starts, 
 from stlgan.errors import SignalError
 from stlgan.evaluate import dtw_score, evaluate_features
 from stlgan.formula import parse, to_string
-from stlgan.formula.ast import TRUE
-from stlgan.formula.edit import conjoin, top_level_conjuncts
-from stlgan.formula.implication import drop_implied
-from stlgan.formula.minimize import minimize
+from stlgan.formula.edit import top_level_conjuncts
 from stlgan.formula.printer import file_text
-from stlgan.formula.semantics import robustness, satisfied
-from stlgan.formula.size import formula_size
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.objective import build_objective
 from stlgan.nn.policy import LSTMPolicy, load_policy, save_policy
 from stlgan.progress import Progress, ProgressEvent, within
 from stlgan.runs import IterationMetrics, RunFolder
+from stlgan.train.accumulation import counterexamples_first, minimize_accumulated
 from stlgan.train.inference import train_inference
 from stlgan.train.policy import train_policy
 from stlgan.train.seeds import Purpose, Seeds
@@ -253,7 +249,7 @@ class AdversarialLoop:
         earlier = self.accumulated_conjuncts() if config.accumulate_formulas else []
         frozen = self.rules + earlier
         if config.accumulate_formulas and self.records:
-            chosen, counterexamples = _counterexamples_first(
+            chosen, counterexamples = counterexamples_first(
                 negatives, frozen, tuple(system.feature_names), self.n_pos, rng
             )
         else:
@@ -363,52 +359,11 @@ class AdversarialLoop:
         return [part for formula in earlier for part in top_level_conjuncts(formula)]
 
     def minimized(self, learned: Sequence[Any], negatives: np.ndarray) -> tuple[Any, str, dict[str, Any]]:
-        """Minimise the learned conjuncts against the positives and the pool; add the rules back.
-
-        ``learned``: the conjuncts to minimise (the new network's, then the earlier kept ones).
-        The rules (the config's) are never removed; the data are the traces every rule accepts
-        (a trace a rule rejects is classified the same whatever the learned part says), labelled
-        +1 (positives) and −1 (``negatives``, ``[M, T+1, D]``: the whole pool). Sound
-        simplification first (:func:`~stlgan.formula.implication.drop_implied`), then the
-        removal of conjuncts that reject nothing the others do not, the size budget, and the
-        tightening (:func:`~stlgan.formula.minimize.minimize`).
-
-        Returns:
-            ``(formula, accumulated, summary)``: the formula the policy trains on (the kept
-            learned conjuncts ∧ the rules, read back from its own text so the file is exactly
-            what trains), the kept learned part as text, and the metrics line's ``minimization``.
-        """
-        config, names = self.config, tuple(self.system.feature_names)
-        parts = [part for formula in learned for part in top_level_conjuncts(formula) if part != TRUE]
-        original = conjoin([*parts, *self.rules])
-        summary: dict[str, Any] = {"size_before": formula_size(original).as_dict()}
-        kept: Any = conjoin(parts)
-        if len(parts) > 0:
-            signals = np.concatenate([self.pos_features, negatives])
-            labels = np.concatenate(
-                [np.ones(self.n_pos, dtype=np.int64), -np.ones(negatives.shape[0], dtype=np.int64)]
-            )
-            admitted = np.ones(signals.shape[0], dtype=bool)
-            for rule in self.rules:
-                admitted &= satisfied(rule, signals, names)
-            signals, labels = signals[admitted], labels[admitted]
-            summary.update(positives=int(np.sum(labels == 1)), negatives=int(np.sum(labels == -1)))
-            if summary["positives"] and summary["negatives"]:
-                result = minimize(
-                    kept, signals, names, labels, tolerance=config.minimize_tolerance,
-                    tighten=config.minimize_tighten, max_conjuncts=config.max_conjuncts,
-                )  # fmt: skip
-                kept = result.formula
-                summary.update(
-                    removed=len(result.removed), over_budget=len(result.over_budget),
-                    tightened=len(result.tightened), mcr_before=result.mcr_before, mcr_after=result.mcr_after,
-                )  # fmt: skip
-            else:  # nothing to tell apart: only the sound simplification applies
-                kept = drop_implied(kept)
-        text = to_string(kept)
-        formula = parse(to_string(conjoin([kept, *self.rules])), source="the minimised formula")
-        summary["size_after"] = formula_size(formula).as_dict()
-        return formula, text, summary
+        """The learned conjuncts minimised against the positives and ``negatives`` (the pool), ∧ the
+        rules: :func:`stlgan.train.accumulation.minimize_accumulated`."""
+        return minimize_accumulated(
+            learned, self.rules, self.pos_features, negatives, tuple(self.system.feature_names), self.config
+        )
 
     def _score(self, policy: LSTMPolicy) -> tuple[float, dict[str, Any]]:
         """The policy's DTW score from the expert's starts, and its success against the true formula."""
@@ -483,30 +438,6 @@ def _policy_rollouts(system: System, policy: LSTMPolicy, starts: Starts) -> tupl
     with torch.no_grad():
         x_ag, _, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
     return x_ag.double().numpy(), feats.double().numpy()
-
-
-def _counterexamples_first(
-    negatives: np.ndarray,
-    frozen: list[Any],
-    feature_names: tuple[str, ...],
-    size: int,
-    rng: np.random.Generator,
-) -> tuple[np.ndarray, int]:
-    """Indices of ``size`` negatives (and how many of the pool are counterexamples).
-
-    Those the ``frozen`` conjunction still accepts come first.
-
-    The accepted ones are the counterexamples the new conjunct has to reject; the rest (already
-    rejected) are a random top-up that keeps TLINet's search from overfitting a handful.
-    """
-    size = min(size, negatives.shape[0])
-    accepted = np.ones(negatives.shape[0], dtype=bool)
-    for rule in frozen:
-        accepted &= robustness(rule, negatives, feature_names) > 0
-    survivors, others = np.flatnonzero(accepted), np.flatnonzero(~accepted)
-    take = rng.permutation(survivors)[:size]
-    rest = rng.choice(others, size=size - take.size, replace=False) if size > take.size else others[:0]
-    return np.sort(np.concatenate([take, rest])), int(survivors.size)
 
 
 def _number(value: Any) -> float | None:

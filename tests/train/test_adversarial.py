@@ -178,6 +178,7 @@ def test_accumulated_formulas_tighten_the_specification_and_resume_exactly(tmp_p
 def test_the_loop_minimises_its_formula_keeps_the_rules_trains_on_it_and_resumes_exactly(
     tmp_path, demos_path, monkeypatch
 ):
+    import stlgan.train.accumulation as accumulation
     import stlgan.train.loop as loop_module
     from stlgan.formula import parse
     from stlgan.formula.edit import top_level_conjuncts
@@ -197,7 +198,7 @@ def test_the_loop_minimises_its_formula_keeps_the_rules_trains_on_it_and_resumes
         }
     )
     trained_on, measured_on = [], []
-    real_objective, real_minimize = loop_module.build_objective, loop_module.minimize
+    real_objective, real_minimize = loop_module.build_objective, accumulation.minimize
 
     def recording_objective(system, **parts):
         trained_on.append([str(f) for f in parts.get("formulas", [])])
@@ -208,7 +209,7 @@ def test_the_loop_minimises_its_formula_keeps_the_rules_trains_on_it_and_resumes
         return real_minimize(formula, signals, names, labels, **options)
 
     monkeypatch.setattr(loop_module, "build_objective", recording_objective)
-    monkeypatch.setattr(loop_module, "minimize", recording_minimize)
+    monkeypatch.setattr(accumulation, "minimize", recording_minimize)
     straight = run_adversarial(system, demos, tmp_path / "a", config=config, seed=5)
     records = straight["metrics"]
     names = tuple(system.feature_names)
@@ -271,16 +272,16 @@ def test_a_size_budget_needs_the_minimisation():
 
 def test_counterexamples_come_first_in_the_negative_sample():
     from stlgan.formula import parse
-    from stlgan.train.loop import _counterexamples_first
+    from stlgan.train.accumulation import counterexamples_first
 
     # One feature; the frozen rule G[0,1](x > 0) accepts traces 0, 2, 4 and rejects 1, 3, 5, 6, 7.
     values = np.array([1.0, -1.0, 2.0, -2.0, 3.0, -3.0, -4.0, -5.0])
     negatives = np.repeat(values[:, None, None], 2, axis=1)
     rng = np.random.default_rng(0)
-    chosen, n_counter = _counterexamples_first(negatives, [parse("G[0,1](x > 0)")], ("x",), 5, rng)
+    chosen, n_counter = counterexamples_first(negatives, [parse("G[0,1](x > 0)")], ("x",), 5, rng)
     assert n_counter == 3 and len(chosen) == 5 and len(set(chosen.tolist())) == 5
     assert {0, 2, 4} <= set(chosen.tolist())
-    chosen, _ = _counterexamples_first(negatives, [parse("G[0,1](x > 0)")], ("x",), 2, rng)
+    chosen, _ = counterexamples_first(negatives, [parse("G[0,1](x > 0)")], ("x",), 2, rng)
     assert set(chosen.tolist()) <= {0, 2, 4} and len(chosen) == 2
 
 

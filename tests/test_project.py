@@ -224,3 +224,14 @@ def test_the_import_checker_refuses_lazy_imports_that_defer_nothing_heavy(tmp_pa
 def test_the_import_checker_wants_every_package_placed_in_a_layer(tmp_path):
     problems = _toy_problems(tmp_path, {"stray/__init__.py": ""})
     assert problems == ["unit 'stray' is in no layer: place it in the layer table"]
+
+
+def test_no_library_file_is_over_500_lines() -> None:
+    """A module past 500 lines holds more than one job (issue 13): split it by responsibility."""
+    root = Path(__file__).resolve().parents[1] / "stlgan"
+    long = {
+        str(path.relative_to(root)): n
+        for path in root.rglob("*.py")
+        if (n := len(path.read_text().splitlines())) > 500
+    }
+    assert not long, long

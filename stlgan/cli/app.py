@@ -140,7 +140,8 @@ def _typer_command(name: str) -> Any:
         "suggest_commands": getattr(app, "suggest_commands", True),
     }
     for info in app.registered_commands:
-        if (info.name or typer.main.get_command_name(info.callback.__name__)) == name:
+        callback_name = info.callback.__name__ if info.callback is not None else ""
+        if (info.name or typer.main.get_command_name(callback_name)) == name:
             return _call(typer.main.get_command_from_info, info, settings)
     for group in app.registered_groups:
         if group.name == name:

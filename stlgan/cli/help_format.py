@@ -25,7 +25,7 @@ from stlgan.cli._coercion import install as install_coercion
 try:  # typer ≥ 0.24 vendors click
     from typer._click.utils import make_default_short_help
 except ImportError:  # pragma: no cover - older typer, on click itself
-    from click.utils import make_default_short_help
+    from click.utils import make_default_short_help  # type: ignore[no-redef]
 
 
 def _default_text(param: Any) -> str | None:

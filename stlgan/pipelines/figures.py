@@ -114,7 +114,7 @@ def policy_rollouts(
     apply_thread_policy()
     policy, _, _ = load_policy_for(policy_path, system)
     index = np.concatenate(list(rows.values()))
-    states = np.zeros(demos.states.shape[:2] + (system.n_agent,))
+    states = np.zeros(system.states_from_demos(demos).shape[:2] + (system.n_agent,))
     with torch.no_grad():
         x_ag, _, _ = rollout(
             system, policy, system.agent_initial_from_demos(demos)[index], system.env_from_demos(demos)[index]

@@ -17,6 +17,7 @@ import typer
 from stlgan.cli._options import (
     Device,
     DeviceOpt,
+    EpochsOpt,
     JsonOpt,
     SeedOpt,
     SetOpt,
@@ -73,12 +74,6 @@ TLINetConfigOpt = Annotated[
 ]
 ModelOutputOpt = Annotated[
     Path | None, typer.Option("-o", "--output", metavar="PATH", help="Write the model here (.pt).")
-]
-EpochsOpt = Annotated[
-    int | None,
-    typer.Option(
-        "--epochs", metavar="N", help="Training epochs (same as --set epochs=N).", show_default="the config's"
-    ),
 ]
 PatienceOpt = Annotated[
     int | None,

@@ -56,6 +56,16 @@ def commands(against: Sequence[Path] = ()) -> dict[str, tuple[list[str], dict[st
     return table
 
 
+def compile_bytecode(trees: Sequence[Path]) -> None:
+    """Write the ``.pyc`` files of every tree's ``stlgan`` package, as ``pip install`` does.
+
+    Without them (a checkout run under ``PYTHONDONTWRITEBYTECODE``, as some shells and containers
+    set) every start compiles stlgan's sources again, about 40 ms that no installed copy pays.
+    """
+    for tree in trees:
+        subprocess.run([sys.executable, "-m", "compileall", "-q", str(tree / "stlgan")], check=True)
+
+
 def time_processes(runs: int, against: Sequence[Path] = ()) -> dict[str, list[tuple[float, float]]]:
     """Label → [(wall seconds, child CPU seconds)] over ``runs`` round-robin rounds."""
     table = commands(against)
@@ -107,7 +117,9 @@ def main() -> None:
         f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}; "
         f"load average {os.getloadavg()[0]:.2f} at start"
     )
-    timings = time_processes(args.runs, [path.resolve() for path in args.against])
+    trees = [path.resolve() for path in args.against]
+    compile_bytecode([ROOT, *trees])
+    timings = time_processes(args.runs, trees)
     base_wall = statistics.median(w for w, _ in timings["python -c pass"])
     base_cpu = statistics.median(c for _, c in timings["python -c pass"])
     print(

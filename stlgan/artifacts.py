@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import IO, Any
 
 from stlgan.errors import ArtifactError, OutputError
+from stlgan.input_guard import input_named_by
 
 BUNDLE_VERSION = 2
 """Version 2 adds the ``sha256`` checksum; version 1 bundles (without it) still load."""
@@ -51,35 +52,6 @@ _TEMP_MARK = ".stlgan-"
 _TEMP_SUFFIX = ".tmp"
 # A file name may have at most 255 bytes; the temporary's own part takes at most 36 of them.
 _TEMP_PREFIX_BYTES = 200
-
-# The files the running command has read (device, inode) → name; see :func:`guard_inputs`.
-_guarded_inputs: list[dict[tuple[int, int], str]] = []
-
-
-@contextlib.contextmanager
-def guard_inputs() -> Iterator[None]:
-    """Refuse, inside this block, to write over a file noted with :func:`note_input`.
-
-    The CLI wraps every command in it and notes the files a user named as inputs (demonstrations,
-    models, policies, formula files), so ``stlgan infer d.npz -o d.npz`` or ``stlgan
-    extract-formula m.pt -o m.pt`` is refused before anything is written. Files the library
-    reads for itself (a cached expert it retrains, an iteration it resumes from) are not noted,
-    and outside the block nothing is recorded: a program may load a model and save it back.
-    """
-    _guarded_inputs.append({})
-    try:
-        yield
-    finally:
-        _guarded_inputs.pop()
-
-
-def note_input(path: str | os.PathLike[str]) -> None:
-    """Record ``path`` as an input of the running command (a no-op outside :func:`guard_inputs`)."""
-    if not _guarded_inputs:
-        return
-    with contextlib.suppress(OSError):
-        info = os.stat(path)
-        _guarded_inputs[-1][(info.st_dev, info.st_ino)] = str(path)
 
 
 @contextlib.contextmanager
@@ -194,13 +166,12 @@ def _regular_file_info(target: Path) -> os.stat_result | None:
             f"{target}: has {info.st_nlink} hard links; replacing it would leave the other names "
             "with the old content (remove it first or choose another name)"
         )
-    for inputs in _guarded_inputs[-1:]:
-        source = inputs.get((info.st_dev, info.st_ino))
-        if source is not None:
-            raise ArtifactError(
-                f"{target}: is this command's input ({source}); writing there would destroy it "
-                "(choose another output name)"
-            )
+    source = input_named_by(info)
+    if source is not None:
+        raise ArtifactError(
+            f"{target}: is this command's input ({source}); writing there would destroy it "
+            "(choose another output name)"
+        )
     return info
 
 

@@ -22,11 +22,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from stlgan.artifacts import note_input
 from stlgan.errors import StlganError
 from stlgan.formula import parse, parse_file, to_string
 from stlgan.formula.semantics import robustness, satisfied
 from stlgan.formula.size import formula_size
+from stlgan.input_guard import note_input
 
 if TYPE_CHECKING:
     from stlgan.data import Demonstrations

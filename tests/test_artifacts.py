@@ -21,12 +21,11 @@ from stlgan.artifacts import (
     atomic_write_bytes,
     atomic_write_text,
     check_output_target,
-    guard_inputs,
     load_bundle,
-    note_input,
     save_bundle,
 )
 from stlgan.errors import ArtifactError, OutputError
+from stlgan.input_guard import guard_inputs, note_input
 
 
 def test_atomic_write_replaces_whole_file_and_leaves_no_temporary(tmp_path):

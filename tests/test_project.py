@@ -109,7 +109,7 @@ def test_importing_stlgan_does_not_import_torch():
 #: between the README's formula → data → nn → envs → train → cli sit, and why:
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("stlgan", "errors"),  # the package's own __init__ (its version) and the exception types
-    ("artifacts", "progress"),  # safe file writing and model bundles; the progress protocol
+    ("artifacts", "input_guard", "progress"),  # safe writes and bundles; the inputs; progress
     ("formula",),  # syntax and exact semantics: lark and numpy, no torch
     ("config",),  # the typed settings of every command (pydantic models, the YAML loader)
     ("data",),  # the demonstrations file

@@ -213,12 +213,12 @@ def _root(
 def main(argv: list[str] | None = None) -> None:
     """Console entry point: run the app and map errors to one line and an exit code.
 
-    Every command runs inside :func:`stlgan.artifacts.guard_inputs`, so no output is written over
+    Every command runs inside :func:`stlgan.input_guard.guard_inputs`, so no output is written over
     a file the command read. ``argv=None`` means stlgan owns the process (the console script):
     then a Ctrl-C that arrives after the command has finished, while Python and torch shut down,
     ends the process quietly with 130 instead of printing a traceback from their clean-up.
     """
-    from stlgan.artifacts import guard_inputs
+    from stlgan.input_guard import guard_inputs
 
     _file_size_limit_is_an_error()
     try:

@@ -46,7 +46,7 @@ def _epoch_reporter(update: Any) -> Any:
 
 def model_file(path: Path) -> Path:
     """The one place where a MODEL argument becomes a model file (a file, or a run folder's best)."""
-    from stlgan.artifacts import note_input
+    from stlgan.input_guard import note_input
     from stlgan.runs import resolve_model_path
 
     resolved = resolve_model_path(path)

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from stlgan.artifacts import check_output_target, note_input
+from stlgan.artifacts import check_output_target
 from stlgan.config import BCConfig, LearnedDynamicsConfig, PolicyConfig, TLINetSettings, load_config
 from stlgan.config.defaults import DynamicsDefaults, command_config
 from stlgan.data import Demonstrations, load_demonstrations
@@ -26,6 +26,7 @@ from stlgan.envs.base import LearnedDynamicsSystem, System
 from stlgan.envs.rollout import split_states
 from stlgan.errors import ConfigError, SchemaError, UsageError
 from stlgan.formula import Formula, parse, parse_file
+from stlgan.input_guard import note_input
 from stlgan.nn.inference_model import InferenceModel
 from stlgan.nn.objective import build_objective
 from stlgan.nn.policy import save_policy

@@ -192,11 +192,12 @@ def new_ppo(system_name: str, venv: Any, seed: int, net_arch: tuple[int, ...] | 
     ``net_arch`` overrides the settings' hidden layer sizes."""
     require_extra("stable_baselines3")
     from stable_baselines3 import PPO  # optional extra: only when training
+    from stable_baselines3.common.logger import Logger
 
     settings = EXPERT_SETTINGS[system_name]
     arch = list(settings.net_arch if net_arch is None else net_arch)
     venv.seed(seed)
-    return PPO(
+    model = PPO(
         "MlpPolicy",
         venv,
         seed=seed,
@@ -205,6 +206,10 @@ def new_ppo(system_name: str, venv: Any, seed: int, net_arch: tuple[int, ...] | 
         policy_kwargs={"net_arch": dict(pi=arch, vf=arch)},
         **settings.ppo,
     )
+    # Without a logger of its own, every ``learn`` makes an empty folder /tmp/SB3-<date> that
+    # nothing removes; one without outputs writes nowhere (GAIL replaces it with imitation's).
+    model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
 
 
 def train_expert(

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 import pytest
@@ -205,12 +206,15 @@ def test_expert_cache_round_trip_corruption_and_retrain(extra, tiny_settings, tm
         load_cached_expert("mujoco-pendulum", tmp_path)
 
 
-def test_expert_trains_on_several_environments_and_records_its_settings(extra, monkeypatch):
+def test_expert_trains_on_several_environments_and_records_its_settings(extra, monkeypatch, tmp_path):
     from stlgan.envs.mujoco_expert import train_expert
 
     use_tiny_ppo(monkeypatch, n_envs=3)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # where SB3 would make its log folder
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
     seen = []
     expert = train_expert("mujoco-reacher", timesteps=100, progress=seen.append)
+    assert [p.name for p in tmp_path.glob("SB3-*")] == []  # no /tmp/SB3-<date> folder left behind
     # whole rollouts of 64 steps in each of the 3 environments: at least the 100 asked for
     assert expert.info["timesteps"] == 192
     assert expert.info["settings"] == {

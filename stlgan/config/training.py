@@ -52,6 +52,13 @@ class PolicyConfig(ConfigModel):
             is the usual tie-breaker of STL control synthesis, and on systems whose cost counts
             effort (the MuJoCo reacher) it stops the policy from jerking. 0 (default): the
             paper's objective, robustness only.
+        anchor_weight: with a warm start (``finetune``, a continued policy): weight ``w_a`` of
+            ``w_a · mean_{j,t} Σ_i ((u_i − u⁰_i) / ū_i)²``, where ``u⁰`` are the starting policy's
+            controls on the same states (teacher forcing) and ``ū_i`` as for ``control_weight``.
+            The objective says nothing about much of what a policy does (the last steps after a
+            learned ``G[0,52]``, a situation no conjunct mentions); without the anchor a
+            fine-tune may change that freely, with it the policy keeps its old behaviour
+            wherever the new objective does not ask for another. 0 (default): no anchor.
     """
 
     steps: int = Field(300, ge=1, le=MAX_STEPS)
@@ -67,6 +74,7 @@ class PolicyConfig(ConfigModel):
     eval_size: PolicyBatch = 256
     rule_weight: float = Field(10.0, gt=0)
     control_weight: float = Field(0.0, ge=0)
+    anchor_weight: float = Field(0.0, ge=0)
 
 
 class BCConfig(ConfigModel):

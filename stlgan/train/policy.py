@@ -147,6 +147,18 @@ def _control_effort(actions: torch.Tensor, system: System) -> torch.Tensor:
     return (actions / scale).square().sum(dim=-1).mean()
 
 
+def _anchor_distance(
+    anchor: LSTMPolicy, system: System, states: torch.Tensor, env: torch.Tensor, actions: torch.Tensor
+) -> torch.Tensor:
+    """``mean_{j,t} Σ_i ((u_i − u⁰_i) / ū_i)²``: the controls ``actions`` ``[B, T, m]`` of a rollout
+    against those the ``anchor`` policy gives on the same states (``states`` ``[B, T+1, n_a]``,
+    ``env`` ``[B, T+1, n_e]``), by teacher forcing; only ``actions`` carry a gradient."""
+    with torch.no_grad():
+        visited = system.policy_input(states[:, :-1].detach(), env[:, :-1].to(states.dtype))
+        reference = anchor(visited.to(torch.float32)).to(actions.dtype)
+    return _control_effort(actions - reference, system)
+
+
 def _score(
     objective: Objective,
     system: System,
@@ -232,12 +244,15 @@ def train_policy(
         expert = expert_targets(objective, reference_features, config.expert_quantile)
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
+    anchor = None
     if policy is None:
         policy = new_policy(system, config, rng, normalisation_states)
     else:
         policy = copy.deepcopy(policy)
+        if config.anchor_weight:
+            anchor = copy.deepcopy(policy).requires_grad_(False).eval()
     with objective.frozen():
-        return _train(system, objective, config, policy, rng, env_pool, progress, device, expert)
+        return _train(system, objective, config, policy, rng, env_pool, progress, device, expert, anchor)
 
 
 def _train(
@@ -250,9 +265,12 @@ def _train(
     progress: Progress | None,
     device: str,
     expert: ExpertTargets | None = None,
+    anchor: LSTMPolicy | None = None,
 ) -> tuple[LSTMPolicy, dict[str, Any]]:
     """The optimisation loop of :func:`train_policy` (objective already frozen)."""
     policy.to(device).train()
+    if anchor is not None:
+        anchor.to(device)
     objective.to(device)
     optimiser = Adam(policy.parameters(), lr=config.lr)  # torch.optim.Adam's update, no start-up
     validation = sample_starts(system, config.eval_size, rng, env_pool)
@@ -263,11 +281,14 @@ def _train(
     rob_mean = float("nan")
     for step in range(1, config.steps + 1):
         starts = sample_starts(system, config.batch_size, rng, env_pool)
-        _, actions, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
+        states, actions, feats = rollout(system, policy, starts.x_ag0, starts.env_traj)
         rob = objective(feats)
         loss = policy_loss(rob, config.objective, config.margin, weights, expert)
         if config.control_weight:
             loss = loss + config.control_weight * _control_effort(actions, system)
+        if anchor is not None:
+            env = torch.as_tensor(starts.env_traj, device=states.device)
+            loss = loss + config.anchor_weight * _anchor_distance(anchor, system, states, env, actions)
         optimiser.zero_grad()
         loss.backward()
         if config.grad_clip > 0:

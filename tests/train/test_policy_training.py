@@ -160,6 +160,32 @@ def test_the_control_weight_trades_effort_for_nothing_once_the_formula_holds():
     assert effort[1.0] < 0.5 * effort[0.0]
 
 
+def test_the_anchor_keeps_a_warm_started_policy_where_the_objective_does_not_pull():
+    # The formula holds for any policy, so the control effort is all that moves the fine-tune;
+    # anchored to the starting policy, it keeps that policy's controls instead.
+    system = get_system("navigation")
+    objective = build_objective(system, formulas=[parse("G[0,24] (p_y > -100)")])
+    starts = sample_starts(system, 32, np.random.default_rng(4))
+    start, _ = train_policy(system, objective, config=TINY, seed=1)
+    with torch.no_grad():
+        before = rollout(system, start, starts.x_ag0, starts.env_traj)[1]
+    moved = {}
+    for anchor in (0.0, 10.0):
+        cfg = PolicyConfig(**{**TINY.to_dict(), "steps": 20, "control_weight": 1.0, "anchor_weight": anchor})
+        policy, _ = train_policy(system, objective, config=cfg, policy=start, seed=2)
+        with torch.no_grad():
+            after = rollout(system, policy, starts.x_ag0, starts.env_traj)[1]
+        moved[anchor] = float((after - before).abs().mean())
+    assert moved[10.0] < 0.5 * moved[0.0]
+    # a new policy has nothing to anchor to: the setting changes nothing
+    plain, _ = train_policy(system, objective, config=TINY, seed=3)
+    anchored, _ = train_policy(
+        system, objective, config=PolicyConfig(**{**TINY.to_dict(), "anchor_weight": 10.0}), seed=3
+    )
+    pairs = zip(plain.state_dict().values(), anchored.state_dict().values(), strict=True)
+    assert all(torch.equal(a, b) for a, b in pairs)
+
+
 def test_objective_refuses_unknown_signals_and_windows_starting_past_the_end():
     system = get_system("navigation")
     with pytest.raises(SignalError, match="v_eg.*p_x, p_y, d_g1, d_g2, d_o"):

@@ -20,5 +20,5 @@ adversarial:
     margin: 0.1
 finetune:
   anchor_weight: 0.1         # keep the loop's behaviour where the new objective is silent: without it the
-                             # policies fine-tuned to the limit 4 braked to a stop in the last steps of
+                             # policies fine-tuned to the limit 4 braked below 1 m/s in the last steps of
                              # 6–12 % of the episodes without a pedestrian (docs/training.md, "The anchor")

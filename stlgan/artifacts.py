@@ -69,7 +69,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
     - a directory, a device, a FIFO or a socket: refused (stlgan writes regular files only);
     - a file with other hard links: refused, since replacing it would silently split the links
       (the other names would keep the old content) and writing into it could not be atomic;
-    - a file the running command has read (see :func:`guard_inputs`): refused.
+    - a file the running command has read (see :func:`stlgan.input_guard.guard_inputs`): refused.
 
     On any exception (KeyboardInterrupt included) the temporary file is removed and ``path`` is
     left as it was. Stale temporaries of earlier, killed writers are removed first.

@@ -45,8 +45,6 @@ def note_input(path: str | os.PathLike[str]) -> None:
 
 def input_named_by(info: os.stat_result) -> str | None:
     """The name under which the running command read the file ``info`` describes; None if it did not."""
-    for inputs in _guarded_inputs[-1:]:
-        source = inputs.get((info.st_dev, info.st_ino))
-        if source is not None:
-            return source
-    return None
+    if not _guarded_inputs:
+        return None
+    return _guarded_inputs[-1].get((info.st_dev, info.st_ino))
